@@ -1,0 +1,173 @@
+"""The environment contract shared by the four systems.
+
+An :class:`Env` is static data (its MJCF, design primitives, episode length) plus four small
+functions that each system defines: ``_init_q`` (initial state), ``_obs``, ``_reward`` and
+``_terminated``. Everything traced is an argument: the model ``sys = env.system(v)`` is passed
+into every ``reset`` and ``step``, so ``jax.grad`` and ``jax.vmap`` reach the design through it.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from orchid_jax import _assets
+from orchid_jax.design import DesignableModel, DesignSpace, Primitive
+
+__all__ = ["Env", "State"]
+
+
+@struct.dataclass
+class State:
+    """One environment state.
+
+    Attributes:
+      data: the ``mjx.Data`` after the last step.
+      obs: observation, shape (observation_size,).
+      reward: reward of the last step (scalar).
+      terminated: the episode ended in a terminal state (no bootstrapping).
+      truncated: the episode hit its time limit (bootstrap from the critic).
+      info: per-system extras; always has ``"t"`` (steps taken, int32) and
+        ``"prev_obs"`` (the observation before the last step).
+    """
+
+    data: mjx.Data
+    obs: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    info: dict[str, Any] = struct.field(default_factory=dict)
+
+    @property
+    def done(self) -> jax.Array:
+        return jnp.logical_or(self.terminated, self.truncated)
+
+
+class Env:
+    """A co-designable MJX environment.
+
+    Subclasses set ``name``, ``xml_file``, ``design_params``, ``episode_length`` and
+    implement ``_init_q``, ``_obs``, ``_reward`` and ``_terminated``.
+    """
+
+    name: str = ""
+    xml_file: str = ""
+    design_params: Sequence[Primitive] = ()
+    episode_length: int = 1000
+    #: per-system reference for the PID controller: which observation entries form the error
+    #: of each action, and the reference values they are driven to.
+    pid_obs_index: Sequence[int] = ()
+    pid_reference: Sequence[float] = ()
+    #: episode return that counts as solved, with the reason (see each module docstring).
+    solved_threshold: float = 0.0
+
+    def __init__(self):
+        self.model = DesignableModel(_assets.read_mjcf(self.xml_file), self.design_params)
+        self.design_space: DesignSpace = self.model.space
+        self.action_size: int = self.model.mj_model.nu
+        self.observation_size: int = int(
+            jax.eval_shape(self._obs, self._dummy_data()).shape[-1])
+
+    def __repr__(self):
+        return f"orchid_jax.make({self.name!r})"
+
+    # Env objects are static configuration: hash by identity so they can be jit-static.
+    __hash__ = object.__hash__
+
+    def _dummy_data(self):
+        return mjx.make_data(self.model.mj_model)
+
+    # -- public API -----------------------------------------------------------------------
+
+    def system(self, v) -> mjx.Model:
+        """The MJX model of design v (SI units); differentiable, jittable, vmappable in v."""
+        return self.model.system(v)
+
+    def to_mjcf(self, v) -> str:
+        """MJCF text of design v (checked first), ready for MuJoCo and for the workshop."""
+        return self.model.to_mjcf(v)
+
+    def reset(self, sys: mjx.Model, key: jax.Array) -> State:
+        """Start an episode.
+
+        Args:
+          sys: ``env.system(v)``.
+          key: PRNG key for the initial state.
+        """
+        qpos, qvel = self._init_q(key, sys)
+        data = mjx.make_data(sys)
+        data = data.replace(qpos=qpos.astype(data.qpos.dtype), qvel=qvel.astype(data.qvel.dtype))
+        data = mjx.forward(sys, data)
+        obs = self._obs(data)
+        zero = jnp.zeros((), data.qpos.dtype)
+        false = jnp.zeros((), bool)
+        return State(data=data, obs=obs, reward=zero, terminated=false, truncated=false,
+                     info={"t": jnp.zeros((), jnp.int32), "prev_obs": obs})
+
+    def step(self, sys: mjx.Model, state: State, action: jax.Array) -> State:
+        """Advance one control step.
+
+        Args:
+          sys: ``env.system(v)``.
+          state: the current state.
+          action: shape (action_size,), in [-1, 1] (values outside are clipped by the
+            actuators' control range).
+
+        Raises:
+          ValueError: when the action has the wrong shape.
+        """
+        action = jnp.asarray(action)
+        if action.shape != (self.action_size,):
+            raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
+                             f"got {action.shape}")
+        data = state.data.replace(ctrl=action.astype(state.data.ctrl.dtype))
+        data = self._apply_forces(sys, data)
+        data = mjx.step(sys, data)
+        data = self._post_step(sys, data)
+        obs = self._obs(data)
+        terminated = self._terminated(obs)
+        reward = self._reward(state.obs, obs, action, terminated).astype(obs.dtype)
+        t = state.info["t"] + 1
+        truncated = jnp.logical_and(t >= self.episode_length, jnp.logical_not(terminated))
+        info = dict(state.info, t=t, prev_obs=state.obs)
+        return State(data=data, obs=obs, reward=reward, terminated=terminated,
+                     truncated=truncated, info=info)
+
+    # -- per-system hooks ----------------------------------------------------------------
+
+    def _init_q(self, key, sys):
+        raise NotImplementedError
+
+    def _obs(self, data) -> jax.Array:
+        raise NotImplementedError
+
+    def _reward(self, prev_obs, obs, action, terminated) -> jax.Array:
+        raise NotImplementedError
+
+    def _terminated(self, obs) -> jax.Array:
+        return jnp.zeros((), bool)
+
+    def _apply_forces(self, sys, data):
+        return data
+
+    def _post_step(self, sys, data):
+        return data
+
+    # -- helpers for controllers ---------------------------------------------------------
+
+    def pid_error(self, obs: jax.Array) -> jax.Array:
+        """Error signal e_t of the PID controller (eq. 5): reference minus measurement.
+
+        Returns:
+          shape (action_size,).
+        """
+        if not self.pid_obs_index:
+            raise ValueError(f"{self.name} has no PID reference (the paper uses no PID here)")
+        idx = np.asarray(self.pid_obs_index)
+        return jnp.asarray(self.pid_reference, obs.dtype) - obs[..., idx]
