@@ -167,10 +167,28 @@ class DesignSpace:
         return self.margin_fraction * (self.upper - self.lower)
 
     def bound(self, w):
-        """Unconstrained raw design w -> v inside (lower, upper); identity well inside."""
+        """Unconstrained raw design w -> v in [lower, upper]; identity well inside.
+
+        Deep in a soft zone the smooth value rounds onto (or one ulp past) a bound, and a
+        bound need not be representable in w's dtype (0.6 in float32 is 0.6000000238). The
+        value is therefore clamped to the bounds rounded inward to w's dtype, so that
+        :meth:`check` accepts every output; the clamp passes the smooth map's gradient
+        straight through, so the gradient stays positive wherever it is representable.
+        """
         w = jnp.asarray(w)
-        return soft_bound(w, self._arr(self.lower, w), self._arr(self.upper, w),
-                          self._arr(self.margin, w))
+        v = soft_bound(w, self._arr(self.lower, w), self._arr(self.upper, w),
+                       self._arr(self.margin, w))
+        lo, hi = self._inward_bounds(v.dtype)
+        return v + jax.lax.stop_gradient(jnp.clip(v, lo, hi) - v)
+
+    def _inward_bounds(self, dtype):
+        """[lower, upper] as values of ``dtype`` that lie inside the float64 bounds."""
+        lo = np.asarray(self.lower, np.float64).astype(dtype)
+        hi = np.asarray(self.upper, np.float64).astype(dtype)
+        up, down = np.asarray(np.inf, dtype), np.asarray(-np.inf, dtype)
+        lo = np.where(lo.astype(np.float64) < self.lower, np.nextafter(lo, up), lo)
+        hi = np.where(hi.astype(np.float64) > self.upper, np.nextafter(hi, down), hi)
+        return lo.astype(dtype), hi.astype(dtype)
 
     def unbound(self, v):
         """Inverse of :meth:`bound` (v strictly inside the bounds)."""
@@ -190,14 +208,16 @@ class DesignSpace:
           ValueError: naming the parameter and its bounds when v has the wrong length, is
             not finite, or lies outside [lower, upper].
         """
+        params = ", ".join(f"{n} in [{lo:g}, {hi:g}] {u}" for n, lo, hi, u in
+                           zip(self.names, self.lower, self.upper, self.units))
         try:
             arr = np.asarray(v, dtype=np.float64)
         except (TypeError, ValueError) as e:
             raise ValueError(f"design must be a vector of {self.size} numbers "
-                             f"({', '.join(self.names)}); got {v!r}") from e
+                             f"({params}); got {v!r}") from e
         if arr.shape != (self.size,):
             raise ValueError(f"design must have shape ({self.size},) for parameters "
-                             f"({', '.join(self.names)}); got shape {arr.shape}")
+                             f"({params}); got shape {arr.shape}")
         for i, name in enumerate(self.names):
             x, lo, hi, u = arr[i], self.lower[i], self.upper[i], self.units[i]
             if not np.isfinite(x):

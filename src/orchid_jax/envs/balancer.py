@@ -49,6 +49,7 @@ class Balancer(Env):
     pid_obs_index = (2,)
     pid_reference = (0.0,)
     solved_threshold = 900.0
+    obs_scale = (1 / 2.0, 1.0, 1 / 0.4, 1 / 4.0)
 
     def _init_q(self, key, sys):
         k1, k2 = jax.random.split(key)

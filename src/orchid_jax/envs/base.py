@@ -66,11 +66,14 @@ class Env:
     pid_reference: Sequence[float] = ()
     #: episode return that counts as solved, with the reason (see each module docstring).
     solved_threshold: float = 0.0
+    #: per-entry scale that brings observations to O(1) for the networks.
+    obs_scale: Sequence[float] = ()
 
     def __init__(self):
         self.model = DesignableModel(_assets.read_mjcf(self.xml_file), self.design_params)
         self.design_space: DesignSpace = self.model.space
         self.action_size: int = self.model.mj_model.nu
+        self.dt: float = float(self.model.mj_model.opt.timestep)
         self.observation_size: int = int(
             jax.eval_shape(self._obs, self._dummy_data()).shape[-1])
 

@@ -51,6 +51,7 @@ class CartPole(Env):
     pid_obs_index = (2,)
     pid_reference = (0.0,)
     solved_threshold = 450.0
+    obs_scale = (1 / 2.4, 1.0, 1 / 0.26, 1.0)
 
     def _init_q(self, key, sys):
         import jax

@@ -38,6 +38,7 @@ class MountainCar(Env):
              reason="half to twice gym's car; lighter than 0.5 climbs without swinging"),
     )
     solved_threshold = 90.0
+    obs_scale = (1 / 1.2, 1 / 0.07)
 
     def _init_q(self, key, sys):
         x = jax.random.uniform(key, (1,), minval=-0.6, maxval=-0.4)

@@ -46,6 +46,7 @@ class Pendulum(Env):
                reason="below 0.3 m the dynamics are stiff for dt = 0.05 s; 2 m is twice gym's"),
     )
     solved_threshold = -200.0
+    obs_scale = (1.0, 1.0, 1 / 8.0)
 
     def _init_q(self, key, sys):
         k1, k2 = jax.random.split(key)

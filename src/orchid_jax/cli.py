@@ -1,0 +1,168 @@
+"""Command line of ``python -m orchid_jax.train``: run, show progress, write the run files.
+
+Files in ``--out`` (each written atomically): ``config.json``, ``metrics.csv`` (one row per
+update and seed), ``summary.json``, ``design_seed<k>.xml`` (the final design of seed k as
+MJCF) and ``checkpoint.msgpack`` (final parameters and optimizer state of every seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+METHODS_ALL = ("orchid", "fixed", "cmaes", "random")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad flag in one line."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from orchid_jax.envs import list_envs
+    from orchid_jax.objective import ESTIMATORS
+
+    p = _Parser(prog="python -m orchid_jax.train",
+                description="Co-design a robot's hardware and controller with ORCHID "
+                            "(or a baseline) and write the run files into --out.")
+    p.add_argument("--env", default="cartpole", choices=list_envs(),
+                   help="system to co-design (default: cartpole)")
+    p.add_argument("--controller", default="mlp", choices=("mlp", "pid"),
+                   help="controller: 3x64 MLP Gaussian policy or PID (eq. 5) (default: mlp)")
+    p.add_argument("--method", default="orchid", choices=METHODS_ALL,
+                   help="orchid: design and controller together; fixed: design frozen at its "
+                        "default (the paper's A2C/PID baseline); cmaes/random: outer Optuna "
+                        "search over designs (default: orchid)")
+    p.add_argument("--estimator", default=None, choices=ESTIMATORS,
+                   help="design-gradient estimator (default: the library's recommended one, "
+                        "see README)")
+    p.add_argument("--seeds", type=_positive_int, default=1,
+                   help="number of seeds, trained together in one vmapped program (default: 1)")
+    p.add_argument("--seed", type=int, default=0, help="base seed; seed k uses "
+                   "fold_in(PRNGKey(seed), k) (default: 0)")
+    p.add_argument("--steps", type=_positive_int, default=None,
+                   help="environment steps per seed (default: the system's tuned budget)")
+    p.add_argument("--out", default=None,
+                   help="run directory (default: runs/<env>-<controller>-<method>)")
+    p.add_argument("--num-envs", type=_positive_int, default=None,
+                   help="parallel environments per seed")
+    p.add_argument("--window", type=_positive_int, default=None,
+                   help="K: steps per gradient window and per update")
+    p.add_argument("--lr-actor", type=_positive_float, default=None, help="actor learning rate")
+    p.add_argument("--lr-critic", type=_positive_float, default=None, help="critic learning rate")
+    p.add_argument("--lr-design", type=_positive_float, default=None,
+                   help="design learning rate (SI units per update, Adam)")
+    p.add_argument("--entropy-coef", type=float, default=None, help="entropy bonus weight")
+    p.add_argument("--gamma", type=float, default=None, help="discount")
+    p.add_argument("--no-critic-design", action="store_true",
+                   help="do not condition the critic on the design (ablation)")
+    p.add_argument("--design-init", default=None,
+                   help="initial design as comma-separated SI values in the order of the "
+                        "design space (default: the MJCF's default design)")
+    p.add_argument("--eval-episodes", type=_positive_int, default=None,
+                   help="episodes of the deterministic final evaluation")
+    p.add_argument("--progress-every", type=_positive_int, default=20,
+                   help="progress lines per run (default: 20)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def _positive_int(s):
+    try:
+        x = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
+    if x < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return x
+
+
+def _positive_float(s):
+    try:
+        x = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}") from None
+    if not (x > 0 and np.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}")
+    return x
+
+
+def setup_compilation_cache():
+    """JAX's persistent compilation cache (repeated runs skip most of the compile)."""
+    import jax
+
+    cache = os.environ.get("ORCHID_JAX_CACHE",
+                           str(pathlib.Path.home() / ".cache" / "orchid_jax" / "jax"))
+    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def config_from_args(args):
+    """The :class:`TrainConfig` named by parsed arguments (raises ValueError when bad)."""
+    from orchid_jax.train import RECOMMENDED_ESTIMATOR, TrainConfig
+
+    overrides = {}
+    for flag, field in (("steps", "total_steps"), ("num_envs", "num_envs"),
+                        ("window", "window"), ("lr_actor", "lr_actor"),
+                        ("lr_critic", "lr_critic"), ("lr_design", "lr_design"),
+                        ("entropy_coef", "entropy_coef"), ("gamma", "gamma"),
+                        ("eval_episodes", "eval_episodes")):
+        val = getattr(args, flag)
+        if val is not None:
+            overrides[field] = val
+    if args.no_critic_design:
+        overrides["critic_conditioning"] = False
+    method = args.method if args.method in ("orchid", "fixed") else "fixed"
+    return TrainConfig.for_env(args.env, args.controller, method=method,
+                               estimator=args.estimator or RECOMMENDED_ESTIMATOR, **overrides)
+
+
+def parse_design(text, space):
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--design-init must be {space.size} comma-separated numbers "
+                         f"({', '.join(space.names)}); got {text!r}") from None
+    return space.check(vals)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = _run(args)
+    except KeyboardInterrupt:
+        print("interrupted; the files in the run directory are complete up to the last "
+              "progress line", file=sys.stderr)
+        code = 130
+    except ValueError as e:  # bad values that argparse could not see
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
+        code = 2
+    sys.exit(code)
+
+
+def _run(args) -> int:
+    cfg = config_from_args(args)
+    from orchid_jax.envs import make
+
+    env = make(cfg.env)
+    design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
+    out = pathlib.Path(args.out or f"runs/{cfg.env}-{cfg.controller}-{args.method}")
+    setup_compilation_cache()
+    if args.method in ("cmaes", "random"):
+        from orchid_jax import baselines
+
+        return baselines.run_cli(args, cfg, out)
+    from orchid_jax.runner import run_training
+
+    return run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
+                        design_init=design_init, progress_every=args.progress_every,
+                        quiet=args.quiet, argv=sys.argv[1:] if hasattr(sys, "argv") else [])

@@ -1,0 +1,203 @@
+"""One differentiable window of experience and the losses of the three design estimators.
+
+This module is the single place where the gradient semantics of DESIGN.md section 2 live;
+the trainer and the design-gradient check both call :meth:`Objective.loss`.
+
+A window is K environment steps from a carried state that enters from outside the
+differentiated function, so gradients stop at window edges (Brax APG's boundary). Inside it,
+``a_t = mu_theta(s_t) + sigma_theta * eps_t`` drives the transition and ``s_{t+1}`` depends on
+theta, v and the earlier states. With ``R_t`` the n-step return (eq. 3: bootstrapped from
+the critic at the window end and on truncation, not on termination) and
+``A_t = stop_grad(R_t - V(s_t, v))``:
+
+- ``"orchid"`` (the paper): ``J = -(1/K) sum_t A_t log N(stop_grad(a_t); mu(s_t), sigma)``.
+  The design's gradient flows only through ``mu(s_t)``'s dependence on the state.
+- ``"analytic"`` (SHAC-style): ``J = -(1/K) [sum_t gamma^t r_t + gamma^K V(s_K, v)]``,
+  differentiated through rewards, dynamics and the critic's input state (not its weights).
+- ``"complete"``: the exact decomposition, actions held fixed in the dynamics:
+  ``J = -(1/K) [sum_t r_t + sum_t A_t log N(a_t; mu(s_t), sigma)]`` with ``a_t`` a constant,
+  so the design gets the pathwise reward term plus the score term, and theta the plain
+  policy gradient.
+
+All three add the entropy bonus ``-beta H`` and the critic loss (eq. 10 with the n-step
+target) ``c_v mean (stop_grad(R_t) - V_phi(stop_grad(s_t), stop_grad(v)))^2``, whose
+gradient reaches phi only. The critic never passes gradient into v.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from orchid_jax.envs.base import Env, State
+from orchid_jax.policies import gaussian_entropy, gaussian_log_prob
+
+ESTIMATORS = ("orchid", "analytic", "complete")
+
+sg = jax.lax.stop_gradient
+
+
+@struct.dataclass
+class EnvCarry:
+    """What one environment carries from window to window.
+
+    Attributes:
+      state: environment state.
+      policy_carry: controller memory (PID integral; empty for the MLP).
+      episode_return: undiscounted return of the running episode so far.
+    """
+
+    state: State
+    policy_carry: Any
+    episode_return: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    """Static description of the loss: which env, controller, critic and estimator.
+
+    Args:
+      env: the environment.
+      policy: an ``MLPPolicy`` or ``PIDPolicy``.
+      critic: a ``Critic``.
+      estimator: "orchid", "analytic" or "complete".
+      window: K, steps per window (gradient horizon).
+      gamma: discount.
+      entropy_coef: beta, weight of the entropy bonus.
+      value_coef: weight of the critic loss.
+      design_trainable: False stops every gradient into the design (method "fixed").
+      normalize_advantages: scale A_t to zero mean and unit std over the batch (a constant
+        factor per update for the score terms; off for the design-gradient check).
+    """
+
+    env: Env
+    policy: Any
+    critic: Any
+    estimator: str = "orchid"
+    window: int = 16
+    gamma: float = 0.99
+    entropy_coef: float = 0.0
+    value_coef: float = 0.5
+    design_trainable: bool = True
+    normalize_advantages: bool = True
+
+    def __post_init__(self):
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.window < 1:
+            raise ValueError(f"window must be >= 1, got {self.window}")
+
+    # -- carries -------------------------------------------------------------------------
+
+    def init_carry(self, sys, key) -> EnvCarry:
+        """A fresh episode for one environment."""
+        state = self.env.reset(sys, key)
+        return EnvCarry(state=state, policy_carry=self.policy.init_carry(state.obs.dtype),
+                        episode_return=jnp.zeros((), state.obs.dtype))
+
+    # -- the window ------------------------------------------------------------------------
+
+    def _rollout(self, actor, critic_params, v, sys, carry: EnvCarry, key):
+        """K steps of one environment; returns (final carry, per-step records)."""
+        env, policy = self.env, self.policy
+        k_reset, k_steps = jax.random.split(key)
+        reset = sg(self.init_carry(sys, k_reset))
+        fixed_actions = self.estimator == "complete"
+
+        def step(c: EnvCarry, k):
+            state = c.state
+            mean, log_std, pcarry = policy.apply(actor, state.obs, c.policy_carry, env.dt)
+            eps = jax.random.normal(k, mean.shape, mean.dtype)
+            a_raw = mean + jnp.exp(log_std).astype(mean.dtype) * eps
+            drive = sg(a_raw) if fixed_actions else a_raw
+            nxt = env.step(sys, state, jnp.tanh(drive))
+            done = jnp.logical_or(nxt.terminated, nxt.truncated)
+            ep_ret = c.episode_return + nxt.reward
+            record = dict(obs=state.obs, mean=mean, log_std=log_std, a=sg(a_raw),
+                          reward=nxt.reward, terminated=nxt.terminated,
+                          truncated=nxt.truncated, final_obs=nxt.obs,
+                          finished_return=jnp.where(done, sg(ep_ret), 0.0),
+                          finished=done)
+            cont = EnvCarry(state=nxt, policy_carry=pcarry, episode_return=ep_ret)
+            new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
+            return new, record
+
+        keys = jax.random.split(k_steps, self.window)
+        return jax.lax.scan(step, carry, keys)
+
+    def _returns(self, rewards, terminated, truncated, v_final, v_end):
+        """n-step returns R_t (eq. 3) by a backward pass over the window."""
+        gamma = self.gamma
+
+        def back(nxt, x):
+            r, term, trunc, vf = x
+            done = jnp.logical_or(term, trunc)
+            ret = r + gamma * jnp.where(done, jnp.where(trunc, vf, 0.0), nxt)
+            return ret, ret
+
+        _, rets = jax.lax.scan(back, v_end, (rewards, terminated, truncated, v_final),
+                               reverse=True)
+        return rets
+
+    def loss(self, params, carries: EnvCarry, key, design_bound):
+        """Loss of one window over a batch of environments.
+
+        Args:
+          params: ``{"actor": theta, "critic": phi, "design": w}`` (w raw, unconstrained).
+          carries: batched :class:`EnvCarry` (leading axis: environments); a constant.
+          key: PRNG key for the window's noise and resets.
+          design_bound: maps raw w to the design v (``env.design_space.bound``).
+
+        Returns:
+          (total loss, aux) where aux holds the next carries, the design v, the loss terms
+          and the finished episodes' returns.
+        """
+        w = params["design"] if self.design_trainable else sg(params["design"])
+        v = design_bound(w)
+        sys = self.env.system(v)
+        actor, phi = params["actor"], params["critic"]
+        critic = self.critic
+        n = jax.tree.leaves(carries)[0].shape[0]
+        keys = jax.random.split(key, n)
+        final, rec = jax.vmap(self._rollout, in_axes=(None, None, None, None, 0, 0))(
+            actor, phi, v, sys, carries, keys)
+        # rec leaves: (n_envs, K, ...)
+        value = jax.vmap(jax.vmap(critic.apply, in_axes=(None, 0, None)),
+                         in_axes=(None, 0, None))
+        v_c = sg(v)
+        if self.estimator == "analytic":
+            phi_b = sg(phi)
+            v_final = value(phi_b, rec["final_obs"], v_c)
+            v_end = jax.vmap(critic.apply, in_axes=(None, 0, None))(phi_b, final.state.obs, v_c)
+            rewards = rec["reward"]
+        else:
+            v_final = sg(value(phi, sg(rec["final_obs"]), v_c))
+            v_end = sg(jax.vmap(critic.apply, in_axes=(None, 0, None))(
+                phi, sg(final.state.obs), v_c))
+            rewards = sg(rec["reward"])
+        returns = jax.vmap(self._returns)(rewards, rec["terminated"], rec["truncated"],
+                                          v_final, v_end)
+        values = value(phi, sg(rec["obs"]), v_c)
+        target = sg(returns)
+        critic_loss = jnp.mean((target - values) ** 2)
+        adv = sg(target - values)
+        if self.normalize_advantages:
+            adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
+        entropy = jnp.mean(gaussian_entropy(rec["log_std"]))
+        if self.estimator == "analytic":
+            actor_term = -jnp.mean(returns[:, 0]) / self.window
+        else:
+            logp = gaussian_log_prob(rec["a"], rec["mean"], rec["log_std"])
+            actor_term = -jnp.mean(adv * logp)
+            if self.estimator == "complete":
+                actor_term = actor_term - jnp.mean(rec["reward"])
+        total = actor_term - self.entropy_coef * entropy + self.value_coef * critic_loss
+        aux = dict(carries=final, design=v, actor_loss=actor_term, critic_loss=critic_loss,
+                   entropy=entropy, finished_return_sum=jnp.sum(rec["finished_return"]),
+                   finished_count=jnp.sum(rec["finished"]),
+                   mean_reward=jnp.mean(sg(rec["reward"])))
+        return total, aux

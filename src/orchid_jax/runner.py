@@ -1,0 +1,191 @@
+"""Running a configuration for several seeds in chunks: progress, run files, NaN stops.
+
+The chunks call the same ``Trainer.init``/``run``/``evaluate`` as the pure ``train(key)``
+with the same key schedule, so a CLI run and ``jax.vmap(make_train(cfg))`` agree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from orchid_jax import io
+from orchid_jax.train import Trainer, TrainConfig
+
+LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
+                "actor_loss", "critic_loss", "entropy", "mean_reward")
+CHECK_ORDER = ("loss", "actor_loss", "critic_loss", "entropy", "grad_norm_actor",
+               "grad_norm_critic", "grad_norm_design", "design")
+
+
+def seed_keys(base_seed: int, seeds: int) -> jax.Array:
+    """Key of seed k: ``fold_in(PRNGKey(base_seed), k)``."""
+    base = jax.random.PRNGKey(base_seed)
+    return jnp.stack([jax.random.fold_in(base, k) for k in range(seeds)])
+
+
+def chunk_length(num_updates: int, chunks: int) -> int:
+    """Largest divisor of num_updates not above num_updates / chunks (at least 1)."""
+    target = max(1, num_updates // max(1, chunks))
+    for c in range(target, 0, -1):
+        if num_updates % c == 0:
+            return c
+    return 1
+
+
+def first_solved(curve: np.ndarray, threshold: float):
+    """Index of the first update whose finished-episode mean return reaches threshold."""
+    hit = np.nonzero(np.nan_to_num(curve, nan=-np.inf) >= threshold)[0]
+    return int(hit[0]) if hit.size else None
+
+
+def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
+                 design_init=None, progress_every: int = 20, quiet: bool = False,
+                 argv=(), extra_summary=None) -> int:
+    """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
+
+    Returns:
+      the process exit code (0 ok, 1 stopped on a non-finite value).
+    """
+    t_start = time.perf_counter()
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(cfg)
+    env, space = trainer.env, trainer.space
+    keys = seed_keys(base_seed, seeds)
+    k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
+    v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
+                         (seeds, space.size)).astype(np.float32)
+    io.atomic_write_json(out / "config.json", dict(
+        dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
+        num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update, argv=list(argv)))
+
+    compile_s = 0.0
+    t = time.perf_counter()
+    init_fn = jax.jit(jax.vmap(trainer.init)).lower(k_init, v0).compile()
+    ts = init_fn(k_init, v0)
+    n_up = cfg.num_updates
+    clen = chunk_length(n_up, progress_every)
+    run_fn = jax.jit(jax.vmap(lambda s: trainer.run(s, clen))).lower(ts).compile()
+    eval_fn = jax.jit(jax.vmap(trainer.evaluate)).lower(ts.params, k_eval).compile()
+    compile_s += time.perf_counter() - t
+    if not quiet:
+        print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s), "
+              f"{n_up} updates of {cfg.steps_per_update} steps; compiled in {compile_s:.1f} s",
+              flush=True)
+
+    names = list(space.names)
+    header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
+              *LOSS_COLUMNS]
+    rows: list[list] = []
+    curves = np.full((seeds, n_up), np.nan)
+    chunk_end_wall = np.zeros(n_up)
+    t_run = time.perf_counter()
+    good_ts = ts
+    for c in range(n_up // clen):
+        ts, m = run_fn(ts)
+        m = jax.tree.map(np.asarray, m)  # leaves: (seeds, clen, ...)
+        elapsed = time.perf_counter() - t_run
+        bad = ~m["finite"]
+        stop_at = clen
+        if bad.any():
+            stop_at = int(np.nonzero(bad.any(axis=0))[0][0])
+        for s in range(seeds):
+            for i in range(stop_at):
+                u = c * clen + i
+                curves[s, u] = m["episode_return"][s, i]
+                rows.append([s, u + 1, int(m["env_steps"][s, i]),
+                             float(m["episode_return"][s, i]), int(m["episodes"][s, i]),
+                             *map(float, m["design"][s, i]),
+                             *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
+        chunk_end_wall[c * clen:(c + 1) * clen] = elapsed
+        io.atomic_write_csv(out / "metrics.csv", header, sorted(rows, key=lambda r: (r[1], r[0])))
+        if bad.any():
+            seed = int(np.nonzero(bad[:, stop_at])[0][0])
+            what = next((k for k in CHECK_ORDER
+                         if not np.all(np.isfinite(m[k][seed, stop_at]))), "parameters")
+            update = c * clen + stop_at + 1
+            msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
+                   f"up to update {update - 1} are in {out}. Lower the learning rates "
+                   f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
+            _save_checkpoint(out, good_ts, cfg, seeds, base_seed)
+            io.atomic_write_json(out / "summary.json", dict(
+                _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
+                wall_time_s=time.perf_counter() - t_start, compile_time_s=compile_s))
+            print(f"error: {msg}", file=sys.stderr)
+            return 1
+        good_ts = ts
+        if not quiet:
+            recent = np.nanmean(m["episode_return"]) if np.isfinite(m["episode_return"]).any() \
+                else float("nan")
+            dmean = m["design"][:, -1].mean(axis=0)
+            design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
+                                   zip(names, dmean, space.units))
+            print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
+                  f"  return {recent:9.2f}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
+    run_s = time.perf_counter() - t_run
+    returns = np.asarray(eval_fn(ts.params, k_eval))
+    final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
+    final = np.clip(final, space.lower, space.upper)
+    for s in range(seeds):
+        io.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
+    _save_checkpoint(out, ts, cfg, seeds, base_seed)
+    solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
+    wall = time.perf_counter() - t_start
+    summary = dict(
+        _summary_base(cfg, trainer, seeds), status="ok",
+        eval_return=returns.mean(axis=1), eval_returns=returns,
+        design=[space.as_dict(final[s]) for s in range(seeds)],
+        env_steps=n_up * cfg.steps_per_update,
+        env_steps_total=n_up * cfg.steps_per_update * seeds,
+        solved=[bool(r >= env.solved_threshold) for r in returns.mean(axis=1)],
+        first_solved_env_steps=[None if i is None else (i + 1) * cfg.steps_per_update
+                                for i in solved_idx],
+        first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
+                             for i in solved_idx],
+        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s)
+    if extra_summary:
+        summary.update(extra_summary)
+    io.atomic_write_json(out / "summary.json", summary)
+    if not quiet:
+        print_table(summary, space)
+    return 0
+
+
+def _summary_base(cfg, trainer, seeds):
+    space = trainer.space
+    return dict(env=cfg.env, method=cfg.method, controller=cfg.controller,
+                estimator=cfg.estimator, seeds=seeds,
+                critic_conditioning=cfg.critic_conditioning,
+                design_default=space.as_dict(space.default),
+                design_units=dict(zip(space.names, space.units)),
+                solved_threshold=trainer.env.solved_threshold)
+
+
+def _save_checkpoint(out, ts, cfg, seeds, base_seed):
+    tree = {"params": ts.params, "opt_state": ts.opt_state, "key": ts.key, "update": ts.update}
+    io.save_checkpoint(out / "checkpoint.msgpack", tree,
+                       dict(config=dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed))
+
+
+def print_table(summary: dict, space) -> None:
+    """The end-of-run table: one row per seed."""
+    names = list(space.names)
+    head = ["seed", "eval return", *[f"{n} [{u}]" for n, u in zip(names, space.units)]]
+    rows = [[str(s), f"{r:.2f}", *[f"{d[n]:.4g}" for n in names]]
+            for s, (r, d) in enumerate(zip(summary["eval_return"], summary["design"]))]
+    rows.append(["default", "", *[f"{summary['design_default'][n]:.4g}" for n in names]])
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
+    print(line)
+    print("-" * len(line))
+    for r in rows:
+        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
+    print(f"wall {summary['wall_time_s']:.1f} s (compile {summary['compile_time_s']:.1f} s); "
+          f"{summary['env_steps']:,} env steps per seed")
