@@ -1,8 +1,14 @@
-"""Import MJX without its "Failed to import warp" prints (an optional GPU backend)."""
+"""Quiet start-up: MJX's "Failed to import warp" prints (an optional GPU backend) and XLA's
+spurious "machine type ... could lead to SIGILL" errors when loading JAX's persistent
+compilation cache on the machine that wrote it. Set TF_CPP_MIN_LOG_LEVEL yourself to see
+XLA's C++ logs again."""
 
 import contextlib
 import io
+import os
 import sys
+
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 _buf = io.StringIO()
 with contextlib.redirect_stdout(_buf):

@@ -99,8 +99,21 @@ Primitive = Union[Mass, Length]
 # ----------------------------------------------------------------------------- bounding
 
 
+@jax.custom_jvp
+def _expm1(x):
+    """expm1 whose derivative is exp(x): jnp.expm1's is expm1(x) + 1, which rounds to exactly
+    0 once expm1(x) rounds to -1 (x < -17 in float32, x < -37 in float64), a flat spot."""
+    return jnp.expm1(x)
+
+
+@_expm1.defjvp
+def _expm1_jvp(primals, tangents):
+    (x,), (t,) = primals, tangents
+    return jnp.expm1(x), jnp.exp(x) * t
+
+
 def _celu(z, alpha):
-    return jnp.where(z >= 0, z, alpha * jnp.expm1(jnp.minimum(z, 0.0) / alpha))
+    return jnp.where(z >= 0, z, alpha * _expm1(jnp.minimum(z, 0.0) / alpha))
 
 
 def _celu_inv(y, alpha):
@@ -489,7 +502,8 @@ class DesignableModel:
         """The default model on device, in the current default float dtype."""
         key = bool(jax.config.jax_enable_x64)
         if key not in self._mx:
-            self._mx[key] = mjx.put_model(self.mj_model)
+            with jax.ensure_compile_time_eval():  # first call may be inside a trace
+                self._mx[key] = mjx.put_model(self.mj_model)
         return self._mx[key]
 
     def _body_values(self, plan: _BodyPlan, v, dtype):
@@ -575,14 +589,16 @@ class DesignableModel:
         spec = mujoco.MjSpec.from_string(self._xml)
         m = self.mj_model
         for plan in self._plans:
-            s, mass, sizes = jax.tree.map(np.asarray, self._body_values(plan, v, np.float64))
+            with jax.enable_x64(True):
+                s, mass, sizes = jax.tree.map(np.asarray, self._body_values(plan, v, np.float64))
             s, mass = float(s), float(mass)
             body = spec.body(plan.name)
             axis = plan.axis
             stretch = lambda p: np.asarray(p) + (s - 1.0) * float(np.dot(p, axis)) * axis
             gspecs = [g for g in body.geoms]
             if plan.explicit:
-                inertia = np.asarray(self._inertia(plan, s, mass, sizes, np.float64))
+                with jax.enable_x64(True):
+                    inertia = np.asarray(self._inertia(plan, s, mass, sizes, np.float64))
                 body.mass = mass
                 body.inertia = inertia
                 if plan.length_index is not None:

@@ -80,7 +80,8 @@ class MLPPolicy:
 
     def init(self, key):
         params = self._net().init(key, jnp.zeros((self.obs_size,)))
-        return {"net": params, "log_std": jnp.full((self.action_size,), self.init_log_std)}
+        return {"net": params,
+                "log_std": jnp.full((self.action_size,), self.init_log_std, jnp.float32)}
 
     def init_carry(self, dtype=jnp.float32):
         return ()
@@ -109,7 +110,8 @@ class PIDPolicy:
 
     def init(self, key):
         gains = jnp.tile(jnp.asarray(self.init_gains, jnp.float32), (self.action_size, 1))
-        return {"gains": gains, "log_std": jnp.full((self.action_size,), self.init_log_std)}
+        return {"gains": gains,
+                "log_std": jnp.full((self.action_size,), self.init_log_std, jnp.float32)}
 
     def init_carry(self, dtype=jnp.float32):
         z = jnp.zeros((self.action_size,), dtype)

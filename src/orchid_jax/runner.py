@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from orchid_jax import io
+from orchid_jax._timing import compile_seconds
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -66,19 +67,16 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update, argv=list(argv)))
 
-    compile_s = 0.0
-    t = time.perf_counter()
-    init_fn = jax.jit(jax.vmap(trainer.init)).lower(k_init, v0).compile()
-    ts = init_fn(k_init, v0)
+    c0 = compile_seconds()
+    ts = jax.jit(jax.vmap(trainer.init))(k_init, v0)
     n_up = cfg.num_updates
     clen = chunk_length(n_up, progress_every)
-    run_fn = jax.jit(jax.vmap(lambda s: trainer.run(s, clen))).lower(ts).compile()
-    eval_fn = jax.jit(jax.vmap(trainer.evaluate)).lower(ts.params, k_eval).compile()
-    compile_s += time.perf_counter() - t
+    run_fn = jax.jit(jax.vmap(lambda s: trainer.run(s, clen)))
+    eval_fn = jax.jit(jax.vmap(trainer.evaluate))
     if not quiet:
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s), "
-              f"{n_up} updates of {cfg.steps_per_update} steps; compiled in {compile_s:.1f} s",
-              flush=True)
+              f"{n_up} updates of {cfg.steps_per_update} env steps each (first chunk "
+              f"includes compilation)", flush=True)
 
     names = list(space.names)
     header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
@@ -86,12 +84,13 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     rows: list[list] = []
     curves = np.full((seeds, n_up), np.nan)
     chunk_end_wall = np.zeros(n_up)
-    t_run = time.perf_counter()
+    t_run, c_run = time.perf_counter(), compile_seconds()
     good_ts = ts
     for c in range(n_up // clen):
         ts, m = run_fn(ts)
         m = jax.tree.map(np.asarray, m)  # leaves: (seeds, clen, ...)
         elapsed = time.perf_counter() - t_run
+        elapsed_no_compile = elapsed - (compile_seconds() - c_run)
         bad = ~m["finite"]
         stop_at = clen
         if bad.any():
@@ -104,7 +103,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              float(m["episode_return"][s, i]), int(m["episodes"][s, i]),
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
-        chunk_end_wall[c * clen:(c + 1) * clen] = elapsed
+        chunk_end_wall[c * clen:(c + 1) * clen] = elapsed_no_compile
         io.atomic_write_csv(out / "metrics.csv", header, sorted(rows, key=lambda r: (r[1], r[0])))
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
@@ -117,7 +116,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             _save_checkpoint(out, good_ts, cfg, seeds, base_seed)
             io.atomic_write_json(out / "summary.json", dict(
                 _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
-                wall_time_s=time.perf_counter() - t_start, compile_time_s=compile_s))
+                wall_time_s=time.perf_counter() - t_start,
+                compile_time_s=compile_seconds() - c0))
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
@@ -129,8 +129,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                                    zip(names, dmean, space.units))
             print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
                   f"  return {recent:9.2f}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
-    run_s = time.perf_counter() - t_run
     returns = np.asarray(eval_fn(ts.params, k_eval))
+    compile_s = compile_seconds() - c0
+    run_s = time.perf_counter() - t_run
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
