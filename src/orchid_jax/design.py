@@ -376,8 +376,10 @@ class DesignableModel:
     """
 
     def __init__(self, xml: str, params: Sequence[Primitive], margin_fraction: float = 0.05):
-        # Round-trip through MjSpec so that fromto and defaults are resolved into pos/size.
-        self._xml = mujoco.MjSpec.from_string(xml).to_xml()
+        # Keep the user's text as the source: a round trip through MjSpec.to_xml would round
+        # every number in the model to 6 significant digits (1/0.035 = 28.571428571428573
+        # became 28.5714, a rod inertia 1/12 became 0.0833333).
+        self._xml = xml
         spec = mujoco.MjSpec.from_string(self._xml)
         self.mj_model = spec.compile()
         self.params = tuple(params)
@@ -601,79 +603,122 @@ class DesignableModel:
                     inertia = np.asarray(self._inertia(plan, s, mass, sizes, np.float64))
                 body.mass = mass
                 body.inertia = inertia
+                if not np.isnan(body.fullinertia[0]):  # fullinertia would override inertia
+                    body.fullinertia = _UNSET6
+                    body.iquat = m.body_iquat[plan.body]
+                    body.ialt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
                 if plan.length_index is not None:
                     body.ipos = stretch(m.body_ipos[plan.body])
             else:
                 gspecs[0].mass = mass
             if plan.length_index is not None:
                 for gs, g in zip(gspecs, plan.geoms):
-                    gs.pos = stretch(m.geom_pos[g])
-                    gs.size = np.asarray(sizes[g])
+                    if np.isnan(gs.fromto[0]):
+                        gs.pos = stretch(m.geom_pos[g])
+                        gs.size = np.asarray(sizes[g])
+                    else:  # fromto sets pos and the half-length: stretch its end points
+                        gs.fromto = np.concatenate([stretch(gs.fromto[:3]),
+                                                    stretch(gs.fromto[3:])])
                 for child in body.bodies:
                     child.pos = stretch(np.asarray(child.pos))
                 for js in body.joints:
                     js.pos = stretch(np.asarray(js.pos))
                 for ss in body.sites:
-                    ss.pos = stretch(np.asarray(ss.pos))
+                    if np.isnan(ss.fromto[0]):
+                        ss.pos = stretch(np.asarray(ss.pos))
+                    else:
+                        ss.fromto = np.concatenate([stretch(ss.fromto[:3]),
+                                                    stretch(ss.fromto[3:])])
         return spec
 
     def to_mjcf(self, v) -> str:
         """MJCF text of design v, compilable by ``mujoco.MjModel.from_xml_string``.
 
-        ``MjSpec.to_xml`` prints 6 significant digits; the designed values are rewritten at
-        full double precision, so the text compiles to the same model as :meth:`to_spec`.
+        The user's MJCF text with the designed attributes rewritten at full double precision,
+        so the text compiles to the same model as :meth:`to_spec`. (``MjSpec.to_xml`` prints
+        6 significant digits; it is used only for layouts this rewrite does not handle, such
+        as ``<frame>``, and then only the designed values are exact.)
 
         Args:
           v: design vector (checked: raises ValueError when out of bounds or malformed).
         """
         spec = self.to_spec(v)
-        return _precise_xml(spec.to_xml(), spec.compile(), self._plans)
+        compiled = spec.compile()
+        text = _precise_xml(self._xml, compiled, self._plans)
+        if text is None:
+            text = _precise_xml(spec.to_xml(), compiled, self._plans)
+        return spec.to_xml() if text is None else text
+
+
+_UNSET6 = np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0])  # MjSpec's "not given" for fromto etc.
+_ORIENTATIONS = ("quat", "euler", "axisangle", "xyaxes", "zaxis")
 
 
 def _fmt(x) -> str:
     return " ".join(f"{float(a):.17g}" for a in np.atleast_1d(x))
 
 
-def _precise_xml(xml: str, compiled: mujoco.MjModel, plans) -> str:
+def _own(elem, tags):
+    """Child elements of a body with one of ``tags``, in order (the body's own, not its
+    children's)."""
+    return [e for e in elem if e.tag in tags]
+
+
+def _set_frame(elem, pos, quat):
+    """Write pos and quat, dropping fromto and any other orientation attribute."""
+    for a in ("fromto",) + _ORIENTATIONS:
+        elem.attrib.pop(a, None)
+    elem.set("pos", _fmt(pos))
+    elem.set("quat", _fmt(quat))
+
+
+def _precise_xml(xml: str, compiled: mujoco.MjModel, plans) -> str | None:
     """Rewrite the designed attributes of ``xml`` from ``compiled`` at full precision.
 
-    Elements are matched to ids by document order, which is MuJoCo's id order.
+    Bodies are matched to ids in document order, each body's geoms, joints and sites in
+    its own document order (MuJoCo's id order). Returns None for layouts this does not
+    handle (``<frame>``, ``<replicate>``, ``<attach>``, ...).
     """
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(xml)
     world = root.find("worldbody")
+    if world is None or world.find(".//frame") is not None:
+        return None
     bodies = [world] + list(world.iter("body"))
-    geoms = [e for e in world.iter() if e.tag == "geom"]
-    joints = [e for e in world.iter() if e.tag in ("joint", "freejoint")]
-    sites = [e for e in world.iter() if e.tag == "site"]
+    geoms = [e for b in bodies for e in _own(b, ("geom",))]
+    joints = [e for b in bodies for e in _own(b, ("joint", "freejoint"))]
+    sites = [e for b in bodies for e in _own(b, ("site",))]
     m = compiled
     if (len(bodies), len(geoms), len(joints), len(sites)) != (m.nbody, m.ngeom, m.njnt, m.nsite):
-        return xml  # unexpected layout: keep MuJoCo's own (6-digit) text
+        return None
     for plan in plans:
-        body = bodies[plan.body]
+        b = plan.body
+        body = bodies[b]
         if plan.explicit:
             inertial = body.find("inertial")
-            inertial.set("mass", _fmt(m.body_mass[plan.body]))
-            inertial.set("pos", _fmt(m.body_ipos[plan.body]))
+            inertial.set("mass", _fmt(m.body_mass[b]))
             inertial.attrib.pop("fullinertia", None)
-            inertial.set("diaginertia", _fmt(m.body_inertia[plan.body]))
+            inertial.set("diaginertia", _fmt(m.body_inertia[b]))
+            _set_frame(inertial, m.body_ipos[b], m.body_iquat[b])
         else:
-            geoms[plan.inertia_geom].set("mass", _fmt(m.body_mass[plan.body]))
+            geoms[plan.inertia_geom].set("mass", _fmt(m.body_mass[b]))
         if plan.length_index is None:
             continue
         for g in plan.geoms:
             gtype = int(m.geom_type[g])
             nsize = {_SPHERE: 1, _CAPSULE: 2, _CYLINDER: 2}.get(gtype, 3)
             geoms[g].set("size", _fmt(m.geom_size[g][:nsize]))
-            geoms[g].set("pos", _fmt(m.geom_pos[g]))
+            _set_frame(geoms[g], m.geom_pos[g], m.geom_quat[g])
         for c in plan.children:
             bodies[c].set("pos", _fmt(m.body_pos[c]))
         for j in plan.joints:
             if joints[j].tag == "joint":
                 joints[j].set("pos", _fmt(m.jnt_pos[j]))
         for st in plan.sites:
-            sites[st].set("pos", _fmt(m.site_pos[st]))
+            if "fromto" in sites[st].attrib:
+                sites[st].set("size", _fmt(m.site_size[st]))
+            _set_frame(sites[st], m.site_pos[st], m.site_quat[st])
     return ET.tostring(root, encoding="unicode")
 
 
@@ -742,7 +787,7 @@ def set_const(m: mjx.Model, mj_model: mujoco.MjModel) -> mjx.Model:
             ten_j = d.ten_J
             updates["tendon_invweight0"] = jnp.einsum("ti,ij,tj->t", ten_j, minv, ten_j)
         if mj_model.nu:
-            moment = d.actuator_moment
+            moment = d._impl.actuator_moment
             updates["actuator_acc0"] = jnp.linalg.norm(moment @ minv, axis=1)
         updates["stat"] = m.stat.replace(meaninertia=jnp.trace(mass_matrix) / nv)
     return m.replace(**updates)

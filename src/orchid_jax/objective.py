@@ -95,7 +95,7 @@ class Objective:
 
     def init_carry(self, sys, key) -> EnvCarry:
         """A fresh episode for one environment."""
-        state = self.env.reset(sys, key)
+        state = self.env.reset(sys, key, forward=False)
         return EnvCarry(state=state, policy_carry=self.policy.init_carry(state.obs.dtype),
                         episode_return=jnp.zeros((), state.obs.dtype))
 
@@ -197,6 +197,7 @@ class Objective:
                 actor_term = actor_term - jnp.mean(rec["reward"])
         total = actor_term - self.entropy_coef * entropy + self.value_coef * critic_loss
         aux = dict(carries=final, design=v, actor_loss=actor_term, critic_loss=critic_loss,
+                   advantages=adv, actions=rec["a"], returns=sg(returns),
                    entropy=entropy, finished_return_sum=jnp.sum(rec["finished_return"]),
                    finished_count=jnp.sum(rec["finished"]),
                    mean_reward=jnp.mean(sg(rec["reward"])))

@@ -16,7 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from orchid_jax import io
-from orchid_jax._timing import compile_seconds
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -67,8 +66,14 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update, argv=list(argv)))
 
-    c0 = compile_seconds()
-    ts = jax.jit(jax.vmap(trainer.init))(k_init, v0)
+    # Compile time = first call minus a repeat call (init, evaluate) or minus a later chunk.
+    init_fn = jax.jit(jax.vmap(trainer.init))
+    t = time.perf_counter()
+    ts = jax.block_until_ready(init_fn(k_init, v0))
+    t_first = time.perf_counter() - t
+    t = time.perf_counter()
+    ts = jax.block_until_ready(init_fn(k_init, v0))
+    compile_s = max(0.0, t_first - (time.perf_counter() - t))
     n_up = cfg.num_updates
     clen = chunk_length(n_up, progress_every)
     run_fn = jax.jit(jax.vmap(lambda s: trainer.run(s, clen)))
@@ -83,14 +88,15 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
               *LOSS_COLUMNS]
     rows: list[list] = []
     curves = np.full((seeds, n_up), np.nan)
-    chunk_end_wall = np.zeros(n_up)
-    t_run, c_run = time.perf_counter(), compile_seconds()
+    t_run = time.perf_counter()
+    chunk_times = []
     good_ts = ts
     for c in range(n_up // clen):
+        t = time.perf_counter()
         ts, m = run_fn(ts)
         m = jax.tree.map(np.asarray, m)  # leaves: (seeds, clen, ...)
+        chunk_times.append(time.perf_counter() - t)
         elapsed = time.perf_counter() - t_run
-        elapsed_no_compile = elapsed - (compile_seconds() - c_run)
         bad = ~m["finite"]
         stop_at = clen
         if bad.any():
@@ -103,7 +109,6 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              float(m["episode_return"][s, i]), int(m["episodes"][s, i]),
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
-        chunk_end_wall[c * clen:(c + 1) * clen] = elapsed_no_compile
         io.atomic_write_csv(out / "metrics.csv", header, sorted(rows, key=lambda r: (r[1], r[0])))
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
@@ -117,7 +122,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             io.atomic_write_json(out / "summary.json", dict(
                 _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
                 wall_time_s=time.perf_counter() - t_start,
-                compile_time_s=compile_seconds() - c0))
+                compile_time_s=compile_s))
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
@@ -129,9 +134,16 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                                    zip(names, dmean, space.units))
             print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
                   f"  return {recent:9.2f}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
-    returns = np.asarray(eval_fn(ts.params, k_eval))
-    compile_s = compile_seconds() - c0
     run_s = time.perf_counter() - t_run
+    t = time.perf_counter()
+    returns = np.asarray(eval_fn(ts.params, k_eval))
+    t_first = time.perf_counter() - t
+    t = time.perf_counter()
+    returns = np.asarray(eval_fn(ts.params, k_eval))
+    # Chunk 0 includes the compile: count every chunk at the speed of the later ones.
+    steady = min(chunk_times[1:]) if len(chunk_times) > 1 else chunk_times[0]
+    compile_s += chunk_times[0] - steady + max(0.0, t_first - (time.perf_counter() - t))
+    chunk_end_wall = np.repeat(steady * np.arange(1, len(chunk_times) + 1), clen)
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):

@@ -25,8 +25,8 @@ from orchid_jax.objective import ESTIMATORS, EnvCarry, Objective
 from orchid_jax.policies import Critic, MLPPolicy, PIDPolicy
 
 CONTROLLERS = ("mlp", "pid")
-#: The estimator the command line uses when --estimator is not given (see README and
-#: results/gradient_check.md for the measurement behind the choice).
+#: The default design-gradient estimator (see README and results/gradient_check.md for the
+#: measurement behind the choice).
 RECOMMENDED_ESTIMATOR = "orchid"
 METHODS = ("orchid", "fixed")
 
@@ -58,7 +58,7 @@ class TrainConfig:
     env: str = "cartpole"
     controller: str = "mlp"
     method: str = "orchid"
-    estimator: str = "orchid"
+    estimator: str = RECOMMENDED_ESTIMATOR
     num_envs: int = 64
     window: int = 16
     total_steps: int = 500_000
@@ -167,14 +167,23 @@ class TrainResult:
     eval_returns: jax.Array
 
 
+def _group(clip: float, lr: float) -> optax.GradientTransformation:
+    # Hyperparameters live in the optimizer state (traced), so runs that differ only in
+    # learning rates or clipping share one compiled program.
+    return optax.chain(optax.inject_hyperparams(optax.clip_by_global_norm)(max_norm=clip),
+                       optax.inject_hyperparams(optax.adam)(learning_rate=lr))
+
+
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
-    """One optax transformation for actor, critic and design, each with its own lr and clip."""
-    design = (optax.set_to_zero() if cfg.method == "fixed" else
-              optax.chain(optax.clip_by_global_norm(cfg.clip_design), optax.adam(cfg.lr_design)))
+    """One optax transformation for actor, critic and design, each with its own lr and clip.
+
+    Method "fixed" gives the design ``optax.set_to_zero()``: it never moves.
+    """
+    design = optax.set_to_zero() if cfg.method == "fixed" else _group(cfg.clip_design,
+                                                                      cfg.lr_design)
     return optax.partition(
-        {"actor": optax.chain(optax.clip_by_global_norm(cfg.clip_actor), optax.adam(cfg.lr_actor)),
-         "critic": optax.chain(optax.clip_by_global_norm(cfg.clip_critic),
-                               optax.adam(cfg.lr_critic)),
+        {"actor": _group(cfg.clip_actor, cfg.lr_actor),
+         "critic": _group(cfg.clip_critic, cfg.lr_critic),
          "design": design},
         {"actor": "actor", "critic": "critic", "design": "design"})
 

@@ -96,17 +96,21 @@ class Env:
         """MJCF text of design v (checked first), ready for MuJoCo and for the workshop."""
         return self.model.to_mjcf(v)
 
-    def reset(self, sys: mjx.Model, key: jax.Array) -> State:
+    def reset(self, sys: mjx.Model, key: jax.Array, forward: bool = True) -> State:
         """Start an episode.
 
         Args:
           sys: ``env.system(v)``.
           key: PRNG key for the initial state.
+          forward: run ``mjx.forward`` so that every derived field of ``state.data`` is
+            set. The trainer passes False: ``step`` recomputes them from qpos and qvel, and
+            the observations read only those, so a second compiled forward pass is saved.
         """
         qpos, qvel = self._init_q(key, sys)
         data = mjx.make_data(sys)
         data = data.replace(qpos=qpos.astype(data.qpos.dtype), qvel=qvel.astype(data.qvel.dtype))
-        data = mjx.forward(sys, data)
+        if forward:
+            data = mjx.forward(sys, data)
         obs = self._obs(data)
         zero = jnp.zeros((), data.qpos.dtype)
         false = jnp.zeros((), bool)

@@ -1,0 +1,105 @@
+"""The command line: files and fields of a run, one-line errors, non-finite stops, checkpoints."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from orchid_jax import io
+
+TINY = ["--env", "cartpole", "--steps", "64", "--num-envs", "8", "--window", "4",
+        "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "orchid_jax.train", *args],
+                          capture_output=True, text=True, cwd=cwd, env=dict(os.environ))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    proc = _cli(*TINY, "--out", str(out))
+    return proc, out
+
+
+def test_tiny_run_writes_every_file(tiny_run):
+    proc, out = tiny_run
+    assert proc.returncode == 0, proc.stderr
+    names = {p.name for p in out.iterdir()}
+    assert {"config.json", "metrics.csv", "summary.json", "design_seed0.xml",
+            "design_seed1.xml", "checkpoint.msgpack"} <= names
+    assert not [n for n in names if n.endswith(".tmp")]
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("env", "method", "controller", "estimator", "seeds", "eval_return", "design",
+                "design_default", "env_steps", "wall_time_s", "compile_time_s"):
+        assert key in summary, key
+    assert summary["seeds"] == 2 and len(summary["eval_return"]) == 2
+    assert set(summary["design"][0]) == {"cart_mass", "pole_length"}
+    assert summary["env_steps"] == 64
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(rows) == 2 * 2  # 2 updates x 2 seeds
+    for col in ("env_steps", "episode_return", "cart_mass", "pole_length", "grad_norm_actor",
+                "grad_norm_critic", "grad_norm_design", "actor_loss", "critic_loss"):
+        assert col in rows[0], col
+    import mujoco
+    m = mujoco.MjModel.from_xml_string((out / "design_seed1.xml").read_text())
+    assert abs(m.body_mass[1] - summary["design"][1]["cart_mass"]) < 1e-6
+    # progress lines and the final table
+    assert "steps" in proc.stdout and "eval return" in proc.stdout and "cart_mass [kg]" in proc.stdout
+    # the checkpoint reads back
+    tree, meta = io.load_checkpoint(out / "checkpoint.msgpack")
+    assert meta["seeds"] == 2 and "params" in tree
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--env", "nope"], "invalid choice"),
+    (["--steps", "-5"], "positive integer"),
+    (["--controller", "pid", "--env", "mountain_car"], "mountain_car has no PID"),
+    (["--design-init", "100,1"], "cart_mass"),
+    (["--bogus-flag"], "unrecognized arguments"),
+])
+def test_bad_input_is_one_line(args, needle, tmp_path):
+    proc = _cli(*args, "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2
+    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_nonfinite_stops_with_update_and_quantity(tmp_path):
+    proc = _cli(*TINY, "--lr-critic", "1e38", "--out", str(tmp_path))
+    assert proc.returncode == 1, proc.stderr
+    assert "non-finite" in proc.stderr and "update" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "nonfinite"
+    assert (tmp_path / "metrics.csv").exists() and (tmp_path / "checkpoint.msgpack").exists()
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):
+    _, out = tiny_run
+    data = (out / "checkpoint.msgpack").read_bytes()
+    bad = tmp_path / "bad.msgpack"
+    bad.write_bytes(data[: len(data) // 2])
+    with pytest.raises(io.CheckpointError, match="corrupt or truncated"):
+        io.load_checkpoint(bad)
+    with pytest.raises(io.CheckpointError, match="cannot read"):
+        io.load_checkpoint(tmp_path / "missing.msgpack")
+
+
+def test_atomic_write_keeps_old_file_on_failure(tmp_path):
+    path = tmp_path / "f.json"
+    io.atomic_write_json(path, {"a": 1})
+
+    class Boom:
+        pass
+
+    with pytest.raises(TypeError):
+        io.atomic_write_json(path, {"a": Boom()})
+    assert json.loads(path.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["f.json"]

@@ -1,0 +1,199 @@
+"""The trainer: gradient paths of the ORCHID estimator, optimiser groups, seeds, learning.
+
+Gradient paths are checked against an independent assembly of the paper's eq. (8) from
+``jax.jacobian`` of the pieces (policy mean, one physics step), in float64.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from mujoco import mjx
+
+import orchid_jax
+from orchid_jax.objective import Objective
+from orchid_jax.policies import Critic, MLPPolicy
+from orchid_jax.train import TrainConfig, Trainer, make_train
+
+
+def _objective(env, window, estimator="orchid"):
+    ds = env.design_space
+    policy = MLPPolicy(env.observation_size, env.action_size, tuple(env.obs_scale),
+                       hidden=(16, 16, 16), init_log_std=-0.5)
+    critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
+                    tuple(ds.lower), tuple(ds.upper))
+    return Objective(env=env, policy=policy, critic=critic, estimator=estimator,
+                     window=window, gamma=0.9, normalize_advantages=False)
+
+
+def _setup(obj, seed=0):
+    env = obj.env
+    k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(seed), 4)
+    # A larger output scale than the trainer's init so that mu depends visibly on s.
+    actor = obj.policy.init(k1)
+    actor = jax.tree.map(lambda x: x * 3.0, actor)
+    params = {"actor": actor, "critic": obj.critic.init(k2),
+              "design": env.design_space.unbound(jnp.asarray(env.design_space.default))}
+    sys = env.system(env.design_space.bound(params["design"]))
+    carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(sys, jax.random.split(k3, 1))
+    # Start away from upright so the three steps are not near a fixed point.
+    st = carries.state
+    st = st.replace(data=st.data.replace(qpos=st.data.qpos + jnp.array([0.1, 0.05]),
+                                         qvel=st.data.qvel + jnp.array([0.3, -0.4])))
+    st = st.replace(obs=jax.vmap(env._obs)(st.data))
+    carries = carries.replace(state=st)
+    return params, carries, k4
+
+
+def _design_grad(obj, params, carries, key):
+    grads, aux = jax.grad(obj.loss, has_aux=True)(params, carries, key,
+                                                  obj.env.design_space.bound)
+    return grads, aux
+
+
+@pytest.fixture(scope="module")
+def x64():
+    with jax.enable_x64(True):
+        yield
+
+
+def test_eq8_by_hand(x64):
+    """3-step window: the trainer's dJ/dw equals eq. (8) assembled from Jacobians."""
+    env = orchid_jax.make("cartpole")
+    obj = _objective(env, window=3)
+    params, carries, key = _setup(obj)
+    grads, aux = _design_grad(obj, params, carries, key)
+    adv = np.asarray(aux["advantages"])[0]          # (3,)
+    acts = np.asarray(aux["actions"])[0]            # (3, 1) raw actions
+    space = env.design_space
+    actor = params["actor"]
+    log_std = actor["log_std"]
+    inv_sigma = jnp.exp(-log_std)  # float32 parameter, as in gaussian_log_prob
+    data0 = jax.tree.map(lambda x: x[0], carries.state.data)
+
+    def obs_of(q):  # q = (qpos, qvel) stacked
+        return jnp.stack([q[0], q[2], q[1], q[3]])
+
+    def mu(q):
+        return obj.policy.apply(actor, obs_of(q), (), env.dt)[0]
+
+    def f(q, a, w):
+        sys = env.system(space.bound(w))
+        d = data0.replace(qpos=q[:2], qvel=q[2:], ctrl=jnp.tanh(a))
+        d = mjx.step(sys, d)
+        return jnp.concatenate([d.qpos, d.qvel])
+
+    w = params["design"]
+    q0 = jnp.concatenate([data0.qpos, data0.qvel])
+    # Forward pass with the sampled actions (as in the trainer: a_t = mu(s_t) + sigma eps_t).
+    qs = [q0]
+    for t in range(2):
+        qs.append(f(qs[-1], jnp.asarray(acts[t]), w))
+    # dJ_t/dmu_t for J_t = -(A_t / K) log N(a_t; mu_t, sigma): -(A_t / K) (a_t - mu_t) / sigma^2.
+    K = 3
+    dj_dmu = [-(adv[t] / K) * (acts[t] - mu(qs[t])) * inv_sigma * inv_sigma for t in range(3)]
+    dmu_ds = [jax.jacobian(mu)(qs[t]) for t in range(3)]            # (1, 4)
+    df_ds = [jax.jacobian(f, 0)(qs[t], jnp.asarray(acts[t]), w) for t in range(2)]
+    df_da = [jax.jacobian(f, 1)(qs[t], jnp.asarray(acts[t]), w) for t in range(2)]
+    df_dv = [jax.jacobian(f, 2)(qs[t], jnp.asarray(acts[t]), w) for t in range(2)]
+    # eq. (8): ds1/dv = df/dv; ds2/dv = df/dv + (df/ds + df/da dmu/ds) ds1/dv.
+    ds1 = df_dv[0]
+    ds2 = df_dv[1] + (df_ds[1] + df_da[1] @ dmu_ds[1]) @ ds1
+    by_hand = dj_dmu[1] @ dmu_ds[1] @ ds1 + dj_dmu[2] @ dmu_ds[2] @ ds2
+    np.testing.assert_allclose(np.asarray(grads["design"]), np.asarray(by_hand),
+                               rtol=1e-8, atol=1e-12)
+    assert np.linalg.norm(np.asarray(by_hand)) > 1e-6
+
+
+def test_window_one_gives_no_design_gradient(x64):
+    env = orchid_jax.make("cartpole")
+    for window, zero in ((1, True), (2, False)):
+        obj = _objective(env, window=window)
+        params, carries, key = _setup(obj)
+        g, _ = _design_grad(obj, params, carries, key)
+        norm = float(jnp.linalg.norm(g["design"]))
+        if zero:
+            assert norm == 0.0
+        else:
+            assert norm > 1e-8
+
+
+def test_critic_loss_reaches_only_the_critic(x64):
+    env = orchid_jax.make("cartpole")
+    obj = _objective(env, window=3)
+    params, carries, key = _setup(obj)
+
+    def critic_loss(p):
+        return obj.loss(p, carries, key, env.design_space.bound)[1]["critic_loss"]
+
+    g = jax.grad(critic_loss)(params)
+    assert float(jnp.linalg.norm(g["design"])) == 0.0
+    assert all(float(jnp.max(jnp.abs(x))) == 0.0 for x in jax.tree.leaves(g["actor"]))
+    assert max(float(jnp.max(jnp.abs(x))) for x in jax.tree.leaves(g["critic"])) > 0.0
+
+
+TINY = dict(num_envs=8, window=4, total_steps=8 * 4 * 3, eval_episodes=2)
+
+
+def test_fixed_method_freezes_design_and_optimizer_groups():
+    for method in ("fixed", "orchid"):
+        cfg = TrainConfig.for_env("cartpole", "mlp", method=method, **TINY)
+        tr = Trainer(cfg)
+        ts = tr.init(jax.random.PRNGKey(1))
+        w0 = np.asarray(ts.params["design"])
+        ts2, m = jax.jit(lambda s: tr.run(s, 3))(ts)
+        w1 = np.asarray(ts2.params["design"])
+        if method == "fixed":
+            assert np.array_equal(w0, w1)
+        else:
+            assert not np.array_equal(w0, w1)
+        assert np.all(np.asarray(m["finite"]))
+
+
+def test_vmapped_seeds_equal_separate_runs():
+    cfg = TrainConfig.for_env("cartpole", "mlp", **TINY)
+    train = make_train(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    designs = jnp.array([[1.0, 1.0], [2.0, 0.6]])
+    batched = jax.jit(jax.vmap(train))(keys, designs)
+    single = jax.jit(train)
+    for i in range(2):
+        r = single(keys[i], designs[i])
+        np.testing.assert_allclose(np.asarray(batched.design_history[i]),
+                                   np.asarray(r.design_history), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(float(batched.eval_return[i]), float(r.eval_return),
+                                   rtol=1e-4, atol=1e-3)
+    # The second seed started from its own design.
+    assert abs(float(batched.design_history[1, 0, 0]) - 2.0) < 0.05
+
+
+def _curve_mean(result, frac):
+    curve = np.asarray(result.metrics["episode_return"])
+    n = max(1, int(len(curve) * frac))
+    return np.nanmean(curve[:n]), np.nanmean(curve[-n:])
+
+
+@pytest.mark.parametrize("controller", ["mlp", "pid"])
+def test_short_cartpole_run_learns(controller):
+    """~60k steps (seconds of compute after compiling) lift the return well above random.
+
+    The first updates' finished episodes are the untrained, near-random Gaussian policy's.
+    """
+    cfg = TrainConfig.for_env("cartpole", controller, total_steps=64 * 16 * 60)
+    result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
+    first, last = _curve_mean(result, 0.1)
+    assert np.all(np.asarray(result.metrics["finite"]))
+    assert last > 2.0 * first and last > first + 50.0, (first, last)
+
+
+def test_design_moves_uphill_on_mountain_car():
+    """A lighter car needs less engine effort to reach the goal: the design must get lighter.
+
+    Uses the library's recommended estimator; the bounds must hold at every update.
+    """
+    cfg = TrainConfig.for_env("mountain_car", "mlp", total_steps=64 * 32 * 40)
+    result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
+    hist = np.asarray(result.design_history)[:, 0]
+    space = orchid_jax.make("mountain_car").design_space
+    assert np.all(hist > space.lower[0]) and np.all(hist < space.upper[0])
+    assert hist[-1] < space.default[0] - 0.03, hist[::5]
