@@ -42,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "default (the paper's A2C/PID baseline); cmaes/random: outer Optuna "
                         "search over designs (default: orchid)")
     p.add_argument("--estimator", default=None, choices=ESTIMATORS,
-                   help="design-gradient estimator (default: the library's recommended one, "
+                   help="design-gradient estimator (default: the system's tuned default, "
                         "see README)")
     p.add_argument("--seeds", type=_positive_int, default=1,
                    help="number of seeds, trained together in one vmapped program (default: 1)")
@@ -72,6 +72,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress-every", type=_positive_int, default=20,
                    help="progress lines per run (default: 20)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    b = p.add_argument_group("search baselines (--method cmaes|random; see orchid_jax.baselines)")
+    b.add_argument("--population", type=_positive_int, default=6,
+                   help="candidate designs per batch and study (one CMA-ES generation), "
+                        "trained together in one vmapped program (default: 6)")
+    b.add_argument("--generations", type=_positive_int, default=4,
+                   help="batches per study; the budget is population x generations "
+                        "candidates (default: 4)")
+    b.add_argument("--refit-steps", type=_nonnegative_int, default=None,
+                   help="env steps of the final re-training of each study's best design "
+                        "(0: report the best candidate itself; default: 8 x --steps, i.e. "
+                        "the system's tuned budget when --steps is not given). For the "
+                        "baselines --steps is the budget of each candidate (default: the "
+                        "system's tuned budget / 8)")
+    b.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the cmaes/random studies in DIR with the settings of its "
+                        "config.json, keeping finished trials; also adds a worker to a "
+                        "study that another process is running")
     return p
 
 
@@ -82,6 +99,16 @@ def _positive_int(s):
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
     if x < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
+    return x
+
+
+def _nonnegative_int(s):
+    try:
+        x = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}") from None
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}")
     return x
 
 
@@ -107,7 +134,7 @@ def setup_compilation_cache():
 
 def config_from_args(args):
     """The :class:`TrainConfig` named by parsed arguments (raises ValueError when bad)."""
-    from orchid_jax.train import RECOMMENDED_ESTIMATOR, TrainConfig
+    from orchid_jax.train import TrainConfig
 
     overrides = {}
     for flag, field in (("steps", "total_steps"), ("num_envs", "num_envs"),
@@ -120,9 +147,10 @@ def config_from_args(args):
             overrides[field] = val
     if args.no_critic_design:
         overrides["critic_conditioning"] = False
+    if args.estimator is not None:
+        overrides["estimator"] = args.estimator
     method = args.method if args.method in ("orchid", "fixed") else "fixed"
-    return TrainConfig.for_env(args.env, args.controller, method=method,
-                               estimator=args.estimator or RECOMMENDED_ESTIMATOR, **overrides)
+    return TrainConfig.for_env(args.env, args.controller, method=method, **overrides)
 
 
 def parse_design(text, space):
@@ -157,7 +185,7 @@ def _run(args) -> int:
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
     out = pathlib.Path(args.out or f"runs/{cfg.env}-{cfg.controller}-{args.method}")
     setup_compilation_cache()
-    if args.method in ("cmaes", "random"):
+    if args.method in ("cmaes", "random") or args.resume:
         from orchid_jax import baselines
 
         return baselines.run_cli(args, cfg, out)

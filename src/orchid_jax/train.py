@@ -27,7 +27,7 @@ from orchid_jax.policies import Critic, MLPPolicy, PIDPolicy
 CONTROLLERS = ("mlp", "pid")
 #: The default design-gradient estimator (see README and results/gradient_check.md for the
 #: measurement behind the choice).
-RECOMMENDED_ESTIMATOR = "orchid"
+RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
 
 
@@ -113,15 +113,22 @@ class TrainConfig:
         return cls(env=env, controller=controller, **base)
 
 
-#: Per-system defaults (see README: each reaches the system's solved threshold or says not).
+#: Per-system defaults. Measured on this code (2-core CPU, eval return of the deterministic
+#: policy; benchmarks/RESULTS.md): cartpole/mlp with the paper's "orchid" estimator solved 3
+#: of 4 seeds at 300k steps (483, 416, 492, 79), "complete" 1 of 4 (its design steps made the
+#: cart heavier, 1.35-1.64 kg) and "analytic" 0 of 1 (214: the +1-alive reward gives the
+#: pathwise actor gradient little to work with); pendulum/mlp "analytic" -35 at 500k
+#: ("orchid" -1024 at 1M); mountain_car/mlp "analytic" 97 at 300k ("orchid", "complete"
+#: never reached the goal); balancer/mlp "analytic" 989 at 500k ("orchid" collapsed to 13).
 DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
-    "cartpole": {"common": dict(num_envs=64, window=16, total_steps=400_000),
+    "cartpole": {"common": dict(num_envs=64, window=16, total_steps=300_000,
+                                estimator="orchid"),
                  "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
-    "pendulum": {"common": dict(num_envs=64, window=16, total_steps=1_000_000),
+    "pendulum": {"common": dict(num_envs=64, window=16, total_steps=500_000),
                  "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
-    "mountain_car": {"common": dict(num_envs=64, window=32, total_steps=2_000_000,
-                                    entropy_coef=1e-3), "mlp": dict(lr_actor=1e-3)},
-    "balancer": {"common": dict(num_envs=64, window=16, total_steps=1_000_000),
+    "mountain_car": {"common": dict(num_envs=64, window=32, total_steps=300_000),
+                     "mlp": dict(lr_actor=1e-3)},
+    "balancer": {"common": dict(num_envs=64, window=16, total_steps=500_000),
                  "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
 }
 

@@ -1,0 +1,145 @@
+"""Trainer benchmarks (not a test): time to solve, vmapped seeds, loop overhead.
+
+    python benchmarks/bench_train.py [--seeds-steps 50000] [--out benchmarks/train_bench.json]
+
+1. The default cartpole ORCHID run (``python -m orchid_jax.train --env cartpole`` defaults)
+   through ``runner.run_training``: compile time, run time, and the wall time (compile
+   excluded) at which the learning curve first reached the solved threshold.
+2. A 10-seed sweep as one ``jax.jit(jax.vmap(train))`` program against 10 calls of the
+   jitted single-seed ``train`` (same keys), run time and compile time separately.
+3. The training loop's env steps/s against the raw physics at the same batch size: a jitted,
+   vmapped K-step rollout with random actions (forward), and its ``jax.grad`` w.r.t. the
+   design and the actions (forward+backward), as ratios measured in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import orchid_jax
+from orchid_jax.runner import run_training
+from orchid_jax.train import TrainConfig, Trainer, make_train
+
+
+def timed(f, *args, repeats=3):
+    """(first-call seconds, best of ``repeats`` further calls)."""
+    t = time.perf_counter()
+    jax.block_until_ready(f(*args))
+    first = time.perf_counter() - t
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        best = min(best, time.perf_counter() - t)
+    return first, best
+
+
+def bench_default_run():
+    cfg = TrainConfig.for_env("cartpole", "mlp")
+    with tempfile.TemporaryDirectory() as d:
+        run_training(cfg, d, quiet=True)
+        s = json.loads((pathlib.Path(d) / "summary.json").read_text())
+    return dict(env_steps=s["env_steps"], compile_time_s=s["compile_time_s"],
+                run_time_s=s["run_time_s"], wall_time_s=s["wall_time_s"],
+                eval_return=s["eval_return"][0], solved=s["solved"][0],
+                first_solved_env_steps=s["first_solved_env_steps"][0],
+                first_solved_wall_s=s["first_solved_wall_s"][0],
+                solved_threshold=s["solved_threshold"], design=s["design"][0])
+
+
+def bench_seeds(steps):
+    cfg = TrainConfig.for_env("cartpole", "mlp", total_steps=steps)
+    train = make_train(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(0), 10)
+    vm = jax.jit(jax.vmap(train))
+    first_v, best_v = timed(vm, keys, repeats=1)
+    single = jax.jit(train)
+    first_s, _ = timed(single, keys[0], repeats=0)
+    t = time.perf_counter()
+    for k in keys:
+        jax.block_until_ready(single(k))
+    loop = time.perf_counter() - t
+    return dict(steps_per_seed=cfg.num_updates * cfg.steps_per_update,
+                vmapped_run_s=best_v, vmapped_compile_s=first_v - best_v,
+                ten_single_runs_s=loop, single_compile_s=max(0.0, first_s - loop / 10),
+                speedup=loop / best_v)
+
+
+def bench_overhead():
+    cfg = TrainConfig.for_env("cartpole", "mlp")
+    tr = Trainer(cfg)
+    env, space = tr.env, tr.space
+    ts = tr.init(jax.random.PRNGKey(0))
+    n_up = 20
+    run = jax.jit(lambda s: tr.run(s, n_up))
+    _, t_train = timed(run, ts)
+    train_sps = n_up * cfg.steps_per_update / t_train
+
+    n, k = cfg.num_envs, cfg.window
+    keys = jax.random.split(jax.random.PRNGKey(1), n)
+    v = jnp.asarray(space.default, jnp.float32)
+
+    def rollout(v, actions):
+        sys_ = env.system(v)
+
+        def one(key, acts):
+            st = env.reset(sys_, key, forward=False)
+
+            def body(st, a):
+                st = env.step(sys_, st, a)
+                return st, st.reward
+
+            return jax.lax.scan(body, st, acts)[1].sum()
+
+        return jnp.sum(jax.vmap(one)(keys, actions))
+
+    acts = jax.random.uniform(jax.random.PRNGKey(2), (n, k, env.action_size), minval=-1,
+                              maxval=1)
+
+    def fwd_many(v, a):  # n_up windows, as many steps as the training chunk
+        return jax.lax.fori_loop(0, n_up, lambda i, c: c + rollout(v, a + 1e-3 * i), 0.0)
+
+    def bwd_many(v, a):
+        g = jax.grad(rollout, argnums=(0, 1))
+        return jax.lax.fori_loop(0, n_up, lambda i, c: c + jnp.sum(g(v, a + 1e-3 * i)[0]),
+                                 0.0)
+
+    _, t_fwd = timed(jax.jit(fwd_many), v, acts)
+    _, t_bwd = timed(jax.jit(bwd_many), v, acts)
+    steps = n_up * n * k
+    return dict(batch=n, window=k, train_steps_per_s=train_sps,
+                rollout_fwd_steps_per_s=steps / t_fwd,
+                rollout_fwd_bwd_steps_per_s=steps / t_bwd,
+                train_over_fwd_bwd=train_sps / (steps / t_bwd),
+                train_over_fwd=train_sps / (steps / t_fwd))
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--seeds-steps", type=int, default=50_000)
+    p.add_argument("--out", default="benchmarks/train_bench.json")
+    args = p.parse_args()
+    res = {"machine": f"{os.cpu_count()} CPU cores", "date": time.strftime("%Y-%m-%d"),
+           "command": "python " + " ".join(sys.argv)}
+    for name, fn in (("default_run", bench_default_run),
+                     ("seeds", lambda: bench_seeds(args.seeds_steps)),
+                     ("overhead", bench_overhead)):
+        t = time.perf_counter()
+        res[name] = fn()
+        print(name, json.dumps(res[name], indent=1), f"({time.perf_counter() - t:.0f} s)",
+              flush=True)
+    pathlib.Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
