@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mujoco import mjx
 
 import orchid_jax
 
@@ -103,12 +104,12 @@ def test_bound_is_identity_well_inside(name, dtype):
     ds = _space(name)
     m = ds.margin
     w = np.linspace(ds.lower + m, ds.upper - m, 1001).astype(dtype)
-    v = np.asarray(ds.bound(jnp.asarray(w)))
-    tol = 8 * _eps(dtype) * np.maximum(np.abs(ds.lower), np.abs(ds.upper))
-    assert np.all(np.abs(v.astype(np.float64) - w.astype(np.float64)) <= tol)
-    # and not the identity outside: the soft zones pull values in
     out = np.stack([ds.lower - m, ds.upper + m]).astype(dtype)
-    vo = np.asarray(ds.bound(jnp.asarray(out))).astype(np.float64)
+    both = np.asarray(jax.jit(ds.bound)(jnp.asarray(np.concatenate([w, out]))), np.float64)
+    v, vo = both[:-2], both[-2:]
+    tol = 8 * _eps(dtype) * np.maximum(np.abs(ds.lower), np.abs(ds.upper))
+    assert np.all(np.abs(v - w.astype(np.float64)) <= tol)
+    # and not the identity outside: the soft zones pull values in
     assert np.all(vo[0] > ds.lower) and np.all(vo[1] < ds.upper)
 
 
@@ -147,18 +148,20 @@ def test_unbound_inverts_bound(name):
     """
     ds = _space(name)
     rng = ds.upper - ds.lower
+    w = np.linspace(ds.lower - rng / 2, ds.upper + rng / 2, 2001)
+    v = np.linspace(ds.lower, ds.upper, 503)[1:-1]
+
+    @jax.jit
+    def roundtrips(w, v):
+        g = jax.vmap(jax.grad(lambda x: jnp.sum(ds.bound(x))))(w)
+        return ds.unbound(ds.bound(w)), g, ds.bound(ds.unbound(v))
+
     with jax.enable_x64(True):
-        w = jnp.asarray(np.linspace(ds.lower - rng / 2, ds.upper + rng / 2, 2001))
-        back = np.asarray(ds.unbound(ds.bound(w)))
-        g = np.asarray(jax.vmap(jax.grad(lambda x: jnp.sum(ds.bound(x))))(w))
-    w = np.asarray(w)
+        back, g, again = (np.asarray(x) for x in roundtrips(jnp.asarray(w), jnp.asarray(v)))
     tol = 16 * np.finfo(np.float64).eps * np.maximum(np.abs(ds.lower), np.abs(ds.upper)) / g
     err = np.abs(back - w)
     assert np.all(err <= tol), f"max err {err.max()} where tol {tol[np.argmax(err / tol)]}"
     # and bound(unbound(v)) == v for designs strictly inside
-    v = np.linspace(ds.lower, ds.upper, 503)[1:-1]
-    with jax.enable_x64(True):
-        again = np.asarray(ds.bound(ds.unbound(jnp.asarray(v))))
     np.testing.assert_allclose(again, v, rtol=1e-12, atol=0)
 
 
@@ -240,13 +243,18 @@ def test_to_mjcf_rejects_bad_designs(name):
 @pytest.mark.parametrize("name", ENVS)
 def test_step_rejects_wrong_action_shape(name):
     """Traced abstractly (jax.eval_shape): the check is on static shapes, so it fires at trace
-    time inside jit too, and no compilation is needed."""
+    time inside jit too, and no compilation is needed. (Stepping with the right shape is
+    exercised by every rollout in the other test files.)"""
     env = orchid_jax.make(name)
     sys = jax.eval_shape(env.system, jnp.asarray(env.design_space.default, jnp.float32))
-    state = jax.eval_shape(env.reset, sys, jax.random.PRNGKey(0))
+    # a state like env.reset's, without tracing its forward pass (the check comes first)
+    data = jax.eval_shape(lambda: mjx.make_data(env.model.mj_model))
+    obs = jax.ShapeDtypeStruct((env.observation_size,), jnp.float32)
+    flag = jax.ShapeDtypeStruct((), bool)
+    state = orchid_jax.State(data=data, obs=obs, reward=jax.ShapeDtypeStruct((), jnp.float32),
+                             terminated=flag, truncated=flag,
+                             info={"t": jax.ShapeDtypeStruct((), jnp.int32), "prev_obs": obs})
     n = env.action_size
-    good = jax.eval_shape(env.step, sys, state, jnp.zeros((n,)))
-    assert good.obs.shape == (env.observation_size,)
     for shape in ((), (n + 1,), (1, n), (n, 1, 1)):
         with pytest.raises(ValueError) as info:
             jax.eval_shape(env.step, sys, state, jnp.zeros(shape))

@@ -14,9 +14,15 @@ before the step, and gym's inelastic left wall after it (x clipped to [-1.2, 0.6
 a leftward velocity is zeroed). Its mass comes from the compiled model, so a wrong
 ``body_mass`` in ``system(v)`` would show up in the trajectory too.
 
+Also: the base model is the asset file exactly as MuJoCo compiles it (no digits lost to a
+text round trip), and ``to_mjcf(v)`` and ``to_spec(v)`` agree in every float field.
+
 The same checks run on an MJCF of our own (a three-link arm: capsule upper arm from
-``fromto``, box forearm, a tool with an explicit ``<inertial>``; a limited shoulder; sites;
-damping and armature) made co-designable with :class:`orchid_jax.DesignableModel`.
+``fromto`` declared after its child body, box forearm with a ``fromto`` site, a tool with a
+full explicit ``<inertial>``; a limited shoulder; degrees; a default class; a frame; damping and
+armature) made co-designable with :class:`orchid_jax.DesignableModel` (Mass, and Length with
+``mass="fixed"`` and ``mass="density"``), including a limited rollout that checks the
+recomputed ``dof_invweight0``.
 
 Tolerances. Fields: |a - b| <= 1e-10 max(1, |b|). Both sides evaluate the same closed-form
 expressions in float64 in different orders, so they agree to a few ulps (1e-15 relative; the
@@ -29,6 +35,8 @@ unstable systems grow errors by ~e^(0.4 t)); measured errors are ~1e-13 or below
 
 from __future__ import annotations
 
+import pathlib
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -38,14 +46,11 @@ from mujoco import mjx
 
 import orchid_jax
 from orchid_jax import DesignableModel, Length, Mass
+from _rollout import FIELDS, STEPS, env_rollout
 
 ENVS = ("cartpole", "pendulum", "mountain_car", "balancer")
-FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "geom_size",
-          "geom_pos", "jnt_pos", "site_pos", "geom_rbound", "body_subtreemass",
-          "dof_invweight0", "body_invweight0", "tendon_invweight0", "dof_M0", "actuator_acc0")
 FIELD_RTOL = 1e-10
 TRAJ_TOL = 1e-8
-STEPS = 200
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -65,8 +70,9 @@ def _designs(space, n_random=2, seed=0):
 
 
 def _assert_fields(sys, mj, label):
+    """sys: an mjx.Model, an MjModel, or a {field: array} dict."""
     for f in FIELDS:
-        a = np.asarray(getattr(sys, f), np.float64)
+        a = np.asarray(sys[f] if isinstance(sys, dict) else getattr(sys, f), np.float64)
         b = np.asarray(getattr(mj, f), np.float64)
         assert a.shape == b.shape, (label, f, a.shape, b.shape)
         if a.size == 0:
@@ -81,9 +87,11 @@ _system = jax.jit(lambda dm, v: dm.system(v), static_argnums=0)
 @pytest.mark.parametrize("name", ENVS)
 def test_design_fields_match_compiler(name):
     env = orchid_jax.make(name)
+    q0, v0 = np.zeros(env.model.mj_model.nq), np.zeros(env.model.mj_model.nv)
+    no_actions = np.zeros((STEPS, env.action_size))
     for v in _designs(env.design_space, n_random=3, seed=1):
-        sys = _system(env.model, jnp.asarray(v))
-        assert sys.body_mass.dtype == jnp.float64
+        _, sys = env_rollout(name, v, q0, v0, no_actions)  # the fields of system(v)
+        assert sys["body_mass"].dtype == np.float64
         from_xml = mujoco.MjModel.from_xml_string(env.to_mjcf(v))
         from_spec = env.model.to_spec(v).compile()
         _assert_fields(sys, from_xml, f"{name} v={v} (to_mjcf)")
@@ -95,33 +103,65 @@ def test_design_fields_match_compiler(name):
     assert not np.allclose(lo.dof_invweight0, hi.dof_invweight0)
 
 
-def test_to_mjcf_at_default_is_the_original_model():
-    for name in ENVS:
-        env = orchid_jax.make(name)
-        _assert_fields(env.model.mj_model,
-                       mujoco.MjModel.from_xml_string(env.to_mjcf(env.design_space.default)),
-                       name)
+ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets" / "mjcf"
+
+
+def _float_arrays(m: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Every floating-point array of an MjModel, and its opt and stat numbers."""
+    out = {}
+    for obj, prefix in ((m, ""), (m.opt, "opt."), (m.stat, "stat.")):
+        for k in dir(obj):
+            if k.startswith("_"):
+                continue
+            try:
+                x = getattr(obj, k)
+            except Exception:  # noqa: BLE001 (some properties raise on empty models)
+                continue
+            if isinstance(x, (float, np.floating)) or (
+                    isinstance(x, np.ndarray) and x.dtype.kind == "f"):
+                out[prefix + k] = np.asarray(x, np.float64)
+    return out
+
+
+def _assert_same_model(a: mujoco.MjModel, b: mujoco.MjModel, label, rtol=1e-12):
+    """All float fields of two compiled models agree to rtol (relative to max(1, |b|))."""
+    fa, fb = _float_arrays(a), _float_arrays(b)
+    assert fa.keys() == fb.keys()
+    for k in fa:
+        assert fa[k].shape == fb[k].shape, (label, k)
+        if fa[k].size:
+            err = np.abs(fa[k] - fb[k]) / np.maximum(1.0, np.abs(fb[k]))
+            assert np.nanmax(err) <= rtol, f"{label}: {k} {fa[k]} != {fb[k]}"
+
+
+@pytest.mark.parametrize("name", ENVS)
+def test_default_design_is_the_asset_as_mujoco_compiles_it(name):
+    """The model is the MJCF file as written, at full precision: no lossy text round trip
+    (MjSpec.to_xml prints 6 digits; 1/R = 28.571428571428573 in the balancer's tendon must
+    not become 28.5714). Every float field of the base model and of to_mjcf(default), and
+    the design fields of system(default), equal MuJoCo's compile of the asset file."""
+    env = orchid_jax.make(name)
+    asset = mujoco.MjModel.from_xml_string((ASSETS / f"{name}.xml").read_text())
+    _assert_same_model(env.model.mj_model, asset, f"{name} mj_model", rtol=0.0)
+    d = env.design_space.default
+    _assert_same_model(mujoco.MjModel.from_xml_string(env.to_mjcf(d)), asset, f"{name} mjcf")
+    _assert_same_model(env.model.to_spec(d).compile(), asset, f"{name} spec")
+    no_actions = np.zeros((STEPS, env.action_size))
+    _, sys = env_rollout(name, d, np.zeros(asset.nq), np.zeros(asset.nv), no_actions)
+    _assert_fields(sys, asset, f"{name} system(default)")
+
+
+@pytest.mark.parametrize("name", ENVS)
+def test_to_mjcf_and_to_spec_compile_to_the_same_model(name):
+    """Not only the designed fields: every float field (undesigned ones must not lose
+    digits in the text)."""
+    env = orchid_jax.make(name)
+    for v in _designs(env.design_space, n_random=1, seed=7)[1:]:
+        _assert_same_model(mujoco.MjModel.from_xml_string(env.to_mjcf(v)),
+                           env.model.to_spec(v).compile(), f"{name} v={v}")
 
 
 # ----------------------------------------------------------------------------- trajectories
-
-
-def _mjx_rollout(env):
-    """jit(scan(env.step)) from a given (qpos, qvel); one compile per system."""
-
-    def rollout(sys, qpos, qvel, actions):
-        state = env.reset(sys, jax.random.PRNGKey(0))
-        data = mjx.forward(sys, state.data.replace(qpos=qpos, qvel=qvel))
-        state = state.replace(data=data)
-
-        def body(state, a):
-            state = env.step(sys, state, a)
-            return state, (state.data.qpos, state.data.qvel)
-
-        _, traj = jax.lax.scan(body, state, actions)
-        return traj
-
-    return jax.jit(rollout)
 
 
 def _c_rollout(name, m, qpos, qvel, actions):
@@ -151,13 +191,9 @@ def _initial_state(name, rng, m):
     return rng.uniform(-0.3, 0.3, m.nq), rng.uniform(-0.5, 0.5, m.nv)
 
 
-_ROLLOUTS = {}
-
-
 @pytest.mark.parametrize("name", ENVS)
 def test_trajectories_match_mj_step(name):
     env = orchid_jax.make(name)
-    rollout = _ROLLOUTS.setdefault(name, _mjx_rollout(env))
     rng = np.random.default_rng(2)
     hit_wall = False
     for v in _designs(env.design_space, n_random=2, seed=3):
@@ -165,9 +201,8 @@ def test_trajectories_match_mj_step(name):
         qpos, qvel = _initial_state(name, rng, m)
         actions = rng.uniform(-1.0, 1.0, (STEPS, m.nu))
         q_c, v_c = _c_rollout(name, m, qpos, qvel, actions)
-        q_j, v_j = rollout(_system(env.model, jnp.asarray(v)), jnp.asarray(qpos),
-                           jnp.asarray(qvel), jnp.asarray(actions))
-        err = max(np.abs(np.asarray(q_j) - q_c).max(), np.abs(np.asarray(v_j) - v_c).max())
+        (q_j, v_j, _, _), _ = env_rollout(name, v, qpos, qvel, actions)
+        err = max(np.abs(q_j - q_c).max(), np.abs(v_j - v_c).max())
         assert err <= TRAJ_TOL, f"{name} v={v}: state error {err:.3g} after {STEPS} steps"
         # the trajectory is not trivial: the state moved by O(0.1) or more
         assert np.abs(q_c - qpos).max() > 0.05
@@ -180,34 +215,45 @@ def test_trajectories_match_mj_step(name):
 
 ARM_XML = """
 <mujoco model="arm">
-  <compiler angle="radian"/>
+  <!-- angles in degrees (MuJoCo's default); a default class; a frame; geoms and sites from
+       fromto; a geom declared after its child body; a full (non-diagonal) explicit inertia;
+       gears with more digits than MjSpec.to_xml prints -->
   <!-- one solver iteration: with a single active limit row Newton is exact after one
        step, and MJX and C then run the same arithmetic (see DESIGN.md section 3) -->
   <option timestep="0.005" integrator="Euler" iterations="1">
     <flag contact="disable"/>
   </option>
+  <default>
+    <default class="link">
+      <geom contype="0" conaffinity="0" rgba="0.5 0.5 0.6 1"/>
+      <joint damping="0.0123456789"/>
+    </default>
+  </default>
   <worldbody>
-    <body name="upper" pos="0 0 1">
-      <joint name="shoulder" type="hinge" axis="0 1 0" range="-0.5 0.5" limited="true"
-             damping="0.02" armature="0.01"/>
-      <geom name="upper" type="capsule" fromto="0 0 0 0.4 0 0" size="0.05" mass="1.2"/>
+    <frame pos="0 0 0.25">
+    <body name="upper" pos="0 0 0.75" childclass="link">
+      <joint name="shoulder" type="hinge" axis="0 1 0" range="-28.64788975654116 28.64788975654116"
+             limited="true" armature="0.01"/>
       <site name="elbow_site" pos="0.4 0 0"/>
       <body name="fore" pos="0.4 0 0">
-        <joint name="elbow" type="hinge" axis="0 1 0" pos="0.01 0 0" damping="0.01"/>
+        <joint name="elbow" type="hinge" axis="0 1 0" pos="0.01 0 0"/>
         <geom name="fore" type="box" pos="0.15 0 0" size="0.15 0.03 0.02" mass="0.6"/>
         <site name="tip" pos="0.3 0 0"/>
-        <body name="tool" pos="0.3 0 0" euler="0 0.3 0">
+        <site name="strut" type="capsule" fromto="0.05 0 0 0.25 0 0" size="0.005"/>
+        <body name="tool" pos="0.3 0 0" euler="0 17.188733853924695 0">
           <joint name="wrist" type="hinge" axis="0 1 0"/>
-          <inertial pos="0.1 0 0" mass="0.3" diaginertia="0.0002 0.0011 0.0012"/>
+          <inertial pos="0.1 0 0" mass="0.3" fullinertia="0.0008 0.0011 0.0012 0 0 0.0003"/>
           <geom name="tool" type="cylinder" fromto="0 0 0 0.2 0 0" size="0.015" mass="0"/>
           <site name="tool_tip" pos="0.2 0 0"/>
         </body>
       </body>
+      <geom name="upper" type="capsule" fromto="0 0 0 0.4 0 0" size="0.05" mass="1.2"/>
     </body>
+    </frame>
   </worldbody>
   <actuator>
-    <motor joint="shoulder" gear="2" ctrllimited="true" ctrlrange="-1 1"/>
-    <motor joint="elbow" gear="1" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="shoulder" gear="2.0000000000000004" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="elbow" gear="1.2345678901234567" ctrllimited="true" ctrlrange="-1 1"/>
   </actuator>
 </mujoco>
 """
@@ -233,10 +279,17 @@ def test_user_mjcf_design_space(arm):
 
 
 def test_user_mjcf_fields_match_compiler(arm):
+    original = mujoco.MjModel.from_xml_string(ARM_XML)
+    _assert_same_model(arm.mj_model, original, "arm mj_model", rtol=0.0)
     for v in _designs(arm.space, n_random=3, seed=4):
         sys = _system(arm, jnp.asarray(v))
-        _assert_fields(sys, mujoco.MjModel.from_xml_string(arm.to_mjcf(v)), f"arm v={v}")
-        _assert_fields(sys, arm.to_spec(v).compile(), f"arm v={v} (spec)")
+        from_xml = mujoco.MjModel.from_xml_string(arm.to_mjcf(v))
+        from_spec = arm.to_spec(v).compile()
+        _assert_fields(sys, from_xml, f"arm v={v}")
+        _assert_fields(sys, from_spec, f"arm v={v} (spec)")
+        _assert_same_model(from_xml, from_spec, f"arm v={v} (all fields)")
+        np.testing.assert_array_equal(from_xml.actuator_gear, original.actuator_gear)
+        np.testing.assert_array_equal(from_xml.dof_damping, original.dof_damping)
     # the primitives did what they say (independent of our code: read off compiled models)
     d = arm.space.default
     m0 = arm.to_spec(d).compile()
@@ -252,6 +305,9 @@ def test_user_mjcf_fields_match_compiler(arm):
     np.testing.assert_allclose(m1.body_pos[tool], 0.5 * m0.body_pos[tool])
     site = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_SITE, "tip")
     np.testing.assert_allclose(m1.site_pos[site], 0.5 * m0.site_pos[site])
+    strut = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_SITE, "strut")
+    np.testing.assert_allclose(m1.site_pos[strut], 0.5 * m0.site_pos[strut])
+    np.testing.assert_array_equal(m1.site_size[strut], m0.site_size[strut])  # sites keep size
     jnt = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_JOINT, "elbow")
     np.testing.assert_allclose(m1.jnt_pos[jnt], 0.5 * m0.jnt_pos[jnt])
 

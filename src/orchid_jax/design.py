@@ -129,7 +129,9 @@ def soft_bound(w, lower, upper, margin):
         f(w) = lower + m + celu(w - lower - m; m),  v = upper - m - celu(upper - m - f(w); m),
 
     with ``celu(z; m) = z`` for z >= 0 and ``m (exp(z/m) - 1)`` below. It is the identity on
-    [lower + m, upper - m], C1 everywhere, strictly increasing, and never leaves the bounds.
+    [lower + m, upper - m], C1 everywhere, strictly increasing, and never leaves the bounds
+    in exact arithmetic (in floating point it can round one ulp past them far out in a soft
+    zone; :meth:`DesignSpace.bound` clamps that).
 
     Args:
       w: unconstrained value(s), same units as the bounds.
@@ -623,12 +625,13 @@ class DesignableModel:
                     child.pos = stretch(np.asarray(child.pos))
                 for js in body.joints:
                     js.pos = stretch(np.asarray(js.pos))
-                for ss in body.sites:
-                    if np.isnan(ss.fromto[0]):
-                        ss.pos = stretch(np.asarray(ss.pos))
-                    else:
-                        ss.fromto = np.concatenate([stretch(ss.fromto[:3]),
-                                                    stretch(ss.fromto[3:])])
+                for ss, st in zip(body.sites, plan.sites):
+                    if not np.isnan(ss.fromto[0]):  # a site moves but keeps its size
+                        ss.fromto = _UNSET6
+                        ss.quat = m.site_quat[st]
+                        ss.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+                        ss.size = m.site_size[st]
+                    ss.pos = stretch(m.site_pos[st])
         return spec
 
     def to_mjcf(self, v) -> str:
@@ -659,9 +662,15 @@ def _fmt(x) -> str:
 
 
 def _own(elem, tags):
-    """Child elements of a body with one of ``tags``, in order (the body's own, not its
-    children's)."""
-    return [e for e in elem if e.tag in tags]
+    """A body's own elements with one of ``tags`` in document order (those inside its
+    ``<frame>`` elements included, its child bodies' not): MuJoCo's id order."""
+    out = []
+    for e in elem:
+        if e.tag in tags:
+            out.append(e)
+        elif e.tag == "frame":
+            out += _own(e, tags)
+    return out
 
 
 def _set_frame(elem, pos, quat):
@@ -677,14 +686,16 @@ def _precise_xml(xml: str, compiled: mujoco.MjModel, plans) -> str | None:
 
     Bodies are matched to ids in document order, each body's geoms, joints and sites in
     its own document order (MuJoCo's id order). Returns None for layouts this does not
-    handle (``<frame>``, ``<replicate>``, ``<attach>``, ...).
+    handle (``<replicate>``, ``<attach>``, a moved element inside a ``<frame>``, ...).
     """
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(xml)
     world = root.find("worldbody")
-    if world is None or world.find(".//frame") is not None:
+    if world is None:
         return None
+    parent = {c: p for p in root.iter() for c in p}
+    moved = []  # elements whose pos is rewritten in the body frame: not inside a <frame>
     bodies = [world] + list(world.iter("body"))
     geoms = [e for b in bodies for e in _own(b, ("geom",))]
     joints = [e for b in bodies for e in _own(b, ("joint", "freejoint"))]
@@ -710,15 +721,21 @@ def _precise_xml(xml: str, compiled: mujoco.MjModel, plans) -> str | None:
             nsize = {_SPHERE: 1, _CAPSULE: 2, _CYLINDER: 2}.get(gtype, 3)
             geoms[g].set("size", _fmt(m.geom_size[g][:nsize]))
             _set_frame(geoms[g], m.geom_pos[g], m.geom_quat[g])
+            moved.append(geoms[g])
         for c in plan.children:
             bodies[c].set("pos", _fmt(m.body_pos[c]))
+            moved.append(bodies[c])
         for j in plan.joints:
             if joints[j].tag == "joint":
                 joints[j].set("pos", _fmt(m.jnt_pos[j]))
+                moved.append(joints[j])
         for st in plan.sites:
             if "fromto" in sites[st].attrib:
                 sites[st].set("size", _fmt(m.site_size[st]))
             _set_frame(sites[st], m.site_pos[st], m.site_quat[st])
+            moved.append(sites[st])
+    if any(parent[e].tag == "frame" for e in moved):
+        return None
     return ET.tostring(root, encoding="unicode")
 
 

@@ -1,0 +1,227 @@
+"""Throughput of the four systems as jitted, vmapped MJX rollouts (float32, CPU).
+
+For each system and N parallel environments (each with its own random design inside the
+bounds, its own random initial state and random actions), one program runs ``--steps``
+control steps of ``env.step`` in a ``lax.scan``:
+
+- forward: the rollout (observations of every step);
+- forward+backward: ``jax.grad`` of a scalar rollout loss (sum of squared observations)
+  with respect to the designs v and the action sequences.
+
+For cartpole the same two programs run on a hand-written pure-JAX cart-pole with the same
+equations (``handwritten_cartpole.py``), after checking that both agree over the rollout, and
+the table gives MJX / hand-written time ratios.
+
+Compile time (trace + XLA compile, ``jit(...).lower(...).compile()``) is reported apart from
+run time; run time is the best of ``--repeats`` calls after a warm-up, each ended by
+``block_until_ready``. steps/s = N * steps / run time. JAX's persistent compilation cache is
+not enabled here, so compile times are real.
+
+Usage:
+    python benchmarks/bench_envs.py                     # all systems, N = 1 64 256 1024
+    python benchmarks/bench_envs.py --systems cartpole --n 1 64 --repeats 2
+    python benchmarks/bench_envs.py --markdown out.md --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import handwritten_cartpole as hw  # noqa: E402
+
+import orchid_jax  # noqa: E402
+
+AGREE_TOL = 2e-5  # float32 agreement of MJX and the hand-written cart-pole (see _check)
+
+
+# ----------------------------------------------------------------------------- programs
+
+
+def mjx_programs(env):
+    """(forward, forward+backward) for a batch: f(v[N, n], keys[N], actions[N, T, nu])."""
+
+    def one(v, key, actions):
+        sys = env.system(v)
+        state = env.reset(sys, key)
+
+        def body(state, a):
+            state = env.step(sys, state, a)
+            return state, state.obs
+
+        return state.obs, jax.lax.scan(body, state, actions)[1]
+
+    def forward(v, keys, actions):
+        return jax.vmap(one)(v, keys, actions)
+
+    def loss(v, keys, actions):
+        return jnp.sum(forward(v, keys, actions)[1] ** 2)
+
+    return forward, jax.grad(loss, argnums=(0, 2))
+
+
+def hw_programs():
+    """The same for the hand-written cart-pole: f(v[N, 2], state0[N, 4], actions[N, T, 1])."""
+
+    def forward(v, state0, actions):
+        return jax.vmap(hw.rollout)(v, state0, actions)
+
+    def loss(v, state0, actions):
+        return jnp.sum(forward(v, state0, actions) ** 2)
+
+    return forward, jax.grad(loss, argnums=(0, 2))
+
+
+def inputs(env, n, steps, seed=0):
+    space = env.design_space
+    rng = np.random.default_rng(seed)
+    v = jnp.asarray(rng.uniform(space.lower, space.upper, (n, space.size)), jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    actions = jnp.asarray(rng.uniform(-1.0, 1.0, (n, steps, env.action_size)), jnp.float32)
+    return v, keys, actions
+
+
+# ----------------------------------------------------------------------------- timing
+
+
+def measure(f, args, repeats):
+    """(compile seconds, best run seconds) of jit(f) on args."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(f).lower(*args).compile()
+    t1 = time.perf_counter()
+    jax.block_until_ready(compiled(*args))  # warm-up
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t)
+    return t1 - t0, best
+
+
+def check_handwritten(steps, n=64):
+    """MJX cartpole and the hand-written one agree (float32) over the benchmark's rollout.
+
+    Same designs, same actions, the hand-written one starting from MJX's reset state. Both
+    are float32; the two evaluate the dynamics in different orders (MJX: composite rigid
+    body, Cholesky solve; here: a closed-form 2x2 solve), so they differ by float32 rounding
+    (~1e-7 relative per step), grown by the unstable pole over the rollout. The check bounds
+    the error relative to the state's scale, max|err| / max(1, max|state|) <= 2e-5.
+    """
+    env = orchid_jax.make("cartpole")
+    v, keys, actions = inputs(env, n, steps, seed=123)
+    forward, _ = mjx_programs(env)
+    obs0, obs = jax.jit(forward)(v, keys, actions)
+    ours = jax.jit(hw_programs()[0])(v, obs0, actions)
+    obs, ours = np.asarray(obs, np.float64), np.asarray(ours, np.float64)
+    err = float(np.abs(obs - ours).max() / max(1.0, np.abs(obs).max()))
+    if not err <= AGREE_TOL:
+        raise SystemExit(f"hand-written cart-pole disagrees with MJX: {err:.3g} > {AGREE_TOL}")
+    return err, float(np.abs(obs).max())
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--systems", nargs="+", default=list(orchid_jax.list_envs()))
+    p.add_argument("--n", nargs="+", type=int, default=[1, 64, 256, 1024])
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--repeats", type=int, default=3, help="timed calls per program (best)")
+    p.add_argument("--markdown", type=pathlib.Path, help="also write the table here")
+    p.add_argument("--json", type=pathlib.Path, help="also write raw numbers here")
+    a = p.parse_args(argv)
+
+    start = time.perf_counter()
+    meta = {
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "command": "python benchmarks/bench_envs.py " + " ".join(argv or sys.argv[1:]),
+        "machine": f"{platform.processor() or platform.machine()}, nproc={os.cpu_count()}, "
+                   f"jax {jax.__version__} on {jax.devices()[0].platform}",
+        "steps": a.steps, "repeats": a.repeats,
+    }
+    if "cartpole" in a.systems:
+        err, scale = check_handwritten(a.steps)
+        meta["handwritten_check"] = (f"max |MJX - hand-written| / max(1, |state|) = {err:.2g} "
+                                     f"over {a.steps} steps, 64 designs (|state| up to "
+                                     f"{scale:.3g}); tolerance {AGREE_TOL:g}")
+        print(meta["handwritten_check"], flush=True)
+
+    rows = []
+    for name in a.systems:
+        env = orchid_jax.make(name)
+        forward, backward = mjx_programs(env)
+        for n in a.n:
+            args = inputs(env, n, a.steps)
+            c_f, t_f = measure(forward, args, a.repeats)
+            c_b, t_b = measure(backward, args, a.repeats)
+            row = dict(system=name, impl="mjx", n=n, fwd_sps=n * a.steps / t_f,
+                       bwd_sps=n * a.steps / t_b, fwd_compile=c_f, bwd_compile=c_b,
+                       fwd_run=t_f, bwd_run=t_b)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            if name == "cartpole":
+                v, keys, actions = args
+                state0 = jax.random.uniform(keys[0], (n, 4), minval=-0.05, maxval=0.05)
+                hf, hb = hw_programs()
+                hc_f, ht_f = measure(hf, (v, state0, actions), a.repeats)
+                hc_b, ht_b = measure(hb, (v, state0, actions), a.repeats)
+                row = dict(system=name, impl="handwritten", n=n,
+                           fwd_sps=n * a.steps / ht_f, bwd_sps=n * a.steps / ht_b,
+                           fwd_compile=hc_f, bwd_compile=hc_b, fwd_run=ht_f, bwd_run=ht_b,
+                           fwd_ratio=t_f / ht_f, bwd_ratio=t_b / ht_b)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    meta["total_s"] = time.perf_counter() - start
+    table = markdown(rows, meta)
+    print(table)
+    if a.markdown:
+        a.markdown.write_text(table)
+    if a.json:
+        a.json.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+
+
+def _sps(x):
+    return f"{x:.3g}" if x < 1e3 else f"{x:.3g}".replace("e+0", "e").replace("e+", "e")
+
+
+def markdown(rows, meta):
+    lines = [
+        f"- date: {meta['date']}",
+        f"- machine: {meta['machine']}",
+        f"- command: `{meta['command'].strip()}`",
+        f"- {meta['steps']}-step rollouts, float32, each of the N environments with its own "
+        "random design, initial state and actions; run time best of "
+        f"{meta['repeats']} calls; compile = trace + XLA compile; total wall time "
+        f"{meta.get('total_s', 0) / 60:.1f} min",
+    ]
+    if "handwritten_check" in meta:
+        lines.append(f"- hand-written cart-pole check: {meta['handwritten_check']}")
+    lines += [
+        "",
+        "| system | impl | N | forward steps/s | fwd+bwd steps/s | compile fwd (s) "
+        "| compile fwd+bwd (s) | MJX / hand-written time, fwd | fwd+bwd |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        ratio_f = f"{r['fwd_ratio']:.1f}x" if "fwd_ratio" in r else ""
+        ratio_b = f"{r['bwd_ratio']:.1f}x" if "bwd_ratio" in r else ""
+        lines.append(f"| {r['system']} | {r['impl']} | {r['n']} | {_sps(r['fwd_sps'])} | "
+                     f"{_sps(r['bwd_sps'])} | {r['fwd_compile']:.1f} | {r['bwd_compile']:.1f} "
+                     f"| {ratio_f} | {ratio_b} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()

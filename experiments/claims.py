@@ -1,0 +1,308 @@
+"""The paper's claims, checked against the results files by code: writes results/README.md's
+claims section (between the ``claims:start`` / ``claims:end`` markers; the rest of the README
+is left as it is).
+
+Each verdict is computed from the cells' summary.json files (full mode when every cell a
+claim needs exists in full mode, otherwise quick mode, and then labelled as such):
+
+1. In every system x controller, ORCHID's median final return >= the fixed baseline's max.
+2. ORCHID converges faster than CMA-ES and random search (Table I's definition, see
+   table1.py: mean wall seconds to the solved threshold, or to the end of the budget).
+3. ORCHID with the PID controller beats the fixed A2C (MLP) baseline in at least 2 of the
+   3 systems that have a PID (higher maximum final return, the paper's wording).
+4. ORCHID moves the balancer's design toward a shorter upright and a heavier chassis
+   (median final design vs the default, for each controller).
+
+Where a claim fails the section gives the numbers and a diagnosis computed from them
+(saturation at the solved threshold, how far ORCHID's design moved, convergence counts).
+
+    python experiments/claims.py [--results-dir results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import pathlib
+import sys
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import common  # noqa: E402
+from common import Cell  # noqa: E402
+from table1 import convergence  # noqa: E402
+
+START, END = "<!-- claims:start -->", "<!-- claims:end -->"
+PID_ENVS = ("cartpole", "pendulum", "balancer")
+
+
+def pick(results, cells):
+    """(mode, {cell: summary}) with full mode preferred when all cells are there."""
+    for mode in ("full", "quick"):
+        got = {c: common.load_cell(results, mode, c) for c in cells}
+        if all(v is not None for v in got.values()):
+            return mode, got
+    full = {c: common.load_cell(results, "full", c) for c in cells}
+    quick = {c: common.load_cell(results, "quick", c) for c in cells}
+    nf, nq = sum(v is not None for v in full.values()), sum(v is not None for v in quick.values())
+    return ("full", full) if nf >= nq and nf > 0 else ("quick", quick)
+
+
+def returns(s):
+    return np.array([x for x in s["eval_return"] if x is not None], float)
+
+
+def design_shift(s):
+    """Median over seeds of |v - v_default| / (range) per parameter, as a percentage."""
+    from orchid_jax.envs import make
+
+    space = make(s["env"]).design_space
+    shifts = []
+    for d in s["design"]:
+        v = np.array([d[n] for n in space.names])
+        shifts.append(np.abs(v - space.default) / (space.upper - space.lower))
+    return 100 * np.median(np.array(shifts), axis=0), list(space.names)
+
+
+def label(mode, verdict):
+    return f"**{verdict}**" + (" (quick-mode evidence only)" if mode == "quick" else "")
+
+
+def claim1(results):  # noqa: C901 (one table, one diagnosis)
+    groups = [(e, c) for e in common.ENVS for c in common.controllers(e)]
+    cells = [Cell(e, c, m) for e, c in groups for m in ("fixed", "orchid")]
+    mode, got = pick(results, cells)
+    rows, fails, pending = [], [], 0
+    for e, c in groups:
+        f, o = got[Cell(e, c, "fixed")], got[Cell(e, c, "orchid")]
+        if f is None or o is None:
+            rows.append(f"| {e} | {c} | – | – | pending |")
+            pending += 1
+            continue
+        om, fm = float(np.median(returns(o))), float(np.max(returns(f)))
+        ok = om >= fm
+        rows.append(f"| {e} | {c} | {om:.1f} | {fm:.1f} | {'holds' if ok else 'fails'} |")
+        if not ok:
+            shift, names = design_shift(o)
+            why = []
+            thr = f["solved_threshold"]
+            if fm >= thr:
+                why.append(f"fixed already solves the task at the default design (its max "
+                           f"{fm:.1f} >= threshold {thr:g}), so there is little headroom")
+            why.append("ORCHID's design moved a median " + ", ".join(
+                f"{x:.1f} % of the {n} range" for x, n in zip(shift, names)) + " from the default")
+            if np.all(shift < 5):
+                why.append("i.e. barely; likely cause: " + (
+                    "the quick budget (16 updates) cannot move a design far, and "
+                    if mode == "quick" else "") +
+                    "the paper's estimator gives the design a weak gradient (DESIGN.md "
+                    "section 2: it keeps only the score-function channel through the policy's "
+                    "reaction; see results/gradient_check.md)")
+            om_f = float(np.median(returns(f)))
+            why.append(f"median ORCHID {om:.1f} vs median fixed {om_f:.1f}")
+            fails.append(f"{e}/{c}: " + "; ".join(why))
+    verdict = ("incomplete" if pending and not fails else
+               "supported" if not fails else "not supported")
+    out = [f"### 1. ORCHID's median final return >= the fixed baseline's maximum: "
+           f"{label(mode, verdict)}", "",
+           f"{len(groups) - pending - len(fails)} of {len(groups)} system x controller cells "
+           f"hold ({mode} mode, fig3 cells).", "",
+           "| system | controller | ORCHID median | fixed max | verdict |", "|---|---|---|---|---|",
+           *rows, ""]
+    if fails:
+        out += ["Where it fails, from the numbers:", ""] + [f"- {x}." for x in fails] + [""]
+    return out
+
+
+def claim2(results):
+    groups = [(e, c) for e in common.ENVS for c in common.controllers(e)]
+    cells = [Cell(e, c, m) for e, c in groups for m in ("cmaes", "random", "orchid")]
+    mode, got = pick(results, cells)
+    rows, fails, budget_only, pending = [], [], [], 0
+    for e, c in groups:
+        cs = {m: got[Cell(e, c, m)] for m in ("cmaes", "random", "orchid")}
+        if any(v is None for v in cs.values()):
+            rows.append(f"| {e} | {c} | – | – | – | pending |")
+            pending += 1
+            continue
+        conv = {m: convergence(s) for m, s in cs.items()}
+        o = conv["orchid"]
+        faster = o["wall"] < conv["cmaes"]["wall"] and o["wall"] < conv["random"]["wall"]
+        # a time that is mostly "end of budget" compares budgets, which are unequal by design
+        converged = 2 * o["reached"] >= o["n"]
+        verdict = "holds" if faster and converged else (
+            "budget only" if faster else "fails")
+        cell = lambda m: (f"{conv[m]['wall']:.1f} s, {conv[m]['steps']:.3g} steps "
+                          f"({conv[m]['reached']}/{conv[m]['n']})")
+        rows.append(f"| {e} | {c} | {cell('orchid')} | {cell('cmaes')} | {cell('random')} | "
+                    f"{verdict} |")
+        if verdict == "budget only":
+            budget_only.append(f"{e}/{c}: ORCHID reached the threshold in only "
+                               f"{o['reached']}/{o['n']} seeds, so its time is mostly the end "
+                               "of its budget, which is by design a quarter of a baseline's "
+                               "(B vs 3B search + B refit)")
+        if verdict == "fails":
+            why = [f"ORCHID reached the threshold in {o['reached']}/{o['n']} seeds"]
+            for m in ("cmaes", "random"):
+                b = conv[m]
+                if b["wall"] <= o["wall"]:
+                    why.append(f"{m} converged in {b['wall']:.1f} s (reached "
+                               f"{b['reached']}/{b['n']}) vs ORCHID {o['wall']:.1f} s")
+                    if b["reached"] and b["steps"] < o["steps"]:
+                        why.append(f"{m} needed fewer env steps too ({b['steps']:.3g} vs "
+                                   f"{o['steps']:.3g}): a candidate solved the task within its "
+                                   "short inner budget, so the design space holds easy designs "
+                                   "that the search hit early")
+            fails.append(f"{e}/{c}: " + "; ".join(why))
+    n_hold = len(groups) - pending - len(fails) - len(budget_only)
+    if fails:
+        verdict = "not supported"
+    elif pending:
+        verdict = "incomplete"
+    elif budget_only:
+        verdict = "supported only where ORCHID converged" if n_hold else \
+            "not shown (ORCHID rarely converged; only the budgets differ)"
+    else:
+        verdict = "supported"
+    out = [f"### 2. ORCHID converges faster than CMA-ES and random search: "
+           f"{label(mode, verdict)}", "",
+           "Mean over seeds of the wall seconds (and env steps) to the solved threshold, or to "
+           "the end of the budget for seeds that never reach it (reached/seeds in brackets); "
+           "Table I's definition (table1.py). A row counts as evidence only when ORCHID "
+           "converged in at least half of its seeds (`budget only` otherwise).", "",
+           f"{n_hold} of {len(groups)} cells hold, {len(budget_only)} budget only, "
+           f"{len(fails)} fail.", "",
+           "| system | controller | ORCHID | CMA-ES | random | verdict |",
+           "|---|---|---|---|---|---|", *rows, ""]
+    if fails or budget_only:
+        out += ["Where it fails or proves nothing, from the numbers:", ""]
+        out += [f"- {x}." for x in fails + budget_only] + [""]
+    return out
+
+
+def claim3(results):
+    cells = [Cell(e, c, m) for e in PID_ENVS for c, m in (("pid", "orchid"), ("mlp", "fixed"))]
+    mode, got = pick(results, cells)
+    rows, wins, done = [], 0, 0
+    for e in PID_ENVS:
+        o, f = got[Cell(e, "pid", "orchid")], got[Cell(e, "mlp", "fixed")]
+        if o is None or f is None:
+            rows.append(f"| {e} | – | – | pending |")
+            continue
+        done += 1
+        om, fm = float(np.max(returns(o))), float(np.max(returns(f)))
+        win = om > fm
+        wins += win
+        result = "ORCHID-PID higher" if win else "fixed A2C higher"
+        rows.append(f"| {e} | {om:.1f} (median {np.median(returns(o)):.1f}) | {fm:.1f} (median "
+                    f"{np.median(returns(f)):.1f}) | {result} |")
+    if done < len(PID_ENVS):
+        verdict = "supported" if wins >= 2 else "incomplete"
+    else:
+        verdict = "supported" if wins >= 2 else "not supported"
+    out = [f"### 3. ORCHID with PID beats the fixed A2C baseline in 2 of 3 systems: "
+           f"{label(mode, verdict)}", "",
+           f"Maximum final return over seeds (the paper's \"higher maximum performance\"): "
+           f"ORCHID-PID higher in {wins} of {done} systems.", "",
+           "| system | ORCHID + PID max | fixed A2C (MLP) max | result |", "|---|---|---|---|",
+           *rows, ""]
+    if done == len(PID_ENVS) and wins < 2:
+        out += ["Diagnosis: the fixed A2C (MLP) baseline reaches a higher maximum than ORCHID's "
+                "PID in most systems; a 3-gain PID per action has far less capacity than the "
+                "3x64 MLP, and unless ORCHID's design change makes the plant PID-controllable "
+                "better than the MLP can control the default plant, the MLP wins (see claim 4 "
+                "and fig3 for how far the designs moved).", ""]
+    return out
+
+
+def claim4(results):
+    cells = [Cell("balancer", c, "orchid") for c in ("pid", "mlp")]
+    mode, got = pick(results, cells)
+    rows, verdicts, heavier_all, shorter_all = [], [], [], []
+    from orchid_jax.envs import make
+
+    space = make("balancer").design_space
+    d0 = dict(zip(space.names, space.default))
+    for c in ("pid", "mlp"):
+        s = got[Cell("balancer", c, "orchid")]
+        if s is None:
+            rows.append(f"| {c} | pending | | |")
+            continue
+        L = np.array([d["upright_length"] for d in s["design"]])
+        M = np.array([d["chassis_mass"] for d in s["design"]])
+        shorter, heavier = np.median(L) < d0["upright_length"], np.median(M) > d0["chassis_mass"]
+        ok = bool(shorter and heavier)
+        verdicts.append(ok)
+        heavier_all.append(bool(heavier))
+        shorter_all.append(bool(shorter))
+        rows.append(f"| {c} | {100 * np.median(L):.1f} cm ({int((L < d0['upright_length']).sum())}"
+                    f"/{L.size} seeds shorter) | {1000 * np.median(M):.0f} g "
+                    f"({int((M > d0['chassis_mass']).sum())}/{M.size} seeds heavier) | "
+                    f"{'holds' if ok else 'fails'} |")
+    if len(verdicts) < 2:
+        verdict = "incomplete"
+    else:
+        verdict = "supported" if all(verdicts) else (
+            "partly supported" if any(verdicts) else "not supported")
+    out = [f"### 4. The balancer's design moves toward a shorter upright and a heavier chassis: "
+           f"{label(mode, verdict)}", "",
+           f"Median final ORCHID design over seeds vs the default (upright "
+           f"{100 * d0['upright_length']:.0f} cm, chassis {1000 * d0['chassis_mass']:.0f} g); "
+           "paper: 17 cm, 404 g.", "",
+           "| controller | upright length | chassis mass | verdict |", "|---|---|---|---|",
+           *rows, ""]
+    if verdicts and not all(verdicts):
+        notes = []
+        if not all(heavier_all):
+            notes.append("the chassis did not get heavier. In this model the chassis box is "
+                         "centred on the axle, so its mass adds to the translating mass but "
+                         "neither a gravity torque nor much pitch inertia; on the real robot "
+                         "the chassis' centre of mass presumably sits below the axle, where "
+                         "extra mass steadies the upright. A heavier chassis has less to offer "
+                         "here, so a weak design gradient need not point that way")
+        if not all(shorter_all):
+            notes.append("the upright did not get shorter: ORCHID's design gradient did not "
+                         "favour the faster-falling short pendulum over the longer, slower one")
+        if mode == "quick":
+            notes.append("quick mode: 16 updates cannot move the design far in any direction")
+        out += ["Likely causes (hypotheses, from the numbers above): " + "; ".join(notes) + ".",
+                ""]
+    return out
+
+
+def build(results: pathlib.Path) -> str:
+    parts = [START, "## Claims (computed by `experiments/claims.py` from the results files)", "",
+             f"Generated {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}. "
+             "Each verdict uses the full-mode cells when all of a claim's cells exist in full "
+             "mode, else the quick-mode ones (labelled). Do not edit this section by hand; "
+             "rerun `python experiments/claims.py`.", ""]
+    for fn in (claim1, claim2, claim3, claim4):
+        parts += fn(results)
+    parts.append(END)
+    return "\n".join(parts)
+
+
+def write(results: pathlib.Path) -> pathlib.Path:
+    path = results / "README.md"
+    section = build(results)
+    text = path.read_text() if path.exists() else "# Results\n\n"
+    if START in text and END in text:
+        a, b = text.index(START), text.index(END) + len(END)
+        text = text[:a] + section + text[b:]
+    else:
+        text = text.rstrip() + "\n\n" + section + "\n"
+    common.write_text(path, text)
+    return path
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--results-dir", default=str(common.RESULTS))
+    args = p.parse_args()
+    path = write(pathlib.Path(args.results_dir))
+    print(f"wrote the claims section of {path}")
+
+
+if __name__ == "__main__":
+    main()

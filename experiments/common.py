@@ -1,0 +1,280 @@
+"""Shared pieces of the experiment scripts: budgets, the per-cell run cache, table headers.
+
+A *cell* is one (system, controller, method[, variant]) trained for all seeds by the
+library's own command line (``python -m orchid_jax.train ...``, run in-process), into
+``results/raw/<mode>/<cell>/`` (the run files: config.json, metrics.csv, summary.json,
+design_seed<k>.xml, checkpoint.msgpack). That directory is the cache: a cell whose
+summary.json says ``status: ok`` and records the same budget is not run again; a
+cmaes/random cell interrupted half-way is continued with ``--resume``. Quick and full
+results live apart (``raw/quick`` and ``raw/full``), so a full run never reuses a quick cell,
+and every table and plot says which mode it shows.
+
+Budgets:
+- full: each system's tuned per-seed budget B (``TrainConfig.for_env``), 10 seeds; cmaes and
+  random: 4 batches of 6 candidates, each trained B/8 steps (search = 3B per study), then the
+  best design re-trained with B (the refit): 4B per study.
+- quick: 16 updates of 16 environments per seed, 3 seeds, 4 evaluation episodes; cmaes and
+  random: 2 batches of 2 candidates of 8 updates each, refit 16 updates. Finishes in minutes,
+  proves the pipeline, says nothing about the paper.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import pathlib
+import platform
+import shlex
+import shutil
+import sys
+import time
+from typing import Optional
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+RESULTS = REPO / "results"
+
+ENVS = ("cartpole", "pendulum", "mountain_car", "balancer")
+METHODS = ("fixed", "cmaes", "random", "orchid")
+METHOD_LABEL = {"fixed": "fixed (A2C/PID)", "cmaes": "CMA-ES", "random": "random search",
+                "orchid": "ORCHID"}
+#: the estimator of "orchid" cells: the paper's (the claims are about the paper's method)
+PAPER_ESTIMATOR = "orchid"
+SEEDS = {"full": 10, "quick": 3}
+QUICK_UPDATES, QUICK_ENVS, QUICK_EVAL = 16, 16, 4
+FULL_SEARCH = dict(population=6, generations=4, inner_fraction=8)
+QUICK_SEARCH = dict(population=2, generations=2, inner_fraction=2)
+#: variants of the ablation: (estimator, critic conditioned)
+VARIANTS = {"": (PAPER_ESTIMATOR, True), "analytic": ("analytic", True),
+            "complete": ("complete", True), "nocritic": (PAPER_ESTIMATOR, False)}
+
+
+def controllers(env: str) -> tuple[str, ...]:
+    return ("mlp",) if env == "mountain_car" else ("mlp", "pid")
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    env: str
+    controller: str
+    method: str
+    variant: str = ""
+
+    @property
+    def name(self) -> str:
+        return "-".join(x for x in (self.env, self.controller, self.method, self.variant) if x)
+
+
+def base_budget(env: str, controller: str) -> int:
+    """B: the system's tuned per-seed budget."""
+    from orchid_jax.train import TrainConfig
+
+    return TrainConfig.for_env(env, controller).total_steps
+
+
+def budget(mode: str, cell: Cell) -> dict:
+    """The flags that set a cell's budget (recorded with the cell, compared by the cache)."""
+    from orchid_jax.train import TrainConfig
+
+    seeds = SEEDS[mode]
+    b = {"seeds": seeds}
+    tuned = TrainConfig.for_env(cell.env, cell.controller)
+    if mode == "quick":
+        steps = QUICK_UPDATES * QUICK_ENVS * tuned.window
+        b.update({"num-envs": QUICK_ENVS, "eval-episodes": QUICK_EVAL})
+        search = QUICK_SEARCH
+    else:
+        steps = tuned.total_steps
+        search = FULL_SEARCH
+    if cell.method in ("cmaes", "random"):
+        spu = b.get("num-envs", tuned.num_envs) * tuned.window
+        inner = max(spu, (steps // search["inner_fraction"]) // spu * spu)
+        b.update({"steps": inner, "refit-steps": steps, "population": search["population"],
+                  "generations": search["generations"]})
+    elif mode == "quick":
+        b["steps"] = steps
+    return b
+
+
+def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool) -> list[str]:
+    b = budget(mode, cell)
+    argv = ["--env", cell.env, "--controller", cell.controller, "--method", cell.method]
+    estimator, conditioned = VARIANTS[cell.variant]
+    argv += ["--estimator", estimator]
+    if not conditioned:
+        argv.append("--no-critic-design")
+    for k, v in b.items():
+        argv += [f"--{k}", str(v)]
+    argv += ["--out", _rel(out), "--progress-every", "10"]
+    if quiet:
+        argv.append("--quiet")
+    return argv
+
+
+def _rel(p: pathlib.Path) -> str:
+    try:
+        return str(pathlib.Path(p).resolve().relative_to(REPO))
+    except ValueError:
+        return str(p)
+
+
+def cell_dir(results: pathlib.Path, mode: str, cell: Cell) -> pathlib.Path:
+    return pathlib.Path(results) / "raw" / mode / cell.name
+
+
+def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
+    """The cell's summary.json if it finished with this mode's budget, else None."""
+    path = cell_dir(results, mode, cell) / "summary.json"
+    try:
+        s = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    exp = s.get("experiment") or {}
+    if s.get("status") != "ok" or exp.get("budget") != budget(mode, cell):
+        return None
+    return s
+
+
+def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = False) -> dict:
+    """Run a cell through the library's command line unless it is cached; its summary."""
+    cached = load_cell(results, mode, cell)
+    if cached is not None:
+        return cached
+    from orchid_jax import baselines, cli
+
+    out = cell_dir(results, mode, cell)
+    resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell)
+    if resumable:
+        argv = ["--resume", _rel(out)] + (["--quiet"] if quiet else [])
+    else:
+        if out.exists():
+            shutil.rmtree(out)
+        argv = argv_for(mode, cell, out, quiet)
+    cmd = "python -m orchid_jax.train " + " ".join(shlex.quote(a) for a in argv)
+    print(f"[{mode}] {cell.name}: {cmd}", flush=True)
+    t = time.perf_counter()
+    cwd = os.getcwd()
+    os.chdir(REPO)
+    try:
+        try:
+            cli.main(argv)
+            code = 0
+        except SystemExit as e:
+            code = e.code or 0
+    finally:
+        os.chdir(cwd)
+    if code != 0:
+        raise RuntimeError(f"cell {cell.name} failed (exit {code}); see the output above and "
+                           f"the files in {out}")
+    s = json.loads((out / "summary.json").read_text())
+    s["experiment"] = dict(mode=mode, cell=dataclasses.asdict(cell), budget=budget(mode, cell),
+                           command="python -m orchid_jax.train " + " ".join(
+                               shlex.quote(a) for a in argv_for(mode, cell, out, quiet)),
+                           script_wall_s=time.perf_counter() - t)
+    from orchid_jax import io
+
+    io.atomic_write_json(out / "summary.json", s)
+    return s
+
+
+def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell) -> bool:
+    try:
+        cfg = json.loads((out / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    if not (out / "study.journal").exists():
+        return False
+    b = budget(mode, cell)
+    s = cfg.get("search", {})
+    return (cfg.get("total_steps") == b["steps"] and s.get("refit_steps") == b["refit-steps"]
+            and s.get("population") == b["population"]
+            and s.get("generations") == b["generations"] and s.get("seeds") == b["seeds"])
+
+
+# ----------------------------------------------------------------------------- reporting
+
+
+def machine() -> str:
+    return (f"{platform.node() or 'unknown host'}, {os.cpu_count()} CPU cores "
+            f"({platform.processor() or platform.machine()}), {platform.system()}")
+
+
+def header(title: str, mode: str, argv: list[str], wall_s: float, cells: list[dict],
+           script: str, results: pathlib.Path = RESULTS) -> str:
+    """The lines every results table starts with."""
+    cmd = "python " + " ".join([script, *argv])
+    compute = sum((c.get("wall_time_s") or 0.0) for c in cells if c)
+    lines = [f"# {title}", ""]
+    if mode == "quick":
+        lines += ["> **QUICK MODE: tiny budgets (16 updates of 16 envs, 3 seeds), not the "
+                  "paper's. These numbers only show that the pipeline runs; rerun without "
+                  "`--quick` to replace them.**", ""]
+    lines += [f"- command: `{cmd}`",
+              f"- date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
+              f"- machine: {machine()}",
+              f"- wall time of this invocation: {wall_s:.0f} s; training compute in the "
+              f"cells shown (sum of their wall_time_s, cached cells included): {compute:.0f} s",
+              f"- mode: {mode}; run files per cell: `{_rel(results)}/raw/{mode}/<cell>/` "
+              "(each has the exact `python -m orchid_jax.train` command in its summary.json, "
+              "`experiment.command`)", ""]
+    return "\n".join(lines)
+
+
+def fmt(x, digits: int = 1) -> str:
+    if x is None:
+        return "–"
+    try:
+        import math
+
+        if math.isinf(x):
+            return "∞"
+        if math.isnan(x):
+            return "–"
+    except TypeError:
+        return str(x)
+    return f"{x:.{digits}f}"
+
+
+def write_text(path: pathlib.Path, text: str) -> None:
+    from orchid_jax import io
+
+    io.atomic_write_text(path, text)
+
+
+def parse_common(parser, default_envs=ENVS, quick_envs=("cartpole",)):
+    """Flags every script shares; returns the parsed args with .envs and .mode resolved."""
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny budgets (minutes), clearly labelled; default: the full mode")
+    parser.add_argument("--env", action="append", default=None, choices=ENVS,
+                        help=f"system(s) to include (repeatable; default: all in full mode, "
+                             f"{', '.join(quick_envs)} in quick mode)")
+    parser.add_argument("--results-dir", default=str(RESULTS),
+                        help="where tables, plots and raw/ go (default: results/)")
+    parser.add_argument("--quiet", action="store_true", help="no training progress lines")
+    parser.add_argument("--report-only", action="store_true",
+                        help="do not train: write the tables from the cells already present")
+    args = parser.parse_args()
+    args.mode = "quick" if args.quick else "full"
+    args.envs = tuple(args.env) if args.env else (quick_envs if args.quick else default_envs)
+    args.results = pathlib.Path(args.results_dir)
+    args.results.mkdir(parents=True, exist_ok=True)
+    args.argv = sys.argv[1:]
+    return args
+
+
+def suptitle(fig, title: str, mode: str) -> None:
+    if mode == "quick":
+        fig.suptitle("QUICK MODE (tiny budgets, not the paper's)\n" + title, fontsize=8,
+                     color="firebrick")
+    else:
+        fig.suptitle(title, fontsize=8)
+
+
+def setup_matplotlib():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt

@@ -1,0 +1,875 @@
+"""Outer design-search baselines (paper section IV-B): CMA-ES and random search with Optuna.
+
+Each candidate design is scored by training a controller from scratch on it with the
+``fixed`` method (design frozen at the candidate) and evaluating the final deterministic
+policy (``TrainResult.eval_return``). The candidates of one batch -- ``population`` trials of
+each of the ``seeds`` independent studies -- are trained together in ONE vmapped program,
+``jax.jit(jax.vmap(Trainer(cfg).train))(keys, designs)``, because the design is a traced
+input; the trials are asked from and told to Optuna in batches (ask/tell interface).
+
+Samplers: ``optuna.samplers.CmaEsSampler(popsize=population)`` and ``RandomSampler``. Optuna's
+CMA-ES infers its search space from finished trials, so its first batch is sampled uniformly
+at random (its independent sampler); every later batch of ``population`` trials is one CMA-ES
+generation. Design bounds are the design space's bounds.
+
+Budget (defaults, see ``README``/``results/README.md``): with B the system's tuned per-seed
+budget (``TrainConfig.for_env(...).total_steps``, what ``fixed`` and ``orchid`` get), each
+candidate trains for B/8 steps, ``generations=4`` batches of ``population=6`` candidates: the
+search spends 24 x B/8 = 3B env steps per study (the paper's baselines took ~3x ORCHID's
+time). The best design of each study is then re-trained from scratch with the full budget B
+(the "refit", seed key k, exactly like seed k of ``fixed``), so that the design the search
+chose is judged with a fully trained controller: 4B per study in total, all of it counted in
+``env_steps_total``. ``eval_return`` in summary.json is the refit's (the search's best inner
+score is ``best_score``); ``--refit-steps 0`` reports the search's best candidate instead.
+
+Seeds: ``--seeds N`` runs N independent studies (study k: sampler seed and PRNG keys derived
+from ``fold_in(PRNGKey(seed), k)``), advanced in lockstep: every batch trains the N x P
+candidates in one program.
+
+Storage and resume: the studies live in ``<out>/study.journal`` (Optuna's ``JournalStorage``
+with ``JournalFileBackend``), one study per seed (``seed<k>``). Every asked trial records its
+worker (host, pid, process start time, random token). ``--resume DIR`` continues: trials
+that finished are kept (never re-run), trials a dead worker asked but never told are marked
+FAIL (``outcome=abandoned``) and their budget is asked again; an interrupted worker
+(Ctrl-C) fails its own running trials before it exits. A trial counts toward the budget when
+it is COMPLETE, or FAIL because its score was not finite (``outcome=nonfinite``). Two
+workers on the same directory (the first with ``--out DIR``, later ones with ``--resume DIR``)
+share the studies: asking is serialised by a file lock (``<out>/.study.lock``), so together
+they ask exactly the budget; the last one to finish writes the final files. Workers must run
+on one machine (liveness is checked by pid).
+
+Candidate keys: trial t of study k trains with ``fold_in(key_k, t)``, so a trial's score can
+be recomputed exactly; the best candidate's parameters are kept in memory and in
+``checkpoint.msgpack``, and re-trained from its key when another worker or an earlier session
+trained it.
+
+Files in ``out``, each written atomically: ``config.json``, ``metrics.csv`` (one row per
+trial), ``summary.json`` (written after every batch with ``status="running"``, and at the
+end), ``design_seed<k>.xml`` (best design of study k), ``checkpoint.msgpack`` (the best
+candidate's parameters per study, and the refit's), ``study.journal``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import functools
+import json
+import os
+import pathlib
+import socket
+import sys
+import time
+import uuid
+import warnings
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optuna
+from optuna.distributions import FloatDistribution
+from optuna.trial import TrialState
+
+from orchid_jax import io
+from orchid_jax.runner import first_solved, seed_keys
+from orchid_jax.train import TrainConfig, Trainer
+
+__all__ = ["BASELINES", "SearchConfig", "batched_train", "train_candidates", "run_search",
+           "run_cli", "load_studies"]
+
+BASELINES = ("cmaes", "random")
+#: inner (per-candidate) budget = the system's tuned per-seed budget / INNER_FRACTION.
+INNER_FRACTION = 8
+DEFAULT_POPULATION = 6
+DEFAULT_GENERATIONS = 4
+STORAGE_FILE = "study.journal"
+LOCK_FILE = ".study.lock"
+#: candidate designs are kept this fraction of the range inside the bounds (a design exactly
+#: on a bound has an infinite raw parameter under the trainer's smooth bounding).
+_INSIDE = 1e-6
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """Static settings of an outer design search (the baseline's part of the CLI).
+
+    Attributes:
+      method: "cmaes" or "random".
+      population: trials asked per batch and study (one CMA-ES generation).
+      generations: batches per study; the budget is population x generations trials.
+      seeds: independent studies, trained in lockstep in one program per batch.
+      base_seed: study k uses ``fold_in(PRNGKey(base_seed), k)``.
+      refit_steps: env steps of the final re-training of each study's best design with the
+        inner configuration (0: no refit; the best candidate's own policy is reported).
+    """
+
+    method: str = "cmaes"
+    population: int = DEFAULT_POPULATION
+    generations: int = DEFAULT_GENERATIONS
+    seeds: int = 1
+    base_seed: int = 0
+    refit_steps: int = 0
+
+    def __post_init__(self):
+        if self.method not in BASELINES:
+            raise ValueError(f"method must be one of {', '.join(BASELINES)}; "
+                             f"got {self.method!r}")
+        for field in ("population", "generations", "seeds"):
+            if getattr(self, field) < 1:
+                raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
+        if self.refit_steps < 0:
+            raise ValueError(f"refit_steps must be >= 0, got {self.refit_steps}")
+
+    @property
+    def trials_per_study(self) -> int:
+        return self.population * self.generations
+
+
+# ----------------------------------------------------------------------------- training
+
+
+@functools.lru_cache(maxsize=16)
+def batched_train(cfg: TrainConfig):
+    """``jax.jit(jax.vmap(Trainer(cfg).train))``, one per configuration (cached).
+
+    Call it as ``fn(keys, designs)`` with keys of shape (B, 2) and designs (B, n).
+    """
+    return jax.jit(jax.vmap(Trainer(cfg).train))
+
+
+_EXECUTABLES: dict = {}
+_COMPILE_S = [0.0]
+
+
+def compile_seconds() -> float:
+    """Seconds this process spent compiling (or loading from JAX's cache) batch programs."""
+    return _COMPILE_S[0]
+
+
+def _executable(cfg: TrainConfig, batch: int, n: int):
+    """The compiled batch program of ``cfg`` for ``batch`` candidates (ahead of time, so its
+    compile time is measured exactly and never mixed into training time)."""
+    key = (cfg, batch, n)
+    if key not in _EXECUTABLES:
+        t = time.perf_counter()
+        _EXECUTABLES[key] = batched_train(cfg).lower(
+            jax.ShapeDtypeStruct((batch, 2), jnp.uint32),
+            jax.ShapeDtypeStruct((batch, n), jnp.float32)).compile()
+        _COMPILE_S[0] += time.perf_counter() - t
+    return _EXECUTABLES[key]
+
+
+def train_candidates(cfg: TrainConfig, keys, designs):
+    """Train one controller per design from scratch, all in one vmapped program.
+
+    Args:
+      cfg: the inner training configuration (``method="fixed"``: the design stays put).
+      keys: PRNG keys, shape (B, 2).
+      designs: candidate designs in SI units, shape (B, n).
+
+    Returns:
+      the batched :class:`~orchid_jax.train.TrainResult` (leading axis B).
+
+    Example:
+      >>> cfg = TrainConfig.for_env("cartpole", method="fixed", total_steps=50_000)
+      >>> res = train_candidates(cfg, jax.random.split(key, 6), designs)  # designs: (6, 2)
+      >>> res.eval_return  # one score per candidate
+    """
+    keys = jnp.asarray(keys, jnp.uint32)
+    designs = jnp.asarray(designs, jnp.float32)
+    return _executable(cfg, *designs.shape)(keys, designs)
+
+
+def candidate_key(study_key, trial_number: int):
+    """The training key of trial ``trial_number`` of the study with key ``study_key``."""
+    return jax.random.fold_in(study_key, trial_number)
+
+
+def _inside(space, v):
+    v = np.asarray(v, np.float64)
+    pad = _INSIDE * (space.upper - space.lower)
+    return np.clip(v, space.lower + pad, space.upper - pad)
+
+
+# ----------------------------------------------------------------------------- workers
+
+
+def _process_start(pid: int) -> Optional[str]:
+    try:
+        stat = pathlib.Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rsplit(")", 1)[1].split()[19]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Worker:
+    host: str
+    pid: int
+    start: Optional[str]
+    token: str
+
+    @classmethod
+    def me(cls) -> "_Worker":
+        pid = os.getpid()
+        return cls(socket.gethostname(), pid, _process_start(pid), uuid.uuid4().hex[:12])
+
+    def attr(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _alive(w: Optional[dict], me: _Worker) -> bool:
+    """Whether the worker recorded in ``w`` may still be running."""
+    if not w:
+        return False
+    if w.get("token") == me.token:
+        return True
+    if w.get("host") != me.host:
+        return True  # cannot tell from here: leave its trials alone
+    try:
+        os.kill(int(w["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    start = _process_start(int(w["pid"]))
+    return w.get("start") is None or start is None or start == w["start"]
+
+
+@contextlib.contextmanager
+def _locked(out: pathlib.Path):
+    with open(out / LOCK_FILE, "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+# ----------------------------------------------------------------------------- studies
+
+
+def _storage(out: pathlib.Path):
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    return JournalStorage(JournalFileBackend(str(out / STORAGE_FILE)))
+
+
+def _sampler(method: str, population: int, seed: int):
+    if method == "cmaes":
+        return optuna.samplers.CmaEsSampler(
+            popsize=population, seed=seed, warn_independent_sampling=False,
+            independent_sampler=optuna.samplers.RandomSampler(seed=seed))
+    return optuna.samplers.RandomSampler(seed=seed)
+
+
+def load_studies(out, seeds: int):
+    """The ``seeds`` Optuna studies of a baseline run directory (for inspection)."""
+    storage = _storage(pathlib.Path(out))
+    return [optuna.load_study(study_name=f"seed{k}", storage=storage) for k in range(seeds)]
+
+
+def _counts(study) -> tuple[int, int]:
+    """(trials that count toward the budget, trials running)."""
+    done = running = 0
+    for t in study.get_trials(deepcopy=False):
+        if t.state == TrialState.COMPLETE or (
+                t.state == TrialState.FAIL and t.user_attrs.get("outcome") == "nonfinite"):
+            done += 1
+        elif t.state == TrialState.RUNNING:
+            running += 1
+    return done, running
+
+
+def _reclaim(study, me: _Worker) -> int:
+    """Fail the running trials of dead workers (call with the lock held)."""
+    n = 0
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        if _alive(t.user_attrs.get("worker"), me):
+            continue
+        study._storage.set_trial_user_attr(t._trial_id, "outcome", "abandoned")
+        study.tell(t.number, state=TrialState.FAIL)
+        n += 1
+    return n
+
+
+def _fail_mine(study, trials, reason: str) -> None:
+    for t in trials:
+        try:
+            t.set_user_attr("outcome", reason)
+            study.tell(t, state=TrialState.FAIL)
+        except Exception:  # already finished, or storage gone: nothing more to do
+            pass
+
+
+# ----------------------------------------------------------------------------- the search
+
+
+class _Search:
+    """One worker's view of a baseline run directory."""
+
+    def __init__(self, cfg: TrainConfig, search: SearchConfig, out: pathlib.Path, *,
+                 quiet: bool):
+        self.cfg, self.search, self.out, self.quiet = cfg, search, out, quiet
+        self.trainer = Trainer(cfg)
+        self.env, self.space = self.trainer.env, self.trainer.space
+        self.me = _Worker.me()
+        self.keys = seed_keys(search.base_seed, search.seeds)
+        self.dists = {n: FloatDistribution(float(lo), float(hi)) for n, lo, hi in
+                      zip(self.space.names, self.space.lower, self.space.upper)}
+        self.steps_per_trial = cfg.num_updates * cfg.steps_per_update
+        self.best: dict[int, tuple[int, float, Any]] = {}  # study -> (trial, score, params)
+        self.t0 = time.perf_counter()
+        self.c0 = compile_seconds()
+        self.batches = 0
+        self.extra_summary: dict = {}
+        self.extra_env_steps = np.zeros(search.seeds, np.int64)
+        storage = _storage(out)
+        self.studies = []
+        for k in range(search.seeds):
+            study = optuna.create_study(storage=storage, study_name=f"seed{k}",
+                                        direction="maximize", load_if_exists=True)
+            n_before = len(study.get_trials(deepcopy=False))
+            seed = int(np.random.SeedSequence([search.base_seed, k, n_before,
+                                               BASELINES.index(search.method)])
+                       .generate_state(1)[0] % (2 ** 31))
+            study.sampler = _sampler(search.method, search.population, seed)
+            self.studies.append(study)
+        self._load_checkpoint()
+
+    # -- bookkeeping -----------------------------------------------------------------------
+
+    def log(self, msg: str) -> None:
+        if not self.quiet:
+            print(msg, flush=True)
+
+    def _session(self, finalized: bool = False) -> None:
+        self.studies[0].set_user_attr(f"session:{self.me.token}", dict(
+            worker=self.me.attr(), wall_s=time.perf_counter() - self.t0,
+            compile_s=compile_seconds() - self.c0, batches=self.batches,
+            extra_env_steps=self.extra_env_steps.tolist(), finalized=finalized))
+
+    def _sessions(self) -> list[dict]:
+        attrs = self.studies[0].user_attrs
+        return [v for k, v in attrs.items() if k.startswith("session:")]
+
+    def _load_checkpoint(self) -> None:
+        path = self.out / "checkpoint.msgpack"
+        if not path.exists():
+            return
+        try:
+            tree, meta = io.load_checkpoint(path)
+        except io.CheckpointError:
+            return
+        numbers = meta.get("best_trial") or []
+        scores = meta.get("best_score") or [None] * len(numbers)
+        for k, (number, score) in enumerate(zip(numbers, scores)):
+            if number is None or score is None or str(k) not in tree.get("best", {}):
+                continue
+            self.best[k] = (int(number), float(score),
+                            jax.tree.map(np.asarray, tree["best"][str(k)]))
+
+    # -- one batch ---------------------------------------------------------------------------
+
+    def _ask(self):
+        """Ask up to ``population`` trials of every study; returns per-study trial lists."""
+        P = self.search.population
+        asked = []
+        with _locked(self.out):
+            for k, study in enumerate(self.studies):
+                _reclaim(study, self.me)
+                done, running = _counts(study)
+                n = max(0, min(P, self.search.trials_per_study - done - running))
+                trials = []
+                for _ in range(n):
+                    with warnings.catch_warnings():  # cmaes' constants for tiny populations
+                        warnings.simplefilter("ignore", RuntimeWarning)
+                        t = study.ask(fixed_distributions=self.dists)
+                    t.set_user_attr("worker", self.me.attr())
+                    t.set_user_attr("generation", done // P)
+                    t.set_user_attr("batch", f"{self.me.token}:{self.batches}")
+                    trials.append(t)
+                asked.append(trials)
+        return asked
+
+    def _train_pairs(self, pairs):
+        """Train [(key, design v)] in one (seeds x population) batch, padded with the default
+        design (padding slots are computed and discarded; they keep one program shape).
+
+        Returns (TrainResult as numpy, wall seconds excluding compilation).
+        """
+        size = self.search.seeds * self.search.population
+        if len(pairs) > size:
+            raise ValueError(f"{len(pairs)} candidates for {size} batch slots")
+        keys = np.broadcast_to(np.asarray(self.keys[0]), (size, 2)).copy()
+        designs = np.broadcast_to(self.space.default, (size, self.space.size)).copy()
+        for i, (key, v) in enumerate(pairs):
+            keys[i] = np.asarray(key)
+            designs[i] = _inside(self.space, v)
+        t, c = time.perf_counter(), compile_seconds()
+        res = jax.tree.map(np.asarray, train_candidates(self.cfg, keys,
+                                                        designs.astype(np.float32)))
+        wall = (time.perf_counter() - t) - (compile_seconds() - c)
+        return res, max(wall, 0.0)
+
+    def _train_slots(self, slots):
+        """Train [(study k, trial number, design v)] (keys: :func:`candidate_key`)."""
+        return self._train_pairs([(candidate_key(self.keys[k], n), v) for k, n, v in slots])
+
+    def _design_of(self, trial) -> np.ndarray:
+        return np.array([trial.params[n] for n in self.space.names], np.float64)
+
+    def run_batch(self) -> bool:
+        """Ask, train and tell one batch; False when there was nothing left to ask."""
+        asked = self._ask()
+        slots, owners = [], []
+        for k, trials in enumerate(asked):
+            for t in trials:
+                slots.append((k, t.number, self._design_of(t)))
+                owners.append((k, t))
+        if not slots:
+            return False
+        told = set()
+        try:
+            res, wall = self._train_slots(slots)
+            U = self.cfg.num_updates
+            for i, (k, t) in enumerate(owners):
+                score = float(res.eval_return[i])
+                hit = first_solved(res.metrics["episode_return"][i], self.env.solved_threshold)
+                t.set_user_attr("design_trained", res.design[i].astype(float).tolist())
+                t.set_user_attr("env_steps", self.steps_per_trial)
+                t.set_user_attr("batch_wall_s", wall)
+                t.set_user_attr("batch_size", len(slots))
+                t.set_user_attr("first_solved_update", hit)
+                t.set_user_attr("updates", U)
+                t.set_user_attr("eval_returns", res.eval_returns[i].astype(float).tolist())
+                if np.isfinite(score):
+                    self.studies[k].tell(t, score)
+                    best = self.best.get(k)
+                    if best is None or score > best[1]:
+                        self.best[k] = (t.number, score,
+                                        jax.tree.map(lambda x: x[i], res.params))
+                else:
+                    t.set_user_attr("outcome", "nonfinite")
+                    self.studies[k].tell(t, state=TrialState.FAIL)
+                told.add((k, t.number))
+        except BaseException:
+            for k, trials in enumerate(asked):
+                _fail_mine(self.studies[k], [t for t in trials if (k, t.number) not in told],
+                           "interrupted")
+            raise
+        self.batches += 1
+        self._session()
+        self._save_checkpoint()
+        self.write_progress(wall)
+        return True
+
+    def _save_checkpoint(self, refit=None) -> None:
+        numbers = [self.best[k][0] if k in self.best else None
+                   for k in range(self.search.seeds)]
+        scores = [self.best[k][1] if k in self.best else None
+                  for k in range(self.search.seeds)]
+        tree = {"best": {str(k): p for k, (_, _, p) in self.best.items()}}
+        if refit is not None:
+            tree["refit"] = refit
+        io.save_checkpoint(self.out / "checkpoint.msgpack", tree, dict(
+            config=dataclasses.asdict(self.cfg), search=dataclasses.asdict(self.search),
+            best_trial=numbers, best_score=scores, refit=refit is not None))
+
+    # -- files -------------------------------------------------------------------------------
+
+    def trial_records(self, k: int) -> list[dict]:
+        rows = []
+        for t in self.studies[k].get_trials(deepcopy=False):
+            rows.append(dict(
+                trial=t.number, state=t.state.name, outcome=t.user_attrs.get("outcome"),
+                generation=t.user_attrs.get("generation"),
+                cma_generation=t.system_attrs.get("cma:generation"),
+                design=dict(zip(self.space.names, t.user_attrs.get(
+                    "design_trained", [t.params.get(n) for n in self.space.names]))),
+                score=t.value if t.state == TrialState.COMPLETE else None,
+                env_steps=t.user_attrs.get("env_steps", 0) if t.state.is_finished() else 0,
+                first_solved_update=t.user_attrs.get("first_solved_update"),
+                batch=t.user_attrs.get("batch"), batch_wall_s=t.user_attrs.get("batch_wall_s"),
+                complete=t.datetime_complete.isoformat() if t.datetime_complete else None))
+        return rows
+
+    def _counted(self, r) -> bool:
+        return r["state"] == "COMPLETE" or r["outcome"] == "nonfinite"
+
+    def write_metrics(self) -> list[list[dict]]:
+        records = [self.trial_records(k) for k in range(self.search.seeds)]
+        names = list(self.space.names)
+        header = ["seed", "trial", "generation", "cma_generation", "state", *names, "score",
+                  "env_steps", "cum_env_steps", "batch_wall_s", "batch"]
+        rows = []
+        for k, recs in enumerate(records):
+            cum = 0
+            for r in recs:
+                cum += r["env_steps"] if self._counted(r) else 0
+                rows.append([k, r["trial"], _blank(r["generation"]), _blank(r["cma_generation"]),
+                             r["state"] if r["outcome"] is None else
+                             f"{r['state']}:{r['outcome']}",
+                             *[_blank(r["design"][n]) for n in names], _blank(r["score"]),
+                             r["env_steps"], cum, _blank(r["batch_wall_s"]), r["batch"] or ""])
+        io.atomic_write_csv(self.out / "metrics.csv", header, rows)
+        return records
+
+    def _base_summary(self) -> dict:
+        cfg, space, s = self.cfg, self.space, self.search
+        return dict(env=cfg.env, method=s.method, controller=cfg.controller,
+                    estimator=cfg.estimator, seeds=s.seeds,
+                    critic_conditioning=cfg.critic_conditioning,
+                    design_default=space.as_dict(space.default),
+                    design_units=dict(zip(space.names, space.units)),
+                    solved_threshold=self.env.solved_threshold,
+                    search=dict(dataclasses.asdict(s), trials_per_study=s.trials_per_study,
+                                inner_steps=self.steps_per_trial,
+                                sampler=type(self.studies[0].sampler).__name__,
+                                storage=STORAGE_FILE))
+
+    def _times(self) -> tuple[float, float]:
+        sessions = self._sessions()
+        others = [x for x in sessions if x["worker"]["token"] != self.me.token]
+        wall = time.perf_counter() - self.t0 + sum(x["wall_s"] for x in others)
+        comp = compile_seconds() - self.c0 + sum(x["compile_s"] for x in others)
+        return wall, comp
+
+    def write_progress(self, wall: float) -> None:
+        records = self.write_metrics()
+        best = []
+        for recs in records:
+            scores = [r["score"] for r in recs if r["score"] is not None]
+            best.append(max(scores) if scores else None)
+        done = [sum(self._counted(r) for r in recs) for recs in records]
+        w, c = self._times()
+        io.atomic_write_json(self.out / "summary.json", dict(
+            self._base_summary(), status="running", trials_done=done, best_score=best,
+            wall_time_s=w, compile_time_s=c))
+        txt = "  ".join("-" if b is None else f"{b:.2f}" for b in best)
+        self.log(f"  batch {self.batches}: trials done per study {min(done)}/"
+                 f"{self.search.trials_per_study}  best score per study {txt}  ({wall:.1f} s)")
+
+    # -- the end -----------------------------------------------------------------------------
+
+    def try_finalize(self) -> Optional[int]:
+        """Write the final files if the budget is spent and no other worker is running."""
+        with _locked(self.out):
+            for study in self.studies:
+                _reclaim(study, self.me)
+            counts = [_counts(s) for s in self.studies]
+            if any(r > 0 for _, r in counts):
+                self.log("other workers are still running trials; the last one to finish "
+                         "writes summary.json")
+                self._session()
+                return None
+            if any(d < self.search.trials_per_study for d, _ in counts):
+                return None  # budget left: the caller goes on asking
+            attrs = self.studies[0].user_attrs
+            if attrs.get("finalized") and _final_summary_ok(self.out):
+                self.log(f"the studies in {self.out} are complete; nothing to do")
+                return 0
+            holder = attrs.get("finalizer")
+            if holder and holder.get("token") != self.me.token and _alive(holder, self.me) \
+                    and not attrs.get("finalized"):
+                self.log("another worker is writing the final files")
+                return 0
+            self.studies[0].set_user_attr("finalizer", self.me.attr())
+        return self.finalize()
+
+    def finalize(self) -> int:
+        N = self.search.seeds
+        records = [self.trial_records(k) for k in range(N)]
+        best_trials = []
+        for k, study in enumerate(self.studies):
+            done = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
+            best_trials.append(max(done, key=lambda t: (t.value, -t.number)) if done else None)
+        # parameters of each best candidate: from memory, or re-trained from its key
+        missing = [(k, t) for k, t in enumerate(best_trials)
+                   if t is not None and self.best.get(k, (None,))[0] != t.number]
+        recovered = {}
+        if missing:
+            self.log(f"re-training the best candidate of {len(missing)} stud"
+                     f"{'y' if len(missing) == 1 else 'ies'} (trained by another worker or "
+                     "session) from its key")
+            res, _ = self._train_slots([(k, t.number, self._design_of(t)) for k, t in missing])
+            for i, (k, t) in enumerate(missing):
+                recovered[k] = float(res.eval_return[i])
+                self.best[k] = (t.number, recovered[k], jax.tree.map(lambda x: x[i], res.params))
+                if not np.isclose(recovered[k], t.value, rtol=1e-4, atol=1e-3):
+                    print(f"warning: study {k}: re-training trial {t.number} gave "
+                          f"{recovered[k]:.4f}, the study recorded {t.value:.4f}",
+                          file=sys.stderr)
+                self.extra_env_steps[k] += self.steps_per_trial
+        designs = [None if t is None else np.asarray(t.user_attrs["design_trained"])
+                   for t in best_trials]
+        best_score = [None if t is None else float(t.value) for t in best_trials]
+
+        # the refit: each study's best design re-trained with the refit budget
+        eval_return, eval_returns = list(best_score), [
+            None if t is None else t.user_attrs.get("eval_returns") for t in best_trials]
+        refit_info, refit_params, refit_wall = None, None, 0.0
+        refit_solved = [None] * N
+        if self.search.refit_steps > 0 and all(d is not None for d in designs):
+            rcfg = dataclasses.replace(self.cfg, total_steps=self.search.refit_steps)
+            self.log(f"refit: the best design of each study trained for "
+                     f"{rcfg.num_updates * rcfg.steps_per_update:,} env steps")
+            if rcfg == self.cfg:  # reuse the search's compiled program (padded batch)
+                res, refit_wall = self._train_pairs(list(zip(self.keys, designs)))
+            else:
+                t, c = time.perf_counter(), compile_seconds()
+                res = jax.tree.map(np.asarray, train_candidates(
+                    rcfg, np.asarray(self.keys), np.stack([_inside(self.space, d)
+                                                           for d in designs]).astype(np.float32)))
+                refit_wall = max(0.0, time.perf_counter() - t - (compile_seconds() - c))
+            res = jax.tree.map(lambda x: x[:N], res)
+            refit_params = res.params
+            eval_return = res.eval_return.astype(float).tolist()
+            eval_returns = res.eval_returns.astype(float).tolist()
+            designs = list(res.design.astype(float))
+            steps_r = rcfg.num_updates * rcfg.steps_per_update
+            for k in range(N):
+                hit = first_solved(res.metrics["episode_return"][k], self.env.solved_threshold)
+                refit_solved[k] = hit
+            refit_info = dict(env_steps=steps_r, updates=rcfg.num_updates,
+                              steps_per_update=rcfg.steps_per_update, wall_s=refit_wall)
+
+        # steps and time to the solved threshold (training-episode returns, as the runner)
+        fs_steps, fs_wall, search_steps, search_wall = [], [], [], []
+        for k in range(N):
+            steps, wall, hit = _first_solved_search(records[k], self.cfg.steps_per_update)
+            if hit is None and refit_info is not None and refit_solved[k] is not None:
+                frac = (refit_solved[k] + 1) / refit_info["updates"]
+                hit = (steps + (refit_solved[k] + 1) * refit_info["steps_per_update"],
+                       wall + frac * refit_wall)
+            fs_steps.append(None if hit is None else int(hit[0]))
+            fs_wall.append(None if hit is None else float(hit[1]))
+            search_steps.append(steps)
+            search_wall.append(wall)
+        refit_steps = refit_info["env_steps"] if refit_info else 0
+        recovery = self.extra_env_steps + np.sum(
+            [x.get("extra_env_steps", [0] * N) for x in self._sessions()
+             if x["worker"]["token"] != self.me.token] or [[0] * N], axis=0).astype(np.int64)
+        per_seed = [int(search_steps[k] + recovery[k] + refit_steps) for k in range(N)]
+
+        # files
+        for k, d in enumerate(designs):
+            if d is not None:
+                io.atomic_write_text(self.out / f"design_seed{k}.xml",
+                                     self.env.to_mjcf(np.clip(np.asarray(d, np.float64),
+                                                              self.space.lower,
+                                                              self.space.upper)))
+        self._save_checkpoint(refit=refit_params)
+        self.write_metrics()
+        self._session(finalized=True)
+        wall, comp = self._times()
+        thr = self.env.solved_threshold
+        summary = dict(
+            self._base_summary(),
+            status="ok" if all(d is not None for d in designs) else "no_finite_trial",
+            eval_return=eval_return, eval_returns=eval_returns,
+            eval_of="refit" if refit_info else "best_candidate",
+            best_score=best_score, best_trial=[None if t is None else t.number
+                                               for t in best_trials],
+            recovered_score={str(k): v for k, v in recovered.items()},
+            design=[None if d is None else self.space.as_dict(d) for d in designs],
+            env_steps=max(per_seed), env_steps_per_seed=per_seed,
+            env_steps_total=int(sum(per_seed)),
+            env_steps_search_per_seed=[int(s) for s in search_steps],
+            env_steps_recovery_per_seed=recovery.astype(int).tolist(),
+            refit=refit_info,
+            solved=[None if r is None else bool(r >= thr) for r in eval_return],
+            first_solved_env_steps=fs_steps, first_solved_wall_s=fs_wall,
+            search_wall_s=float(max(search_wall) if search_wall else 0.0),
+            wall_time_s=wall, compile_time_s=comp,
+            trials=records, **self.extra_summary)
+        io.atomic_write_json(self.out / "summary.json", summary)
+        self.studies[0].set_user_attr("finalized", True)
+        if not self.quiet:
+            _print_table(summary, self.space)
+        return 0 if summary["status"] == "ok" else 1
+
+
+def _first_solved_search(records, steps_per_update):
+    """(search env steps, search wall s, first solved (steps, wall) or None) of one study.
+
+    Trials are replayed in the order their batches finished; the candidates of a batch
+    train in lockstep, so at update u of a batch every candidate of it has spent u + 1
+    updates. Wall time is the batch's (excluding compilation), split evenly over updates.
+    """
+    batches: dict[str, dict] = {}
+    for r in records:
+        if r["state"] != "COMPLETE" and r["outcome"] != "nonfinite":
+            continue
+        b = batches.setdefault(r["batch"], dict(trials=[], wall=r["batch_wall_s"] or 0.0,
+                                                end=r["complete"] or ""))
+        b["trials"].append(r)
+        b["end"] = max(b["end"], r["complete"] or "")
+    steps = wall = 0.0
+    hit = None
+    for b in sorted(batches.values(), key=lambda b: b["end"]):
+        n = len(b["trials"])
+        ups = [r["first_solved_update"] for r in b["trials"]
+               if r["first_solved_update"] is not None]
+        per_trial = b["trials"][0]["env_steps"]
+        if hit is None and ups:
+            u = min(ups) + 1
+            updates = max(1, per_trial // steps_per_update)
+            hit = (steps + n * u * steps_per_update, wall + b["wall"] * u / updates)
+        steps += n * per_trial
+        wall += b["wall"]
+    return int(steps), float(wall), hit
+
+
+def _final_summary_ok(out: pathlib.Path) -> bool:
+    try:
+        return json.loads((out / "summary.json").read_text()).get("status") == "ok"
+    except (OSError, ValueError):
+        return False
+
+
+def _blank(x):
+    return "" if x is None else x
+
+
+def _print_table(summary: dict, space) -> None:
+    names = list(space.names)
+    head = ["seed", "eval return", "best score", "trial",
+            *[f"{n} [{u}]" for n, u in zip(names, space.units)]]
+    rows = []
+    for k in range(summary["seeds"]):
+        d = summary["design"][k] or {}
+        r, b = summary["eval_return"][k], summary["best_score"][k]
+        rows.append([str(k), "-" if r is None else f"{r:.2f}", "-" if b is None else f"{b:.2f}",
+                     str(summary["best_trial"][k]), *[f"{d.get(n, float('nan')):.4g}"
+                                                      for n in names]])
+    rows.append(["default", "", "", "", *[f"{summary['design_default'][n]:.4g}"
+                                          for n in names]])
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
+    print(line)
+    print("-" * len(line))
+    for r in rows:
+        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
+    print(f"wall {summary['wall_time_s']:.1f} s (compile {summary['compile_time_s']:.1f} s); "
+          f"{summary['env_steps_total']:,} env steps in total "
+          f"({summary['eval_of'].replace('_', ' ')} evaluated)")
+
+
+# ----------------------------------------------------------------------------- entry points
+
+
+def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = False,
+               quiet: bool = False, argv=(), max_batches: Optional[int] = None,
+               extra_config: Optional[dict] = None,
+               extra_summary: Optional[dict] = None) -> int:
+    """Run (or continue, or join) a CMA-ES / random design search and write its files.
+
+    Args:
+      cfg: the inner training configuration of every candidate (its ``method`` is forced to
+        "fixed"; ``total_steps`` is the per-candidate budget).
+      search: the outer search settings.
+      out: the run directory.
+      resume: continue the studies already in ``out`` (or join a running worker); without it
+        ``out`` must not hold a study yet.
+      quiet: no progress lines.
+      argv: the command line, recorded in config.json.
+      max_batches: stop after this many batches of this worker, leaving the rest of the
+        budget for ``resume`` (None: run to the end).
+      extra_config: more entries for config.json.
+      extra_summary: more entries for the final summary.json.
+
+    Returns:
+      the exit code: 0 when this worker finished (or another worker will write the final
+      files), 1 when no study produced a finite score, 3 when stopped by ``max_batches``.
+    """
+    out = pathlib.Path(out)
+    cfg = dataclasses.replace(cfg, method="fixed")
+    if (out / STORAGE_FILE).exists() and not resume:
+        raise ValueError(f"{out} already holds a study; pass --resume {out} to continue it "
+                         "(or to add a worker), or choose another --out")
+    if resume and not (out / STORAGE_FILE).exists():
+        raise ValueError(f"--resume {out}: no study there ({out / STORAGE_FILE} is missing)")
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        io.atomic_write_json(out / "config.json", dict(
+            dataclasses.asdict(cfg), method=search.method, inner_method=cfg.method,
+            search=dataclasses.asdict(search),
+            seeds=search.seeds, base_seed=search.base_seed, num_updates=cfg.num_updates,
+            steps_per_update=cfg.steps_per_update, argv=list(argv), **(extra_config or {})))
+    s = _Search(cfg, search, out, quiet=quiet)
+    s.extra_summary = dict(extra_summary or {})
+    s.log(f"[{cfg.env}/{cfg.controller}/{search.method}] {search.seeds} stud"
+          f"{'y' if search.seeds == 1 else 'ies'} x {search.trials_per_study} trials "
+          f"({search.generations} batches of {search.population}); each candidate trains "
+          f"{s.steps_per_trial:,} env steps; {search.seeds * search.population} candidates "
+          f"per vmapped program (the first batch includes compilation)")
+    while True:
+        if max_batches is not None and s.batches >= max_batches:
+            s._session()
+            return 3
+        if not s.run_batch():
+            code = s.try_finalize()
+            if code is None:
+                done = [_counts(st) for st in s.studies]
+                if any(r > 0 for _, r in done):
+                    return 0
+                continue
+            return code
+
+
+def config_from_saved(out) -> tuple[TrainConfig, SearchConfig, dict]:
+    """The inner TrainConfig and SearchConfig stored in ``out/config.json``."""
+    path = pathlib.Path(out) / "config.json"
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"--resume {out}: cannot read {path} ({e})") from None
+    if "search" not in saved:
+        raise ValueError(f"--resume {out}: not a cmaes/random run directory (its config.json "
+                         "has no search settings); --resume continues baseline studies only")
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    tc = {k: v for k, v in saved.items() if k in fields}
+    tc["method"] = saved.get("inner_method", "fixed")
+    tc["pid_init_gains"] = tuple(tc.get("pid_init_gains", (0.0, 0.0, 0.0)))
+    return TrainConfig(**tc), SearchConfig(**saved["search"]), saved
+
+
+def run_cli(args, cfg: TrainConfig, out) -> int:
+    """``python -m orchid_jax.train --method cmaes|random`` (and ``--resume DIR``).
+
+    Inner budget: ``--steps`` per candidate, default the system's tuned budget / 8;
+    ``--refit-steps``, default 8 x the inner budget (the tuned budget by default).
+    """
+    argv = sys.argv[1:] if hasattr(sys, "argv") else []
+    resume = getattr(args, "resume", None)
+    if resume:
+        out = pathlib.Path(resume)
+        cfg, search, _ = config_from_saved(out)
+        print(f"resuming the {search.method} studies in {out} with the settings of its "
+              "config.json (other run flags are ignored)", flush=True)
+        return run_search(cfg, search, out, resume=True, quiet=args.quiet, argv=argv)
+    if args.method not in BASELINES:
+        raise ValueError(f"--method {args.method} is not a search baseline")
+    if args.design_init:
+        raise ValueError("--design-init does not apply to --method cmaes/random: the search "
+                         "chooses its own designs within the bounds")
+    tuned = TrainConfig.for_env(cfg.env, cfg.controller).total_steps
+    inner = args.steps if args.steps is not None else tuned // INNER_FRACTION
+    inner = max(inner, cfg.steps_per_update)
+    cfg = dataclasses.replace(cfg, total_steps=inner, method="fixed")
+    refit = args.refit_steps if args.refit_steps is not None else (
+        tuned if args.steps is None else INNER_FRACTION * inner)
+    if 0 < refit < cfg.steps_per_update:
+        raise ValueError(f"--refit-steps must be 0 or at least one update "
+                         f"({cfg.steps_per_update} env steps)")
+    search = SearchConfig(method=args.method, population=args.population,
+                          generations=args.generations, seeds=args.seeds,
+                          base_seed=args.seed, refit_steps=refit)
+    return run_search(cfg, search, out, quiet=args.quiet, argv=argv)

@@ -1,0 +1,173 @@
+"""The experiment scripts: cache, reports and claim verdicts on synthetic cells (fast), and one
+script's --quick end to end (slow)."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import types
+
+import jax
+import numpy as np
+import pytest
+
+EXP = pathlib.Path(__file__).resolve().parents[1] / "experiments"
+sys.path.insert(0, str(EXP))
+
+import claims  # noqa: E402
+import common  # noqa: E402
+import fig3  # noqa: E402
+import fig4  # noqa: E402
+import table1  # noqa: E402
+from common import Cell  # noqa: E402
+
+from orchid_jax.envs import make  # noqa: E402
+
+
+def fake_summary(mode, cell, returns, design=None, solved_at=None, wall=100.0):
+    """A summary.json like the runner's / the baselines' for a synthetic cell."""
+    space = make(cell.env).design_space
+    n = len(returns)
+    design = design if design is not None else space.default
+    s = dict(env=cell.env, controller=cell.controller, method=cell.method, seeds=n,
+             status="ok", eval_return=list(returns),
+             design=[space.as_dict(design)] * n, design_default=space.as_dict(space.default),
+             solved_threshold=make(cell.env).solved_threshold, env_steps=1000,
+             env_steps_total=1000 * n,
+             first_solved_env_steps=[None if solved_at is None else 500] * n,
+             first_solved_wall_s=[solved_at] * n, wall_time_s=wall, compile_time_s=10.0,
+             experiment=dict(mode=mode, cell=vars(cell) if hasattr(cell, "__dict__") else {},
+                             budget=common.budget(mode, cell)))
+    if cell.method in ("cmaes", "random"):
+        s.update(search_wall_s=wall * 3, refit=dict(wall_s=wall), env_steps_per_seed=[4000] * n,
+                 wall_time_s=wall * 4)
+    return s
+
+
+def put(results, mode, cell, summary):
+    d = common.cell_dir(results, mode, cell)
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "summary.json").write_text(json.dumps(summary))
+
+
+def populate(results, mode, orchid_better=True):
+    """Every fig3 cell: ORCHID above fixed's max (or not), shorter/heavier balancer."""
+    for env in common.ENVS:
+        for ctrl in common.controllers(env):
+            base = 100.0
+            put(results, mode, Cell(env, ctrl, "fixed"),
+                fake_summary(mode, Cell(env, ctrl, "fixed"), [base - 5, base, base + 5],
+                             solved_at=50.0))
+            top = base + 20 if orchid_better else base
+            space = make(env).design_space
+            d = space.default.copy()
+            if env == "balancer":
+                d = np.array([0.17, 0.404])  # upright_length, chassis_mass
+            put(results, mode, Cell(env, ctrl, "orchid"),
+                fake_summary(mode, Cell(env, ctrl, "orchid"), [top - 1, top, top + 1], d,
+                             solved_at=40.0))
+            for m in ("cmaes", "random"):
+                put(results, mode, Cell(env, ctrl, m),
+                    fake_summary(mode, Cell(env, ctrl, m), [base] * 3, solved_at=None))
+
+
+def test_cache_keys_on_mode_and_budget(tmp_path):
+    cell = Cell("cartpole", "mlp", "fixed")
+    put(tmp_path, "quick", cell, fake_summary("quick", cell, [1.0, 2.0, 3.0]))
+    assert common.load_cell(tmp_path, "quick", cell) is not None
+    assert common.load_cell(tmp_path, "full", cell) is None  # a quick cell never counts as full
+    s = fake_summary("quick", cell, [1.0])
+    s["experiment"]["budget"] = dict(s["experiment"]["budget"], steps=1)
+    put(tmp_path, "quick", cell, s)
+    assert common.load_cell(tmp_path, "quick", cell) is None  # another budget: rerun
+
+
+def test_budgets_are_fair_by_construction():
+    """Full mode: the search spends 3x the tuned budget per study, plus a 1x refit."""
+    for env in common.ENVS:
+        for ctrl in common.controllers(env):
+            b = common.budget("full", Cell(env, ctrl, "cmaes"))
+            tuned = common.base_budget(env, ctrl)
+            assert b["refit-steps"] == tuned
+            search = b["steps"] * b["population"] * b["generations"]
+            assert 0.95 * 3 * tuned <= search <= 3 * tuned
+
+
+def test_claims_are_computed_from_the_files(tmp_path):
+    populate(tmp_path, "full", orchid_better=True)
+    text = claims.build(tmp_path)
+    assert "### 1." in text and "**supported**" in text.split("### 2.")[0]
+    # ORCHID converged (40 s) and the baselines never did (budget: 400 - 10 s compile)
+    assert "**supported**" in text.split("### 2.")[1].split("### 3.")[0]
+    assert "**supported**" in text.split("### 4.")[1]
+    assert "quick-mode evidence" not in text
+    path = claims.write(tmp_path)
+    readme = path.read_text()
+    assert readme.count(claims.START) == 1
+    claims.write(tmp_path)  # rewriting replaces the section, keeps the rest
+    assert path.read_text().count(claims.START) == 1
+
+
+def test_claims_fail_honestly_and_label_quick(tmp_path):
+    populate(tmp_path, "quick", orchid_better=False)
+    text = claims.build(tmp_path)
+    c1 = text.split("### 2.")[0]
+    assert "**not supported** (quick-mode evidence only)" in c1
+    assert "Where it fails" in c1 and "fixed max" in c1
+
+
+def test_convergence_uses_end_of_budget_when_not_solved():
+    cell = Cell("cartpole", "mlp", "orchid")
+    s = fake_summary("full", cell, [1.0, 2.0], solved_at=None, wall=70.0)
+    c = table1.convergence(s)
+    assert c["reached"] == 0 and c["wall"] == pytest.approx(60.0)
+    s["first_solved_wall_s"] = [5.0, None]
+    assert table1.convergence(s)["wall"] == pytest.approx((5.0 + 60.0) / 2)
+
+
+def test_reports_write_plots_and_tables_from_cells(tmp_path):
+    populate(tmp_path, "quick")
+    args = types.SimpleNamespace(results=tmp_path, mode="quick", argv=["--quick"])
+    cells = fig3.cells_for(("cartpole", "balancer"))
+    fig3.report(args, cells, 1.0)
+    fig4.report(args, [Cell(e, "mlp", m) for e in ("cartpole",) for m in fig4.METHODS], 1.0)
+    table1.report(args, cells, 1.0)
+    for name in ("fig3.png", "fig3.md", "fig4.png", "fig4.md", "table1.md"):
+        assert (tmp_path / name).stat().st_size > 0
+    md = (tmp_path / "fig3.md").read_text()
+    assert "QUICK MODE" in md and "- command: `python experiments/fig3.py --quick`" in md
+    assert "- machine:" in md and "- date:" in md and "- wall time" in md
+    assert "| balancer | pid | orchid | 3 | 120.0 |" in md
+
+
+@pytest.mark.slow
+def test_fig4_quick_end_to_end(tmp_path):
+    """The real thing: --quick trains the cells and writes the plot and the table."""
+    env = dict(os.environ, ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir)
+    subprocess.run([sys.executable, str(EXP / "fig4.py"), "--quick", "--quiet",
+                    "--results-dir", str(tmp_path)], check=True, env=env, timeout=1800)
+    md = (tmp_path / "fig4.md").read_text()
+    assert (tmp_path / "fig4.png").stat().st_size > 0
+    assert "QUICK MODE" in md and "pending" not in md
+    for m in ("fixed", "orchid"):
+        s = json.loads((tmp_path / "raw" / "quick" / f"cartpole-mlp-{m}" / "summary.json")
+                       .read_text())
+        assert s["experiment"]["mode"] == "quick" and s["status"] == "ok"
+
+
+def test_claim2_does_not_count_unconverged_runs_as_evidence(tmp_path):
+    """ORCHID 'faster' only because its budget is a quarter of a baseline's proves nothing."""
+    populate(tmp_path, "full")
+    for env in common.ENVS:
+        for ctrl in common.controllers(env):
+            cell = Cell(env, ctrl, "orchid")
+            path = common.cell_dir(tmp_path, "full", cell) / "summary.json"
+            s = json.loads(path.read_text())
+            s["first_solved_wall_s"] = [None] * s["seeds"]
+            s["first_solved_env_steps"] = [None] * s["seeds"]
+            path.write_text(json.dumps(s))
+    c2 = claims.build(tmp_path).split("### 2.")[1].split("### 3.")[0]
+    assert "**not shown" in c2 and "budget only" in c2
