@@ -4,13 +4,15 @@ A *cell* is one (system, controller, method[, variant]) trained for all seeds by
 library's own command line (``python -m orchid_jax.train ...``, run in-process), into
 ``results/raw/<mode>/<cell>/`` (the run files: config.json, metrics.csv, summary.json,
 design_seed<k>.xml, checkpoint.msgpack). That directory is the cache: a cell whose
-summary.json says ``status: ok`` and records the same budget is not run again; a
+summary.json says ``status: ok`` and records the same budget and training configuration
+(``TrainConfig`` as the library builds it today) is not run again; a
 cmaes/random cell interrupted half-way is continued with ``--resume``. Quick and full
 results live apart (``raw/quick`` and ``raw/full``), so a full run never reuses a quick cell,
 and every table and plot says which mode it shows.
 
 Budgets:
-- full: each system's tuned per-seed budget B (``TrainConfig.for_env``), 10 seeds; cmaes and
+- full: each system's tuned per-seed budget B (``TrainConfig.for_env``, passed as ``--steps``
+  so the recorded command stays exact if the defaults change), 10 seeds; cmaes and
   random: 4 batches of 6 candidates, each trained B/8 steps (search = 3B per study), then the
   best design re-trained with B (the refit): 4B per study.
 - quick: 16 updates of 16 environments per seed, 3 seeds, 4 evaluation episodes; cmaes and
@@ -92,9 +94,27 @@ def budget(mode: str, cell: Cell) -> dict:
         inner = max(spu, (steps // search["inner_fraction"]) // spu * spu)
         b.update({"steps": inner, "refit-steps": steps, "population": search["population"],
                   "generations": search["generations"]})
-    elif mode == "quick":
+    else:
         b["steps"] = steps
     return b
+
+
+def train_config(mode: str, cell: Cell) -> dict:
+    """The (inner) TrainConfig a cell trains with, as a dict: the cache compares it, so a
+    cell is re-run when someone retunes a system's defaults."""
+    from orchid_jax.train import TrainConfig
+
+    b = budget(mode, cell)
+    estimator, conditioned = VARIANTS[cell.variant]
+    over = dict(total_steps=b["steps"], estimator=estimator, critic_conditioning=conditioned)
+    for flag, field in (("num-envs", "num_envs"), ("eval-episodes", "eval_episodes")):
+        if flag in b:
+            over[field] = b[flag]
+    method = "fixed" if cell.method in ("cmaes", "random") else cell.method
+    cfg = TrainConfig.for_env(cell.env, cell.controller, method=method, **over)
+    d = dataclasses.asdict(cfg)
+    d["pid_init_gains"] = list(d["pid_init_gains"])
+    return d
 
 
 def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool) -> list[str]:
@@ -131,7 +151,8 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
     except (OSError, ValueError):
         return None
     exp = s.get("experiment") or {}
-    if s.get("status") != "ok" or exp.get("budget") != budget(mode, cell):
+    if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
+            or exp.get("train_config") != train_config(mode, cell)):
         return None
     return s
 
@@ -169,6 +190,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
                            f"the files in {out}")
     s = json.loads((out / "summary.json").read_text())
     s["experiment"] = dict(mode=mode, cell=dataclasses.asdict(cell), budget=budget(mode, cell),
+                           train_config=train_config(mode, cell),
                            command="python -m orchid_jax.train " + " ".join(
                                shlex.quote(a) for a in argv_for(mode, cell, out, quiet)),
                            script_wall_s=time.perf_counter() - t)
@@ -187,6 +209,9 @@ def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell) -> bool:
         return False
     b = budget(mode, cell)
     s = cfg.get("search", {})
+    want = train_config(mode, cell)
+    if any(cfg.get(k) != v for k, v in want.items() if k != "method"):
+        return False
     return (cfg.get("total_steps") == b["steps"] and s.get("refit_steps") == b["refit-steps"]
             and s.get("population") == b["population"]
             and s.get("generations") == b["generations"] and s.get("seeds") == b["seeds"])
