@@ -39,8 +39,8 @@ def fake_summary(mode, cell, returns, design=None, solved_at=None, wall=100.0):
              env_steps_total=1000 * n,
              first_solved_env_steps=[None if solved_at is None else 500] * n,
              first_solved_wall_s=[solved_at] * n, wall_time_s=wall, compile_time_s=10.0,
-             experiment=dict(mode=mode, cell=vars(cell) if hasattr(cell, "__dict__") else {},
-                             budget=common.budget(mode, cell)))
+             experiment=dict(mode=mode, cell=vars(cell), budget=common.budget(mode, cell),
+                             train_config=common.train_config(mode, cell)))
     if cell.method in ("cmaes", "random"):
         s.update(search_wall_s=wall * 3, refit=dict(wall_s=wall), env_steps_per_seed=[4000] * n,
                  wall_time_s=wall * 4)
@@ -83,6 +83,10 @@ def test_cache_keys_on_mode_and_budget(tmp_path):
     s["experiment"]["budget"] = dict(s["experiment"]["budget"], steps=1)
     put(tmp_path, "quick", cell, s)
     assert common.load_cell(tmp_path, "quick", cell) is None  # another budget: rerun
+    s = fake_summary("quick", cell, [1.0])
+    s["experiment"]["train_config"]["lr_actor"] *= 2
+    put(tmp_path, "quick", cell, s)
+    assert common.load_cell(tmp_path, "quick", cell) is None  # retuned defaults: rerun
 
 
 def test_budgets_are_fair_by_construction():

@@ -43,8 +43,10 @@ returns are single-episode returns. K need not divide the horizon.
 
 **The statistics.** Cosine of the mean estimate with the mean truth, the norm ratio
 ``|g| / |truth|``, and percentile bootstrap intervals over episodes (estimate and truth
-resampled together, so both sampling errors are in the interval). With one design parameter the
-cosine is the sign (+1 or -1).
+resampled together, so both sampling errors are in the interval); ``P(uphill)`` is the share of
+bootstrap resamples with a positive cosine, and ``|z|`` the largest over the parameters of
+``|mean(estimate - truth)| / se`` (paired by episode): below about 3 the estimator agrees with
+the truth within the sampling error. With one design parameter the cosine is the sign.
 
 Cost: one compiled program per (estimator, K) plus one for the returns per K; the programs
 take the parameters as arguments, so checks of the same setup in one process share them
@@ -566,7 +568,8 @@ def _statistics(K, fd, grads, returns, steps, ref, fractions, bootstrap, confide
         g0 = np.where(np.isfinite(g), g, 0.0)
         b = _bootstrap_means(g0, idx_chunks)
         cb = _cos(b, t_boot)
-        rb = np.linalg.norm(b, axis=-1) / np.linalg.norm(t_boot, axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rb = np.linalg.norm(b, axis=-1) / np.linalg.norm(t_boot, axis=-1)
         dm, dse, _ = mean_se(g - fd[:, ref])   # paired: the same episodes
         with np.errstate(invalid="ignore", divide="ignore"):
             z = np.abs(dm) / dse
@@ -641,11 +644,11 @@ def format_table(result: dict) -> str:
     pct = f"{100 * result['confidence']:g}%"
     lines = _header_lines(result)
     lines += [_truth_line(pk, names) for pk in result["per_window"]]
-    head = ["estimator", "K", "cosine", f"{pct} interval", "norm ratio", f"{pct} interval",
-            "|z| vs truth", "gradient ± se"]
+    head = ["estimator", "K", "cosine", f"{pct} interval", "P(uphill)", "norm ratio",
+            f"{pct} interval", "|z| vs truth", "gradient ± se"]
     rows = [[r["estimator"], str(r["window"]), _f(r["cosine"]),
              f"[{_f(r['cosine_interval'][0])}, {_f(r['cosine_interval'][1])}]",
-             _f(r["norm_ratio"], ".3g"),
+             _f(r["uphill_fraction"], ".2f"), _f(r["norm_ratio"], ".3g"),
              f"[{_f(r['norm_ratio_interval'][0], '.3g')}, "
              f"{_f(r['norm_ratio_interval'][1], '.3g')}]", _f(r["max_abs_z"], ".1f"),
              _vec(r["gradient"], r["gradient_se"])] for r in result["rows"]]
@@ -664,13 +667,13 @@ def format_markdown(result: dict, title: Optional[str] = None) -> str:
     out += [f"{line}" for line in _header_lines(result)]
     out.append("")
     out += [f"- {_truth_line(pk, names)}" for pk in result["per_window"]]
-    out += ["", f"| estimator | K | cosine | {pct} interval | norm ratio | {pct} interval | "
-                f"\\|z\\| vs truth | gradient ± se ({', '.join(names)}) |",
-            "|---|---:|---:|---|---:|---|---:|---|"]
+    out += ["", f"| estimator | K | cosine | {pct} interval | P(uphill) | norm ratio | "
+                f"{pct} interval | \\|z\\| vs truth | gradient ± se ({', '.join(names)}) |",
+            "|---|---:|---:|---|---:|---:|---|---:|---|"]
     for r in result["rows"]:
         out.append(f"| {r['estimator']} | {r['window']} | {_f(r['cosine'])} | "
                    f"[{_f(r['cosine_interval'][0])}, {_f(r['cosine_interval'][1])}] | "
-                   f"{_f(r['norm_ratio'], '.3g')} | [{_f(r['norm_ratio_interval'][0], '.3g')}, "
+                   f"{_f(r['uphill_fraction'], '.2f')} | {_f(r['norm_ratio'], '.3g')} | [{_f(r['norm_ratio_interval'][0], '.3g')}, "
                    f"{_f(r['norm_ratio_interval'][1], '.3g')}] | {_f(r['max_abs_z'], '.1f')} | "
                    f"{_vec(r['gradient'], r['gradient_se'])} |")
     return "\n".join(out) + "\n"
