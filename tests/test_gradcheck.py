@@ -172,8 +172,12 @@ def one_step_expectation(m, dt):
     return G
 
 
+_ENVS: dict = {}
+
+
 def _check(reward_on_next=True, m=1.0):
-    env = PointMass(reward_on_next)
+    # One env instance per variant, so that checks of the same setup share compiled programs.
+    env = _ENVS.setdefault(reward_on_next, PointMass(reward_on_next))
     pol = LinearPolicy()
     w = env.design_space.unbound(jnp.asarray([m], jnp.float32))
     return DesignGradientCheck(env, pol, pol.init(None), ZeroCritic(), {}, w,
@@ -264,17 +268,9 @@ def test_single_episode_wrapper_matches_env_and_then_stays_dead():
     np.testing.assert_array_equal(np.asarray(nxt.obs), np.asarray(dead_obs))
 
 
-def test_cartpole_check_is_deterministic():
-    """Two checks built afresh with the same seed give identical numbers (the second reuses
-    the first one's compiled programs: parameters are arguments, not constants)."""
-    env = orchid_jax.make("cartpole")
-    kw = dict(episodes=16, batch_size=8, bootstrap=200, seed=7, progress=None)
-    results = []
-    for _ in range(2):
-        check = DesignGradientCheck.fresh(env, jax.random.PRNGKey(7), horizon=12)
-        results.append(check.run(("complete",), (4,), **kw))
+def _assert_same(results):
     ra, rb = (r["rows"] for r in results)
-    assert len(ra) == len(rb) == 1
+    assert len(ra) == len(rb) >= 1
     for x, y in zip(ra, rb):
         assert x.keys() == y.keys()
         for k in x:
@@ -282,6 +278,25 @@ def test_cartpole_check_is_deterministic():
     ta, tb = (r["per_window"][0]["truth"]["gradient"] for r in results)
     np.testing.assert_array_equal(ta, tb)
     assert np.isfinite(ra[0]["gradient"]).all() and np.isfinite(ta).all()
+
+
+def test_check_is_deterministic():
+    """Two checks built afresh with one seed agree exactly (point mass; the programs are
+    those of the closed-form test, shared because parameters are arguments)."""
+    kw = dict(episodes=4096, batch_size=4096, fd_fractions=(0.01, 0.03), bootstrap=200, seed=5,
+              progress=None)
+    _assert_same([_check()[0].run(("orchid", "complete"), (H,), **kw) for _ in range(2)])
+
+
+def test_cartpole_check_is_deterministic():
+    """The same on cartpole (about 50 s of compilation on 2 cores)."""
+    env = orchid_jax.make("cartpole")
+    kw = dict(episodes=16, batch_size=8, bootstrap=200, seed=7, progress=None)
+    results = []
+    for _ in range(2):
+        check = DesignGradientCheck.fresh(env, jax.random.PRNGKey(7), horizon=12)
+        results.append(check.run(("complete",), (4,), **kw))
+    _assert_same(results)
 
 
 # ----------------------------------------------------------------------------- command line

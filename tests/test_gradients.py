@@ -37,12 +37,7 @@ SETUPS = {
 ENVS = tuple(SETUPS)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def x64():
-    old = jax.config.jax_enable_x64
-    jax.config.update("jax_enable_x64", True)
-    yield
-    jax.config.update("jax_enable_x64", old)
+pytestmark = pytest.mark.usefixtures("x64_module")
 
 
 class _Case:

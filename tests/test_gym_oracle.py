@@ -47,12 +47,7 @@ EXACT_TOL = 1e-9
 DELTA_GAIN = 100.0
 
 
-@pytest.fixture(scope="module", autouse=True)
-def x64():
-    old = jax.config.jax_enable_x64
-    jax.config.update("jax_enable_x64", True)
-    yield
-    jax.config.update("jax_enable_x64", old)
+pytestmark = pytest.mark.usefixtures("x64_module")
 
 
 def _rollout(name, v, qpos, qvel, actions):

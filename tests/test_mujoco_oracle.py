@@ -53,13 +53,7 @@ FIELD_RTOL = 1e-10
 TRAJ_TOL = 1e-8
 
 
-@pytest.fixture(scope="module", autouse=True)
-def x64():
-    """float64 for this module only; the previous setting is restored afterwards."""
-    old = jax.config.jax_enable_x64
-    jax.config.update("jax_enable_x64", True)
-    yield
-    jax.config.update("jax_enable_x64", old)
+pytestmark = pytest.mark.usefixtures("x64_module")
 
 
 def _designs(space, n_random=2, seed=0):

@@ -73,7 +73,7 @@ from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
 from orchid_jax import io
-from orchid_jax.runner import first_solved, seed_keys
+from orchid_jax.runner import first_solved, print_rows, seed_keys
 from orchid_jax.train import TrainConfig, Trainer
 
 __all__ = ["BASELINES", "SearchConfig", "batched_train", "train_candidates", "run_search",
@@ -751,12 +751,7 @@ def _print_table(summary: dict, space) -> None:
                                                       for n in names]])
     rows.append(["default", "", "", "", *[f"{summary['design_default'][n]:.4g}"
                                           for n in names]])
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
-    print(line)
-    print("-" * len(line))
-    for r in rows:
-        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
+    print_rows(head, rows)
     print(f"wall {summary['wall_time_s']:.1f} s (compile {summary['compile_time_s']:.1f} s); "
           f"{summary['env_steps_total']:,} env steps in total "
           f"({summary['eval_of'].replace('_', ' ')} evaluated)")

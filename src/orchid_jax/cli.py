@@ -92,34 +92,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _positive_int(s):
-    try:
-        x = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
-    return x
+def _number(conv, ok, what):
+    """An argparse type: ``conv`` of the string, accepted when ``ok`` holds, else one line."""
+    def parse(s):
+        try:
+            x = conv(s)
+        except ValueError:
+            x = None
+        if x is None or not ok(x):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}")
+        return x
+    return parse
 
 
-def _nonnegative_int(s):
-    try:
-        x = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}")
-    return x
-
-
-def _positive_float(s):
-    try:
-        x = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}") from None
-    if not (x > 0 and np.isfinite(x)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}")
-    return x
+_positive_int = _number(int, lambda x: x >= 1, "a positive integer")
+_nonnegative_int = _number(int, lambda x: x >= 0, "an integer >= 0")
+_positive_float = _number(float, lambda x: x > 0 and np.isfinite(x), "a positive number")
 
 
 def setup_compilation_cache():

@@ -801,7 +801,7 @@ def set_const(m: mjx.Model, mj_model: mujoco.MjModel) -> mjx.Model:
             bw = bw.at[i].set(jnp.stack([jnp.mean(diag[:3]), jnp.mean(diag[3:])]))
         updates["body_invweight0"] = bw
         if mj_model.ntendon:
-            ten_j = d.ten_J
+            ten_j = d._impl.ten_J
             updates["tendon_invweight0"] = jnp.einsum("ti,ij,tj->t", ten_j, minv, ten_j)
         if mj_model.nu:
             moment = d._impl.actuator_moment

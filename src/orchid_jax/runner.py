@@ -187,6 +187,16 @@ def _save_checkpoint(out, ts, cfg, seeds, base_seed):
                        dict(config=dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed))
 
 
+def print_rows(head: list[str], rows: list[list[str]]) -> None:
+    """A right-aligned plain-text table: header, rule, rows."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
+    print(line)
+    print("-" * len(line))
+    for r in rows:
+        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
+
+
 def print_table(summary: dict, space) -> None:
     """The end-of-run table: one row per seed."""
     names = list(space.names)
@@ -194,11 +204,6 @@ def print_table(summary: dict, space) -> None:
     rows = [[str(s), f"{r:.2f}", *[f"{d[n]:.4g}" for n in names]]
             for s, (r, d) in enumerate(zip(summary["eval_return"], summary["design"]))]
     rows.append(["default", "", *[f"{summary['design_default'][n]:.4g}" for n in names]])
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
-    print(line)
-    print("-" * len(line))
-    for r in rows:
-        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
+    print_rows(head, rows)
     print(f"wall {summary['wall_time_s']:.1f} s (compile {summary['compile_time_s']:.1f} s); "
           f"{summary['env_steps']:,} env steps per seed")

@@ -263,9 +263,9 @@ class Trainer:
             episodes=count,
             loss=loss, actor_loss=aux["actor_loss"], critic_loss=aux["critic_loss"],
             entropy=aux["entropy"], mean_reward=aux["mean_reward"],
-            grad_norm_actor=optax.global_norm(grads["actor"]),
-            grad_norm_critic=optax.global_norm(grads["critic"]),
-            grad_norm_design=optax.global_norm(grads["design"]),
+            grad_norm_actor=optax.tree.norm(grads["actor"]),
+            grad_norm_critic=optax.tree.norm(grads["critic"]),
+            grad_norm_design=optax.tree.norm(grads["design"]),
             design=self.space.bound(params["design"]),
             finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x))
                                       for x in jax.tree.leaves((loss, params))])),

@@ -1,0 +1,282 @@
+"""results/gradient_check.md: does each estimator's design gradient point uphill?
+
+For every system, the design-gradient check (:mod:`orchid_jax.gradcheck`) at the default
+design with
+
+- the policy and critic of the system's default training run (``python -m orchid_jax.train
+  --env <system>``: its default estimator, budget and seed 0), and
+- an untrained controller and critic (the trainer's initialisation, seed 0),
+
+plus, where the run moved the design, the trained policy at the run's final design (the
+design it was trained on at the end). Windows: the system's training window K and 4K.
+
+Each training run and each check is cached in ``results/raw/gradcheck/`` (a run is reused when
+its config.json is the system's default configuration today; a check when its settings are
+the ones below), so the script only computes what is missing. Then it writes the summary
+table, a paragraph per system and every check's full table.
+
+    python experiments/gradient_check.py                 # all systems (about an hour on 2 cores)
+    python experiments/gradient_check.py --env pendulum
+    python experiments/gradient_check.py --report-only   # rewrite the markdown from the cache
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+SCRIPT = "experiments/gradient_check.py"
+ESTIMATORS = ("orchid", "analytic", "complete")
+#: episodes per K and per compiled batch (pendulum episodes are short and noisy: more of them)
+EPISODES = {"pendulum": (2048, 512)}
+DEFAULT_EPISODES = (1024, 256)
+SEED = 0
+#: the kinds of check: (policy, design)
+KINDS = (("trained", "default"), ("untrained", "default"), ("trained", "run"))
+#: a run design this close to the default (relative, every parameter) is not checked again
+MOVED = 0.05
+
+NOTES = {
+    "cartpole": (
+        "The truth is well determined (stable over the three step sizes) but the trained "
+        "policy's returns are nearly flat in the design: the default design is already easy, "
+        "which is why every method solves cartpole. \"orchid\" is tiny for the untrained "
+        "policy (norm ratio ~1e-4 to 1e-3: the score term has almost nothing to work with) "
+        "and, for the trained one, its sign flips between K=16 and K=64 with intervals that "
+        "span most of [-1, 1]: it does not reliably point anywhere. \"analytic\" and "
+        "\"complete\" point uphill for the untrained policy with tight intervals but with "
+        "norm ratios of 0.05-0.07 (the windows cut off most of the long-range effect); for "
+        "the trained policy \"analytic\" is biased (|z| ~30-40: the critic's bootstrap at "
+        "window ends carries no design gradient) yet still uphill at K=64. For the user: on "
+        "cartpole the design hardly matters, and the trainer's default stays \"orchid\" only "
+        "because its *actor* update (A2C) learns cartpole reliably while the pathwise actor "
+        "of \"analytic\" does not (see results/ablation.md); its design gradient is noise."),
+    "pendulum": (
+        "The clearest case. At the default design the untrained policy's truth is uphill in "
+        "pole length; \"analytic\" and \"complete\" agree with it (cosine +1.00, tight "
+        "intervals, |z| < 3), \"orchid\" has the right-looking sign but a norm ~1e-4 of the "
+        "truth and an interval over all of [-1, 1]. With the default run's policy at the design "
+        "it was trained on, \"orchid\" points *downhill* (cosine -0.99, P(uphill) 0.02 at "
+        "K=16) while \"analytic\" is +1.00 with norm ratio 0.85-0.89: ascending the paper's "
+        "estimator would make this pendulum worse, as DESIGN.md section 2 measured on a small "
+        "model. \"complete\" follows \"orchid\" here: with a trained critic its score term, "
+        "not the pathwise term, dominates and is biased. Pick \"analytic\"."),
+    "mountain_car": (
+        "One design parameter, so the cosine is a sign. With the default run's policy the truth "
+        "says a lighter car does better (at both designs); \"analytic\" has the right sign "
+        "in every case (P(uphill) 1.00), with a norm off by up to 40x at the default design "
+        "(the policy was trained at 0.51 kg, not there); \"orchid\" and \"complete\" point the "
+        "wrong way at K=32 (P(uphill) 0.00) and are undetermined at K=128. For the untrained "
+        "policy the car never reaches the goal, the return is flat in the mass (truth ~1e-4, "
+        "within its noise) and no estimator can be judged. Pick \"analytic\"."),
+    "balancer": (
+        "For the untrained policy (falls within ~1 s) every estimator points uphill: \"orchid\" "
+        "with cosine +1.00 but a norm ~1e-3 of the truth, \"analytic\" and \"complete\" with "
+        "cosine ~0.5 and norm ~0.05 (they see the chassis mass, the truth weighs the upright "
+        "more). With the default run's policy (return ~960 of 1000) the truth is strongly "
+        "determined but all three estimators are noisy: \"analytic\" and \"complete\" are "
+        "uphill at K=16 (cosine ~0.7, intervals reaching below zero), and every estimator's "
+        "variance explodes at K=64 (norm ratios 1e3-1e7: gradients through 64 steps of a "
+        "balancing feedback loop). \"orchid\" is the worst (norm ratio 1e3 at K=16, sign "
+        "undetermined). Pick \"analytic\" with short windows (the default K=16)."),
+}
+
+RECOMMENDATION = (
+    "**Recommendation.** Use `--estimator analytic` (the library's `RECOMMENDED_ESTIMATOR`, and "
+    "the default of pendulum, mountain_car and balancer): it is the only estimator that points "
+    "uphill, with a norm of the right order, on every system where the truth is determined "
+    "and the policy was trained on the design checked (pendulum, mountain_car), and it is "
+    "uphill on all four with untrained policies. The paper's \"orchid\" estimator is at best "
+    "a tiny, sign-unreliable gradient (cartpole, balancer) and points downhill on a trained "
+    "pendulum and mountain car, which is why ORCHID's design barely moves or moves the wrong "
+    "way in training (results/ablation.md). Cartpole keeps \"orchid\" as its default only "
+    "for its actor update; its design is not helped by either.")
+
+
+def settings(env: str, kind: tuple[str, str], window: int) -> dict:
+    episodes, batch = EPISODES.get(env, DEFAULT_EPISODES)
+    return dict(policy=kind[0], design=kind[1], estimators=list(ESTIMATORS),
+                windows=[window, 4 * window], episodes=episodes, batch=batch, seed=SEED,
+                critic="run" if kind[0] == "trained" else "fresh")
+
+
+def run_dir(results: pathlib.Path, env: str) -> pathlib.Path:
+    return results / "raw" / "gradcheck" / f"{env}-train"
+
+
+def check_path(results: pathlib.Path, env: str, kind) -> pathlib.Path:
+    return results / "raw" / "gradcheck" / f"{env}-{kind[0]}-{kind[1]}.json"
+
+
+def default_config(env: str) -> dict:
+    from orchid_jax.train import TrainConfig
+
+    d = dataclasses.asdict(TrainConfig.for_env(env, "mlp"))
+    d["pid_init_gains"] = list(d["pid_init_gains"])
+    return d
+
+
+def ensure_run(results: pathlib.Path, env: str) -> pathlib.Path:
+    """The system's default training run (reused when its config is today's default)."""
+    out = run_dir(results, env)
+    try:
+        cfg = json.loads((out / "config.json").read_text())
+        ok = json.loads((out / "summary.json").read_text()).get("status") == "ok"
+    except (OSError, ValueError):
+        cfg, ok = {}, False
+    want = default_config(env)
+    if ok and all(cfg.get(k) == v for k, v in want.items()) and cfg.get("seeds") == 1 \
+            and cfg.get("base_seed") == 0:
+        return out
+    from orchid_jax import cli
+
+    argv = ["--env", env, "--out", common._rel(out)]
+    print(f"[gradcheck] {env}: python -m orchid_jax.train {' '.join(argv)}", flush=True)
+    try:
+        cli.main(argv)
+    except SystemExit as e:
+        if e.code:
+            raise RuntimeError(f"training {env} failed (exit {e.code})") from None
+    return out
+
+
+def design_moved(run: pathlib.Path) -> bool:
+    s = json.loads((run / "summary.json").read_text())
+    return any(abs(s["design"][0][n] - d) > MOVED * abs(d) for n, d in s["design_default"].items())
+
+
+def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> dict:
+    """One check, from the cache when its settings match."""
+    from orchid_jax import gradcheck, io
+
+    cfg = json.loads((run / "config.json").read_text())
+    want = settings(env, kind, cfg["window"])
+    path = check_path(results, env, kind)
+    try:
+        cached = json.loads(path.read_text())
+        if cached.get("settings") == want:
+            return cached
+    except (OSError, ValueError):
+        pass
+    import jax
+
+    from orchid_jax.cli import setup_compilation_cache
+
+    setup_compilation_cache()
+    trained = gradcheck.DesignGradientCheck.from_run(common._rel(run), 0, design=kind[1],
+                                                     critic="run")
+    if kind[0] == "trained":
+        check = trained
+    else:
+        check = gradcheck.DesignGradientCheck.fresh(trained.env, jax.random.PRNGKey(SEED),
+                                                    config=trained.run_config,
+                                                    design=trained.design, critic="fresh")
+    print(f"[gradcheck] {env}: {kind[0]} policy at the {kind[1]} design, K={want['windows']}",
+          flush=True)
+    result = check.run(ESTIMATORS, want["windows"], episodes=want["episodes"],
+                       batch_size=want["batch"], seed=SEED,
+                       progress=lambda s: print("  " + s, flush=True))
+    result["settings"] = want
+    result = json.loads(json.dumps(result, default=_jsonable))
+    io.atomic_write_json(path, result)
+    return result
+
+
+def _jsonable(x):
+    import numpy as np
+
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(type(x))
+
+
+def _cos_cell(r) -> str:
+    lo, hi = r["cosine_interval"]
+    return (f"{common.fmt(r['cosine'], 2)} [{common.fmt(lo, 2)}, {common.fmt(hi, 2)}] "
+            f"· {r['norm_ratio']:.2g}")
+
+
+def _policy_label(kind) -> str:
+    return {"trained": "default run", "untrained": "untrained"}[kind[0]] + \
+        ("" if kind[1] == "default" else ", run's design")
+
+
+def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
+    from orchid_jax import gradcheck
+
+    lines = [f"# Design-gradient check: does an estimator point uphill?", "",
+             f"- command: `python {SCRIPT}{' ' + ' '.join(argv) if argv else ''}`",
+             f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+             f"- machine: {common.machine()}",
+             f"- wall time of this invocation: {wall:.0f} s; compute of the checks shown (sum "
+             f"of their `seconds`, cached included): "
+             f"{sum(c.get('seconds', 0) for c in checks.values()):.0f} s",
+             "- files: `results/raw/gradcheck/<system>-train/` (the default training runs), "
+             "`results/raw/gradcheck/<system>-<policy>-<design>.json` (each check)", "",
+             "The truth is the central finite-difference gradient of the expected undiscounted "
+             "episode return over the same episodes (common random numbers); each estimator's "
+             "gradient is `jax.grad` of the trainer's own loss (`Objective.loss`) through "
+             "windows of K steps, averaged over those episodes (method: `orchid_jax.gradcheck`). "
+             "A cell reads `cosine [95% bootstrap interval] · norm ratio |g|/|truth|`. With one "
+             "design parameter (mountain_car) the cosine is the sign. An estimator is useful "
+             "where its interval lies above zero.", "",
+             "| system | policy | truth stable | mean return | K | orchid | analytic | "
+             "complete |", "|---|---|---|---:|---:|---|---|---|"]
+    for (env, kind), res in checks.items():
+        for pk in res["per_window"]:
+            rows = {r["estimator"]: r for r in res["rows"] if r["window"] == pk["window"]}
+            lines.append(
+                f"| {env} | {_policy_label(kind)} | {'yes' if pk['truth']['stable'] else 'NO'} | "
+                f"{pk['mean_return']:.4g} | {pk['window']} | "
+                + " | ".join(_cos_cell(rows[e]) for e in ESTIMATORS) + " |")
+    lines += ["", "## What it means, system by system", ""]
+    for env in common.ENVS:
+        if any(e == env for e, _ in checks):
+            lines += [f"**{env}.** {NOTES[env]}", ""]
+    lines += [RECOMMENDATION, "", "## Every check in full", ""]
+    for (env, kind), res in checks.items():
+        lines.append(gradcheck.format_markdown(
+            res, title=f"{env}: {_policy_label(kind)} policy at the {kind[1]} design"))
+    return "\n".join(lines)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--env", action="append", choices=common.ENVS, default=None)
+    p.add_argument("--results-dir", default=str(common.RESULTS))
+    p.add_argument("--report-only", action="store_true",
+                   help="do not compute: write the markdown from the cached checks")
+    args = p.parse_args()
+    results = pathlib.Path(args.results_dir)
+    t0 = time.perf_counter()
+    checks = {}
+    for env in common.ENVS:
+        run = run_dir(results, env)
+        for kind in KINDS:
+            if args.report_only or (args.env and env not in args.env):
+                path = check_path(results, env, kind)
+                if path.exists():
+                    checks[(env, kind)] = json.loads(path.read_text())
+                continue
+            run = ensure_run(results, env)
+            if kind[1] == "run" and not design_moved(run):
+                continue
+            checks[(env, kind)] = ensure_check(results, env, kind, run)
+            common.write_text(results / "gradient_check.md",
+                              report(results, checks, sys.argv[1:], time.perf_counter() - t0))
+    common.write_text(results / "gradient_check.md",
+                      report(results, checks, sys.argv[1:], time.perf_counter() - t0))
+    print(f"wrote {results / 'gradient_check.md'}")
+
+
+if __name__ == "__main__":
+    main()
