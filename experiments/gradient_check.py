@@ -45,59 +45,72 @@ MOVED = 0.05
 
 NOTES = {
     "cartpole": (
-        "The truth is well determined (stable over the three step sizes) but the trained "
-        "policy's returns are nearly flat in the design: the default design is already easy, "
-        "which is why every method solves cartpole. \"orchid\" is tiny for the untrained "
-        "policy (norm ratio ~1e-4 to 1e-3: the score term has almost nothing to work with) "
-        "and, for the trained one, its sign flips between K=16 and K=64 with intervals that "
-        "span most of [-1, 1]: it does not reliably point anywhere. \"analytic\" and "
-        "\"complete\" point uphill for the untrained policy with tight intervals but with "
-        "norm ratios of 0.05-0.07 (the windows cut off most of the long-range effect); for "
-        "the trained policy \"analytic\" is biased (|z| ~30-40: the critic's bootstrap at "
-        "window ends carries no design gradient) yet still uphill at K=64. For the user: on "
-        "cartpole the design hardly matters, and the trainer's default stays \"orchid\" only "
-        "because its *actor* update (A2C) learns cartpole reliably while the pathwise actor "
-        "of \"analytic\" does not (see results/ablation.md); its design gradient is noise."),
+        "The truth is well determined for both policies (the three step sizes agree). With the "
+        "default run's policy (eval return 483; its design barely moved, to 1.01 kg / 0.96 m, "
+        "so it is checked at the default only) \"analytic\" points uphill with a norm of the "
+        "right size (cosine +0.96 at K=16, +1.00 at K=64, norm ratio 0.78 / 0.97), while the "
+        "paper's \"orchid\" changes sign between K=16 and K=64 and its intervals cover most "
+        "of [-1, 1]: its noise is larger than its signal. \"complete\" is uphill at K=16 but "
+        "its variance grows with K (norm ratio 63 at K=64). For the untrained policy "
+        "\"orchid\" is 1e-4 to 1e-3 of the truth and of unreliable sign; \"analytic\" and "
+        "\"complete\" are uphill (cosine 0.5-0.6) but short (norm ratio 0.05-0.07: the "
+        "windows cut off the long-range effect of the design). For the user: the design "
+        "gradient to trust on cartpole is \"analytic\"; the trainer's cartpole default stays "
+        "\"orchid\" only for its *controller* update, which trained cartpole in 3 of 4 seeds "
+        "where \"analytic\" trained it in none of 3 (benchmarks/RESULTS.md; with the design "
+        "frozen, 486 and 489 against 124 and 126, so the controller update is the cause) - "
+        "and the design hardly matters on cartpole."),
     "pendulum": (
-        "The clearest case. At the default design the untrained policy's truth is uphill in "
-        "pole length; \"analytic\" and \"complete\" agree with it (cosine +1.00, tight "
-        "intervals, |z| < 3), \"orchid\" has the right-looking sign but a norm ~1e-4 of the "
-        "truth and an interval over all of [-1, 1]. With the default run's policy at the design "
-        "it was trained on, \"orchid\" points *downhill* (cosine -0.99, P(uphill) 0.02 at "
-        "K=16) while \"analytic\" is +1.00 with norm ratio 0.85-0.89: ascending the paper's "
-        "estimator would make this pendulum worse, as DESIGN.md section 2 measured on a small "
-        "model. \"complete\" follows \"orchid\" here: with a trained critic its score term, "
-        "not the pathwise term, dominates and is biased. Pick \"analytic\"."),
+        "The default run (\"analytic\") moved the pendulum to 0.41 kg / 0.88 m, and its policy "
+        "only swings up there (mean return -43 there, -1259 at the default design). At its "
+        "own design the paper's \"orchid\" points **downhill** (cosine -0.99, interval "
+        "[-1.00, -0.29], P(uphill) 0.02 at K=16) while \"analytic\" is +1.00 with a tight "
+        "interval and norm ratio 0.84-0.89: ascending the paper's estimator would make this "
+        "pendulum worse, as DESIGN.md section 2 found on a small model. \"complete\" is "
+        "downhill there too: with a trained, narrow policy its score term (weights "
+        "~1/sigma) dominates and is wrong. (The truth there is flagged unstable because the "
+        "3 % step crosses a change of swing-up behaviour; the 0.3 % and 1 % steps agree to "
+        "12 %.) At the default design, and for the untrained policy, \"analytic\" and "
+        "\"complete\" agree with the truth (cosine +1.00, |z| < 5) and \"orchid\" is "
+        "undetermined (intervals over [-1, 1]) or ~1e-4 of the truth. Pick \"analytic\"."),
     "mountain_car": (
-        "One design parameter, so the cosine is a sign. With the default run's policy the truth "
-        "says a lighter car does better (at both designs); \"analytic\" has the right sign "
-        "in every case (P(uphill) 1.00), with a norm off by up to 40x at the default design "
-        "(the policy was trained at 0.51 kg, not there); \"orchid\" and \"complete\" point the "
-        "wrong way at K=32 (P(uphill) 0.00) and are undetermined at K=128. For the untrained "
-        "policy the car never reaches the goal, the return is flat in the mass (truth ~1e-4, "
-        "within its noise) and no estimator can be judged. Pick \"analytic\"."),
+        "One design parameter, so the cosine is a sign. With the default run's policy (trained "
+        "to car mass 0.51) the truth says a lighter car does better, at the default design "
+        "and at 0.51; \"analytic\" has the right sign in all four cells (P(uphill) 1.00), "
+        "though its size is off (norm ratio 42 at the default design, 0.035-0.05 at 0.51); "
+        "\"orchid\" and \"complete\" have the wrong sign at K=32 with certainty "
+        "(P(uphill) 0.00) and are undetermined at K=128. For the untrained policy the car "
+        "never reaches the goal, the return is flat in the mass (truth ~1e-4, within its "
+        "noise) and no estimator can be judged. Pick \"analytic\"."),
     "balancer": (
-        "For the untrained policy (falls within ~1 s) every estimator points uphill: \"orchid\" "
-        "with cosine +1.00 but a norm ~1e-3 of the truth, \"analytic\" and \"complete\" with "
-        "cosine ~0.5 and norm ~0.05 (they see the chassis mass, the truth weighs the upright "
-        "more). With the default run's policy (return ~960 of 1000) the truth is strongly "
-        "determined but all three estimators are noisy: \"analytic\" and \"complete\" are "
-        "uphill at K=16 (cosine ~0.7, intervals reaching below zero), and every estimator's "
-        "variance explodes at K=64 (norm ratios 1e3-1e7: gradients through 64 steps of a "
-        "balancing feedback loop). \"orchid\" is the worst (norm ratio 1e3 at K=16, sign "
-        "undetermined). Pick \"analytic\" with short windows (the default K=16)."),
+        "For the untrained policy (it falls within a second) every estimator is uphill: "
+        "\"orchid\" with cosine +1.00 but ~1e-3 of the truth's norm, \"analytic\" and "
+        "\"complete\" with cosine ~0.5 and ~0.05 of the norm. With the default run's policy "
+        "(return 962 at the default design, 981 at its own design, 0.21 m / 0.60 kg) no "
+        "estimator is determined with 1024 episodes: at K=16 \"analytic\" and \"complete\" "
+        "lean uphill at the default design (cosine ~0.7, intervals reaching below zero), "
+        "every interval at the run's design spans [-1, 1], and at K=64 every estimator's "
+        "variance explodes (norm ratios 1e3-1e7: gradients through 64 steps of a balancing "
+        "feedback loop). \"orchid\" has the largest variance everywhere. Note what the truth "
+        "says: at the default design and at the run's design a *longer* upright would score "
+        "higher here, and the chassis mass sits at its upper bound (0.6 kg); the paper's "
+        "shorter upright is not uphill on this model. Pick \"analytic\" with the short "
+        "default window (K=16), and expect noisy design steps."),
 }
 
 RECOMMENDATION = (
-    "**Recommendation.** Use `--estimator analytic` (the library's `RECOMMENDED_ESTIMATOR`, and "
-    "the default of pendulum, mountain_car and balancer): it is the only estimator that points "
-    "uphill, with a norm of the right order, on every system where the truth is determined "
-    "and the policy was trained on the design checked (pendulum, mountain_car), and it is "
-    "uphill on all four with untrained policies. The paper's \"orchid\" estimator is at best "
-    "a tiny, sign-unreliable gradient (cartpole, balancer) and points downhill on a trained "
-    "pendulum and mountain car, which is why ORCHID's design barely moves or moves the wrong "
-    "way in training (results/ablation.md). Cartpole keeps \"orchid\" as its default only "
-    "for its actor update; its design is not helped by either.")
+    "**Recommendation.** Use `--estimator analytic` (`orchid_jax.train.RECOMMENDED_ESTIMATOR`, "
+    "the default of pendulum, mountain_car and balancer): wherever the truth is determined "
+    "and the policy is the one trained on that design, it is the only estimator whose design "
+    "gradient points uphill (cartpole, pendulum, mountain_car), and it is uphill for every "
+    "untrained policy where the truth is not flat. The paper's \"orchid\" estimator is "
+    "either tiny and of unreliable sign (cartpole, balancer, every untrained policy) or "
+    "points downhill (a trained pendulum and mountain car). \"complete\" matches "
+    "\"analytic\" for untrained policies but its score term makes it noisy or wrong once the "
+    "policy is trained. Cartpole's default stays \"orchid\" for its controller update only "
+    "(see the cartpole paragraph); a variant that takes the controller update from "
+    "\"orchid\" and the design update from \"analytic\" is not built yet. Balancer: no "
+    "estimator is reliable with a trained policy; use short windows.")
 
 
 def settings(env: str, kind: tuple[str, str], window: int) -> dict:
@@ -206,22 +219,32 @@ def _cos_cell(r) -> str:
 
 
 def _policy_label(kind) -> str:
-    return {"trained": "default run", "untrained": "untrained"}[kind[0]] + \
-        ("" if kind[1] == "default" else ", run's design")
+    """Table label: whose policy, and where (the default design unless said)."""
+    return {"trained": "default run's", "untrained": "untrained"}[kind[0]] + \
+        ("" if kind[1] == "default" else ", at the run's design")
+
+
+def _title(kind) -> str:
+    who = {"trained": "the default run's policy", "untrained": "an untrained policy"}[kind[0]]
+    return who + {"default": " at the default design", "run": " at the run's final design"}[kind[1]]
 
 
 def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
     from orchid_jax import gradcheck
 
     lines = [f"# Design-gradient check: does an estimator point uphill?", "",
-             f"- command: `python {SCRIPT}{' ' + ' '.join(argv) if argv else ''}`",
+             f"- command: `python {SCRIPT}` (computes what the cache lacks; this file was "
+             f"written by `python {SCRIPT}{' ' + ' '.join(argv) if argv else ''}`)",
              f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
              f"- machine: {common.machine()}",
              f"- wall time of this invocation: {wall:.0f} s; compute of the checks shown (sum "
              f"of their `seconds`, cached included): "
              f"{sum(c.get('seconds', 0) for c in checks.values()):.0f} s",
              "- files: `results/raw/gradcheck/<system>-train/` (the default training runs), "
-             "`results/raw/gradcheck/<system>-<policy>-<design>.json` (each check)", "",
+             "`results/raw/gradcheck/<system>-<policy>-<design>.json` (each check). Some "
+             "runs and checks were first made on the same day by the same commands under "
+             "`runs/` and copied into the cache (said under each table); the script recomputed "
+             "the pendulum's untrained check and got its copy back bit for bit.", "",
              "The truth is the central finite-difference gradient of the expected undiscounted "
              "episode return over the same episodes (common random numbers); each estimator's "
              "gradient is `jax.grad` of the trainer's own loss (`Objective.loss`) through "
@@ -244,8 +267,13 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
             lines += [f"**{env}.** {NOTES[env]}", ""]
     lines += [RECOMMENDATION, "", "## Every check in full", ""]
     for (env, kind), res in checks.items():
-        lines.append(gradcheck.format_markdown(
-            res, title=f"{env}: {_policy_label(kind)} policy at the {kind[1]} design"))
+        lines.append(gradcheck.format_markdown(res, title=f"{env}: {_title(kind)}"))
+        how = f"Computed in {res['seconds']:.0f} s"
+        if res.get("copied_from"):
+            how += (f", first by `python -m orchid_jax.gradcheck {' '.join(res['argv'])}` "
+                    f"into `{res['copied_from']}` with the same settings, and copied into the "
+                    "cache")
+        lines += [how + ".", ""]
     return "\n".join(lines)
 
 
