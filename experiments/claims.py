@@ -2,8 +2,9 @@
 claims section (between the ``claims:start`` / ``claims:end`` markers; the rest of the README
 is left as it is).
 
-Each verdict is computed from the cells' summary.json files (full mode when every cell a
-claim needs exists in full mode, otherwise quick mode, and then labelled as such):
+Each verdict is computed from the cells' summary.json files: full mode as soon as any cell a
+claim needs exists in full mode (the others are then listed as pending, and a claim about
+every cell can already fail), otherwise quick mode, labelled as such:
 
 1. In every system x controller, ORCHID's median final return >= the fixed baseline's max.
 2. ORCHID converges faster than CMA-ES and random search (Table I's definition, see
@@ -38,15 +39,12 @@ PID_ENVS = ("cartpole", "pendulum", "balancer")
 
 
 def pick(results, cells):
-    """(mode, {cell: summary}) with full mode preferred when all cells are there."""
-    for mode in ("full", "quick"):
-        got = {c: common.load_cell(results, mode, c) for c in cells}
-        if all(v is not None for v in got.values()):
-            return mode, got
+    """(mode, {cell: summary}): full mode as soon as any of the cells exists in full mode
+    (the missing ones are then pending: quick cells say nothing about the paper), else quick."""
     full = {c: common.load_cell(results, "full", c) for c in cells}
-    quick = {c: common.load_cell(results, "quick", c) for c in cells}
-    nf, nq = sum(v is not None for v in full.values()), sum(v is not None for v in quick.values())
-    return ("full", full) if nf >= nq and nf > 0 else ("quick", quick)
+    if any(v is not None for v in full.values()):
+        return "full", full
+    return "quick", {c: common.load_cell(results, "quick", c) for c in cells}
 
 
 def returns(s):
@@ -106,8 +104,8 @@ def claim1(results):  # noqa: C901 (one table, one diagnosis)
                "supported" if not fails else "not supported")
     out = [f"### 1. ORCHID's median final return >= the fixed baseline's maximum: "
            f"{label(mode, verdict)}", "",
-           f"{len(groups) - pending - len(fails)} of {len(groups)} system x controller cells "
-           f"hold ({mode} mode, fig3 cells).", "",
+           f"Of {len(groups)} system x controller cells: {len(groups) - pending - len(fails)} "
+           f"hold, {len(fails)} fail, {pending} pending ({mode} mode, fig3 cells).", "",
            "| system | controller | ORCHID median | fixed max | verdict |", "|---|---|---|---|---|",
            *rows, ""]
     if fails:
@@ -274,8 +272,9 @@ def claim4(results):
 def build(results: pathlib.Path) -> str:
     parts = [START, "## Claims (computed by `experiments/claims.py` from the results files)", "",
              f"Generated {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}. "
-             "Each verdict uses the full-mode cells when all of a claim's cells exist in full "
-             "mode, else the quick-mode ones (labelled). Do not edit this section by hand; "
+             "Each verdict uses the full-mode cells as soon as any of a claim's cells exists in "
+             "full mode (the rest are pending), else the quick-mode ones (labelled). Do not edit "
+             "this section by hand; "
              "rerun `python experiments/claims.py`.", ""]
     for fn in (claim1, claim2, claim3, claim4):
         parts += fn(results)

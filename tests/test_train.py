@@ -46,9 +46,10 @@ def _setup(obj, seed=0):
 
 
 def _design_grad(obj, params, carries, key):
-    grads, aux = jax.grad(obj.loss, has_aux=True)(params, carries, key,
-                                                  obj.env.design_space.bound)
-    return grads, aux
+    # jitted: one compile instead of op-by-op dispatch of the differentiated physics
+    grad = jax.jit(lambda p, c, k: jax.grad(obj.loss, has_aux=True)(
+        p, c, k, obj.env.design_space.bound))
+    return grad(params, carries, key)
 
 
 @pytest.fixture(scope="module")
@@ -85,17 +86,19 @@ def test_eq8_by_hand(x64):
 
     w = params["design"]
     q0 = jnp.concatenate([data0.qpos, data0.qvel])
+    # Each piece jitted once (the Jacobians of one step w.r.t. q, a and w in one program).
+    f_j, mu_j = jax.jit(f), jax.jit(mu)
+    dmu_j = jax.jit(jax.jacobian(mu))
+    df_j = jax.jit(jax.jacobian(f, argnums=(0, 1, 2)))
     # Forward pass with the sampled actions (as in the trainer: a_t = mu(s_t) + sigma eps_t).
     qs = [q0]
     for t in range(2):
-        qs.append(f(qs[-1], jnp.asarray(acts[t]), w))
+        qs.append(f_j(qs[-1], jnp.asarray(acts[t]), w))
     # dJ_t/dmu_t for J_t = -(A_t / K) log N(a_t; mu_t, sigma): -(A_t / K) (a_t - mu_t) / sigma^2.
     K = 3
-    dj_dmu = [-(adv[t] / K) * (acts[t] - mu(qs[t])) * inv_sigma * inv_sigma for t in range(3)]
-    dmu_ds = [jax.jacobian(mu)(qs[t]) for t in range(3)]            # (1, 4)
-    df_ds = [jax.jacobian(f, 0)(qs[t], jnp.asarray(acts[t]), w) for t in range(2)]
-    df_da = [jax.jacobian(f, 1)(qs[t], jnp.asarray(acts[t]), w) for t in range(2)]
-    df_dv = [jax.jacobian(f, 2)(qs[t], jnp.asarray(acts[t]), w) for t in range(2)]
+    dj_dmu = [-(adv[t] / K) * (acts[t] - mu_j(qs[t])) * inv_sigma * inv_sigma for t in range(3)]
+    dmu_ds = [dmu_j(qs[t]) for t in range(3)]                        # (1, 4)
+    df_ds, df_da, df_dv = zip(*(df_j(qs[t], jnp.asarray(acts[t]), w) for t in range(2)))
     # eq. (8): ds1/dv = df/dv; ds2/dv = df/dv + (df/ds + df/da dmu/ds) ds1/dv.
     ds1 = df_dv[0]
     ds2 = df_dv[1] + (df_ds[1] + df_da[1] @ dmu_ds[1]) @ ds1
@@ -126,7 +129,7 @@ def test_critic_loss_reaches_only_the_critic(x64):
     def critic_loss(p):
         return obj.loss(p, carries, key, env.design_space.bound)[1]["critic_loss"]
 
-    g = jax.grad(critic_loss)(params)
+    g = jax.jit(jax.grad(critic_loss))(params)
     assert float(jnp.linalg.norm(g["design"])) == 0.0
     assert all(float(jnp.max(jnp.abs(x))) == 0.0 for x in jax.tree.leaves(g["actor"]))
     assert max(float(jnp.max(jnp.abs(x))) for x in jax.tree.leaves(g["critic"])) > 0.0
