@@ -235,7 +235,13 @@ def header(title: str, mode: str, argv: list[str], wall_s: float, cells: list[di
         lines += ["> **QUICK MODE: tiny budgets (16 updates of 16 envs, 3 seeds), not the "
                   "paper's. These numbers only show that the pipeline runs; rerun without "
                   "`--quick` to replace them.**", ""]
-    lines += [f"- command: `{cmd}`",
+    cmd_line = f"- command: `{cmd}`"
+    if "--report-only" in argv:
+        rest = " ".join(a for a in argv if a != "--report-only")
+        cmd_line += (f" (rewritten from the cached cells; they are computed by `python "
+                     f"{script}{' ' + rest if rest else ''}`; each cell's own command is in "
+                     "its summary.json)")
+    lines += [cmd_line,
               f"- date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
               f"- machine: {machine()}",
               f"- wall time of this invocation: {wall_s:.0f} s; training compute in the "

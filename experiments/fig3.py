@@ -90,6 +90,20 @@ def report(args, cells, wall_s):
         if present:
             ax.boxplot([data[i] for i in present], positions=[i + 1 for i in present],
                        whis=(0, 100), widths=0.6)
+            rng = np.random.default_rng(0)
+            for i in present:  # every seed, jittered sideways
+                ax.plot(i + 1 + rng.uniform(-0.15, 0.15, len(data[i])), data[i], ".",
+                        color="tab:blue", alpha=0.5, ms=4)
+            from orchid_jax.envs import make
+
+            ax.axhline(make(env).solved_threshold, ls="--", lw=0.8, color="gray")
+            ax.text(0.02, 0.02, "dashed: solved", transform=ax.transAxes, fontsize=7,
+                    color="gray")
+        pending = [labels[i] for i in range(len(labels)) if i not in present]
+        if pending:
+            ax.text(0.5, 0.93 if present else 0.5, "pending: " + ", ".join(pending),
+                    transform=ax.transAxes,
+                    ha="center", fontsize=8, color="gray")
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30)
         ax.set_title(f"{env} / {'A2C (MLP)' if ctrl == 'mlp' else 'PID'}", fontsize=9)
         ax.grid(axis="y", alpha=0.3)
