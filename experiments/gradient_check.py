@@ -115,9 +115,11 @@ RECOMMENDATION = (
 
 def settings(env: str, kind: tuple[str, str], window: int) -> dict:
     episodes, batch = EPISODES.get(env, DEFAULT_EPISODES)
+    # the run's configuration too: a retrained default run invalidates its checks
     return dict(policy=kind[0], design=kind[1], estimators=list(ESTIMATORS),
                 windows=[window, 4 * window], episodes=episodes, batch=batch, seed=SEED,
-                critic="run" if kind[0] == "trained" else "fresh")
+                critic="run" if kind[0] == "trained" else "fresh",
+                train_config=default_config(env))
 
 
 def run_dir(results: pathlib.Path, env: str) -> pathlib.Path:
