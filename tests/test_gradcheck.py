@@ -177,7 +177,9 @@ _ENVS: dict = {}
 
 def _check(reward_on_next=True, m=1.0):
     # One env instance per variant, so that checks of the same setup share compiled programs.
-    env = _ENVS.setdefault(reward_on_next, PointMass(reward_on_next))
+    if reward_on_next not in _ENVS:
+        _ENVS[reward_on_next] = PointMass(reward_on_next)
+    env = _ENVS[reward_on_next]
     pol = LinearPolicy()
     w = env.design_space.unbound(jnp.asarray([m], jnp.float32))
     return DesignGradientCheck(env, pol, pol.init(None), ZeroCritic(), {}, w,
