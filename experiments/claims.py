@@ -250,9 +250,21 @@ def claim4(results):
            "paper: 17 cm, 404 g.", "",
            "| controller | upright length | chassis mass | verdict |", "|---|---|---|---|",
            *rows, ""]
+    truth = _balancer_truth(results)
+    if truth:
+        out += ["The true design gradient at the default design (finite differences, "
+                "results/gradient_check.md; return per unit): " + "; ".join(
+                    f"{who}: {t['upright_length']:+.3g} per m of upright, "
+                    f"{t['chassis_mass']:+.3g} per kg of chassis" for who, t in truth.items())
+                + ". Positive means more scores higher on this model.", ""]
     if verdicts and not all(verdicts):
         notes = []
-        if not all(heavier_all):
+        if truth and not all(heavier_all) and all(t["chassis_mass"] > 0 for t in truth.values()):
+            notes.append("the chassis did not get heavier although a heavier chassis is "
+                         "uphill here (above): the estimator did not find that direction "
+                         "(results/gradient_check.md: the paper's estimator is 1e-3 of the "
+                         "truth for an untrained policy and undetermined for a trained one)")
+        elif not all(heavier_all):
             notes.append("the chassis did not get heavier. In this model the chassis box is "
                          "centred on the axle, so its mass adds to the translating mass but "
                          "neither a gravity torque nor much pitch inertia; on the real robot "
@@ -260,12 +272,35 @@ def claim4(results):
                          "extra mass steadies the upright. A heavier chassis has less to offer "
                          "here, so a weak design gradient need not point that way")
         if not all(shorter_all):
-            notes.append("the upright did not get shorter: ORCHID's design gradient did not "
-                         "favour the faster-falling short pendulum over the longer, slower one")
+            if truth and all(t["upright_length"] > 0 for t in truth.values()):
+                notes.append("the upright did not get shorter, and on this model a shorter "
+                             "upright is not uphill: the true gradient (above) favours a "
+                             "longer, slower-falling one")
+            else:
+                notes.append("the upright did not get shorter: ORCHID's design gradient did "
+                             "not favour the faster-falling short pendulum over the longer, "
+                             "slower one")
         if mode == "quick":
             notes.append("quick mode: 16 updates cannot move the design far in any direction")
         out += ["Likely causes (hypotheses, from the numbers above): " + "; ".join(notes) + ".",
                 ""]
+    return out
+
+
+def _balancer_truth(results) -> dict:
+    """The finite-difference design gradient of the balancer at its default design, per
+    policy, from the design-gradient check's cache (empty when it has not been run)."""
+    import json
+
+    out = {}
+    for kind, who in (("trained", "default run's policy"), ("untrained", "untrained policy")):
+        path = pathlib.Path(results) / "raw" / "gradcheck" / f"balancer-{kind}-default.json"
+        try:
+            r = json.loads(path.read_text())
+            g = r["per_window"][0]["truth"]["gradient"]
+            out[who] = dict(zip(r["design"], g))
+        except (OSError, ValueError, KeyError, IndexError):
+            continue
     return out
 
 
