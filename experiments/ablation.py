@@ -6,7 +6,7 @@ term) and with the paper's estimator but a critic that does not see the design
 (``--no-critic-design``), beside ``fixed`` at the default design. Final evaluation return
 and final design over seeds. The ``orchid`` and ``fixed`` cells are fig3's.
 
-    python experiments/ablation.py [--quick] [--env cartpole --env balancer]
+    python experiments/ablation.py [--quick] [--env pendulum ...]   # full mode: all four systems
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def report(args, cells, wall_s):
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--no-complete", action="store_true", help="skip the complete estimator")
-    args = common.parse_common(p, default_envs=("cartpole", "balancer"),
+    args = common.parse_common(p, default_envs=common.ENVS,
                                quick_envs=("cartpole",))
     t0 = time.perf_counter()
     cells = [c for c in cells_for(args.envs)
