@@ -2,7 +2,8 @@
 
 ORCHID (MLP controller) trained with each estimator (``orchid``: the paper's, ``analytic``:
 differentiable window return plus critic, ``complete``: pathwise reward term plus score
-term) and with the paper's estimator but a critic that does not see the design
+term, ``hybrid``: the paper's controller update with the analytic design update) and with
+the paper's estimator but a critic that does not see the design
 (``--no-critic-design``), beside ``fixed`` at the default design. Final evaluation return
 and final design over seeds. The ``orchid`` and ``fixed`` cells are fig3's.
 
@@ -26,7 +27,8 @@ ROWS = (("fixed", "", "– (design frozen)", "yes"),
         ("orchid", "", "orchid (paper)", "yes"),
         ("orchid", "nocritic", "orchid (paper)", "no"),
         ("orchid", "analytic", "analytic", "yes"),
-        ("orchid", "complete", "complete", "yes"))
+        ("orchid", "complete", "complete", "yes"),
+        ("orchid", "hybrid", "hybrid (orchid controller, analytic design)", "yes"))
 
 
 def cells_for(envs):

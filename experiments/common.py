@@ -49,7 +49,8 @@ FULL_SEARCH = dict(population=6, generations=4, inner_fraction=8)
 QUICK_SEARCH = dict(population=2, generations=2, inner_fraction=2)
 #: variants of the ablation: (estimator, critic conditioned)
 VARIANTS = {"": (PAPER_ESTIMATOR, True), "analytic": ("analytic", True),
-            "complete": ("complete", True), "nocritic": (PAPER_ESTIMATOR, False)}
+            "complete": ("complete", True), "nocritic": (PAPER_ESTIMATOR, False),
+            "hybrid": ("hybrid", True)}
 
 
 def controllers(env: str) -> tuple[str, ...]:

@@ -45,21 +45,20 @@ MOVED = 0.05
 
 NOTES = {
     "cartpole": (
-        "The truth is well determined for both policies (the three step sizes agree). With the "
-        "default run's policy (eval return 483; its design barely moved, to 1.01 kg / 0.96 m, "
-        "so it is checked at the default only) \"analytic\" points uphill with a norm of the "
-        "right size (cosine +0.96 at K=16, +1.00 at K=64, norm ratio 0.78 / 0.97), while the "
-        "paper's \"orchid\" changes sign between K=16 and K=64 and its intervals cover most "
-        "of [-1, 1]: its noise is larger than its signal. \"complete\" is uphill at K=16 but "
-        "its variance grows with K (norm ratio 63 at K=64). For the untrained policy "
-        "\"orchid\" is 1e-4 to 1e-3 of the truth and of unreliable sign; \"analytic\" and "
-        "\"complete\" are uphill (cosine 0.5-0.6) but short (norm ratio 0.05-0.07: the "
-        "windows cut off the long-range effect of the design). For the user: the design "
-        "gradient to trust on cartpole is \"analytic\"; the trainer's cartpole default stays "
-        "\"orchid\" only for its *controller* update, which trained cartpole in 3 of 4 seeds "
-        "where \"analytic\" trained it in none of 3 (benchmarks/RESULTS.md; with the design "
-        "frozen, 486 and 489 against 124 and 126, so the controller update is the cause) - "
-        "and the design hardly matters on cartpole."),
+        "The truth is well determined for every policy (the three step sizes agree). The "
+        "default run (\"hybrid\": the paper's controller update, the analytic design update) "
+        "reached 496 and moved the design to 1.35 kg / 0.48 m. With its policy, at the default "
+        "design and at its own, \"analytic\" points uphill with tight intervals (cosine "
+        "+0.91/+1.00 and +0.94/+1.00 at K=16/64, norm ratio 0.33-0.90), while the paper's "
+        "\"orchid\" flips sign between K=16 and K=64 with intervals over most of [-1, 1] "
+        "(its noise is larger than its signal) and \"complete\"'s variance grows with K "
+        "(norm ratio 14-81 at K=64). For the untrained policy \"orchid\" is 1e-4 to 1e-3 "
+        "of the truth and of unreliable sign; \"analytic\" and \"complete\" are uphill "
+        "(cosine 0.5-0.6) but short (norm ratio 0.05-0.07: the windows cut off the long-range "
+        "effect of the design). For the user: take the design update from \"analytic\". "
+        "Its pathwise *controller* update is what fails on cartpole (with the design frozen "
+        "\"analytic\" reached 124 and 126 where \"orchid\" reached 486 and 489; "
+        "benchmarks/RESULTS.md), which is why cartpole's default is \"hybrid\"."),
     "pendulum": (
         "The default run (\"analytic\") moved the pendulum to 0.41 kg / 0.88 m, and its policy "
         "only swings up there (mean return -43 there, -1259 at the default design). At its "
@@ -99,18 +98,18 @@ NOTES = {
 }
 
 RECOMMENDATION = (
-    "**Recommendation.** Use `--estimator analytic` (`orchid_jax.train.RECOMMENDED_ESTIMATOR`, "
-    "the default of pendulum, mountain_car and balancer): wherever the truth is determined "
-    "and the policy is the one trained on that design, it is the only estimator whose design "
-    "gradient points uphill (cartpole, pendulum, mountain_car), and it is uphill for every "
-    "untrained policy where the truth is not flat. The paper's \"orchid\" estimator is "
-    "either tiny and of unreliable sign (cartpole, balancer, every untrained policy) or "
-    "points downhill (a trained pendulum and mountain car). \"complete\" matches "
-    "\"analytic\" for untrained policies but its score term makes it noisy or wrong once the "
-    "policy is trained. Cartpole's default stays \"orchid\" for its controller update only "
-    "(see the cartpole paragraph); a variant that takes the controller update from "
-    "\"orchid\" and the design update from \"analytic\" is not built yet. Balancer: no "
-    "estimator is reliable with a trained policy; use short windows.")
+    "**Recommendation.** Take the design update from `analytic`: wherever the truth is "
+    "determined and an estimator can be told from noise with a trained policy (cartpole, "
+    "pendulum, mountain_car) it is the only one that points uphill, and it is uphill for every "
+    "untrained policy whose return is not flat in the design. The paper's \"orchid\" "
+    "estimator is either tiny and of unreliable sign (cartpole, balancer, every untrained "
+    "policy) or points downhill (a trained pendulum and mountain car). \"complete\" matches "
+    "\"analytic\" for untrained policies, but its score term makes it noisy or wrong once "
+    "the policy is trained. So the library's defaults are `analytic` (pendulum, mountain_car, "
+    "balancer; `orchid_jax.train.RECOMMENDED_ESTIMATOR`) and, where the pathwise controller "
+    "update fails (cartpole), `hybrid`, whose design gradient is exactly `analytic`'s "
+    "(tests/test_train.py). On the balancer with a trained policy no estimator is reliable "
+    "with 1024 episodes: use the short default window (K=16) and expect noisy design steps.")
 
 
 def settings(env: str, kind: tuple[str, str], window: int) -> dict:
@@ -246,7 +245,8 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
              "`results/raw/gradcheck/<system>-<policy>-<design>.json` (each check). Some "
              "runs and checks were first made on the same day by the same commands under "
              "`runs/` and copied into the cache (said under each table); the script recomputed "
-             "the pendulum's untrained check and got its copy back bit for bit.", "",
+             "the untrained checks of pendulum and cartpole and got their copies back bit for "
+             "bit.", "",
              "The truth is the central finite-difference gradient of the expected undiscounted "
              "episode return over the same episodes (common random numbers); each estimator's "
              "gradient is `jax.grad` of the trainer's own loss (`Objective.loss`) through "

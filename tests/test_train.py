@@ -121,6 +121,26 @@ def test_window_one_gives_no_design_gradient(x64):
             assert norm > 1e-8
 
 
+def test_hybrid_takes_each_gradient_from_its_estimator(x64):
+    """"hybrid": actor and critic gradients are exactly "orchid"'s, the design's exactly
+    "analytic"'s (same window, same key)."""
+    env = orchid_jax.make("cartpole")
+    grads = {}
+    for est in ("orchid", "analytic", "hybrid"):
+        obj = _objective(env, window=3, estimator=est)
+        params, carries, key = _setup(obj)
+        grads[est], _ = _design_grad(obj, params, carries, key)
+    h = grads["hybrid"]
+    for part in ("actor", "critic"):
+        for a, b in zip(jax.tree.leaves(h[part]), jax.tree.leaves(grads["orchid"][part])):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(h["design"]), np.asarray(grads["analytic"]["design"]),
+                               rtol=1e-10, atol=1e-14)
+    # the two design gradients differ, so the test can tell which one hybrid took
+    assert not np.allclose(np.asarray(grads["orchid"]["design"]),
+                           np.asarray(grads["analytic"]["design"]), rtol=1e-3)
+
+
 def test_critic_loss_reaches_only_the_critic(x64):
     env = orchid_jax.make("cartpole")
     obj = _objective(env, window=3)

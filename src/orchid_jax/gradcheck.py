@@ -76,6 +76,10 @@ import numpy as np
 
 from orchid_jax.objective import ESTIMATORS, EnvCarry, Objective
 
+#: the estimators a check covers by default: "hybrid"'s design gradient is exactly "analytic"'s
+#: (tested in tests/test_train.py), so checking it again would only repeat "analytic"
+DEFAULT_ESTIMATORS = ("orchid", "analytic", "complete")
+
 __all__ = ["DesignGradientCheck", "ZeroCritic", "SingleEpisode", "load_run", "format_table",
            "format_markdown", "main", "DEFAULT_FD_STEPS"]
 
@@ -312,7 +316,7 @@ class DesignGradientCheck:
         """Per-episode estimates of dJ/dw and the episodes' returns at w.
 
         Args:
-          estimator: "orchid", "analytic" or "complete".
+          estimator: "orchid", "analytic", "complete" or "hybrid".
           window: K.
           keys: episode keys, shape (n, 2).
 
@@ -347,7 +351,7 @@ class DesignGradientCheck:
         diff = ret[:, 0::2] - ret[:, 1::2]                                 # (n, s*d)
         return diff.reshape(-1, s, d) / dw[None]
 
-    def run(self, estimators: Sequence[str] = ESTIMATORS, windows: Sequence[int] = (16,), *,
+    def run(self, estimators: Sequence[str] = DEFAULT_ESTIMATORS, windows: Sequence[int] = (16,), *,
             episodes: int = 1024, batch_size: int = 256,
             fd_fractions: Sequence[float] = DEFAULT_FD_STEPS, seed: int = 0,
             bootstrap: int = 2000, confidence: float = 0.95,
@@ -786,8 +790,10 @@ def build_parser():
                    help="'default' (the env's default design), 'run' (the run's final design) "
                         "or comma-separated SI values (default: default)")
     p.add_argument("--estimators", type=_csv("estimator names", str),
-                   default=list(ESTIMATORS),
-                   help=f"comma-separated, from {','.join(ESTIMATORS)} (default: all)")
+                   default=list(DEFAULT_ESTIMATORS),
+                   help=f"comma-separated, from {','.join(ESTIMATORS)} (default: "
+                        f"{','.join(DEFAULT_ESTIMATORS)}; hybrid's design gradient is "
+                        "analytic's)")
     p.add_argument("--windows", type=_csv("integers", int), default=None,
                    help="comma-separated window lengths K (default: the run's or the system's "
                         "training window)")

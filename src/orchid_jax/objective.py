@@ -18,6 +18,11 @@ the critic at the window end and on truncation, not on termination) and
   ``J = -(1/K) [sum_t r_t + sum_t A_t log N(a_t; mu(s_t), sigma)]`` with ``a_t`` a constant,
   so the design gets the pathwise reward term plus the score term, and theta the plain
   policy gradient.
+- ``"hybrid"``: theta and phi get exactly the ``"orchid"`` gradient and the design exactly
+  the ``"analytic"`` one (the paper's controller update, the design update that
+  results/gradient_check.md finds uphill): the sum of the ``"orchid"`` loss with the design
+  held constant and the ``"analytic"`` window return with actor and critic held constant.
+  Both windows see the same key, so they are the same trajectory; it costs two rollouts.
 
 All three add the entropy bonus ``-beta H`` and the critic loss (eq. 10 with the n-step
 target) ``c_v mean (stop_grad(R_t) - V_phi(stop_grad(s_t), stop_grad(v)))^2``, whose
@@ -36,7 +41,7 @@ from flax import struct
 from orchid_jax.envs.base import Env, State
 from orchid_jax.policies import gaussian_entropy, gaussian_log_prob
 
-ESTIMATORS = ("orchid", "analytic", "complete")
+ESTIMATORS = ("orchid", "analytic", "complete", "hybrid")
 
 sg = jax.lax.stop_gradient
 
@@ -64,7 +69,7 @@ class Objective:
       env: the environment.
       policy: an ``MLPPolicy`` or ``PIDPolicy``.
       critic: a ``Critic``.
-      estimator: "orchid", "analytic" or "complete".
+      estimator: "orchid", "analytic", "complete" or "hybrid".
       window: K, steps per window (gradient horizon).
       gamma: discount.
       entropy_coef: beta, weight of the entropy bonus.
@@ -156,6 +161,8 @@ class Objective:
           (total loss, aux) where aux holds the next carries, the design v, the loss terms
           and the finished episodes' returns.
         """
+        if self.estimator == "hybrid":
+            return self._hybrid_loss(params, carries, key, design_bound)
         w = params["design"] if self.design_trainable else sg(params["design"])
         v = design_bound(w)
         sys = self.env.system(v)
@@ -202,3 +209,18 @@ class Objective:
                    finished_count=jnp.sum(rec["finished"]),
                    mean_reward=jnp.mean(sg(rec["reward"])))
         return total, aux
+
+    def _hybrid_loss(self, params, carries, key, design_bound):
+        """"hybrid": the "orchid" loss for theta and phi plus the "analytic" window return
+        for the design (each with the other's parameters held constant)."""
+        controller = dataclasses.replace(self, estimator="orchid")
+        total, aux = controller.loss(dict(params, design=sg(params["design"])), carries, key,
+                                     design_bound)
+        if not self.design_trainable:
+            return total, aux
+        design = dataclasses.replace(self, estimator="analytic", entropy_coef=0.0,
+                                     value_coef=0.0)
+        fixed = dict(actor=sg(params["actor"]), critic=sg(params["critic"]),
+                     design=params["design"])
+        design_term, _ = design.loss(fixed, carries, key, design_bound)
+        return total + design_term, aux

@@ -39,7 +39,8 @@ class TrainConfig:
       env: system name (``orchid_jax.list_envs()``).
       controller: "mlp" or "pid".
       method: "orchid" (design trained) or "fixed" (design frozen at its initial value).
-      estimator: design-gradient estimator, "orchid", "analytic" or "complete".
+      estimator: design-gradient estimator, "orchid", "analytic", "complete" or "hybrid"
+        (see :mod:`orchid_jax.objective`).
       num_envs: parallel environments per seed.
       window: K, steps per gradient window (and per update).
       total_steps: environment steps per seed (rounded down to whole updates).
@@ -114,15 +115,17 @@ class TrainConfig:
 
 
 #: Per-system defaults. Measured on this code (2-core CPU, eval return of the deterministic
-#: policy; benchmarks/RESULTS.md): cartpole/mlp with the paper's "orchid" estimator solved 3
-#: of 4 seeds at 300k steps (483, 416, 492, 79), "complete" 1 of 4 (its design steps made the
-#: cart heavier, 1.35-1.64 kg) and "analytic" 0 of 1 (214: the +1-alive reward gives the
-#: pathwise actor gradient little to work with); pendulum/mlp "analytic" -35 at 500k
-#: ("orchid" -1024 at 1M); mountain_car/mlp "analytic" 97 at 300k ("orchid", "complete"
-#: never reached the goal); balancer/mlp "analytic" 989 at 500k ("orchid" collapsed to 13).
+#: policy; benchmarks/RESULTS.md): cartpole/mlp, 4 seeds at 300k steps, "hybrid" 496, 164,
+#: 491, 491 (3 of 4 above the 450 threshold; cart 1.29-1.41 kg, pole 0.27-0.68 m), the
+#: paper's "orchid" 483, 416, 492, 79 (2 of 4; the design barely moved), "complete" 1 of 4
+#: and "analytic" 0 of 3 (its pathwise controller update fails on cartpole even with the
+#: design frozen: 124, 126); pendulum/mlp "analytic" -35 at 500k ("orchid" -1024 at 1M);
+#: mountain_car/mlp "analytic" 97 at 300k ("orchid", "complete" never reached the goal);
+#: balancer/mlp "analytic" 989 at 500k ("orchid" collapsed to 13). The design update of
+#: every default is "analytic"'s, the one results/gradient_check.md finds uphill.
 DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
     "cartpole": {"common": dict(num_envs=64, window=16, total_steps=300_000,
-                                estimator="orchid"),
+                                estimator="hybrid"),
                  "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
     "pendulum": {"common": dict(num_envs=64, window=16, total_steps=500_000),
                  "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
