@@ -155,7 +155,9 @@ def test_critic_loss_reaches_only_the_critic(x64):
     assert max(float(jnp.max(jnp.abs(x))) for x in jax.tree.leaves(g["critic"])) > 0.0
 
 
-TINY = dict(num_envs=8, window=4, total_steps=8 * 4 * 3, eval_episodes=2)
+# "orchid" (one rollout per window) keeps these compiles short; the default cartpole
+# estimator ("hybrid") is trained in test_short_cartpole_run_learns and the CLI tests.
+TINY = dict(num_envs=8, window=4, total_steps=8 * 4 * 3, eval_episodes=2, estimator="orchid")
 
 
 def test_fixed_method_freezes_design_and_optimizer_groups():
