@@ -66,11 +66,7 @@ def main():
     t0 = time.perf_counter()
     cells = [c for c in cells_for(args.envs)
              if not (args.no_complete and c.variant == "complete")]
-    if not args.report_only:
-        for c in cells:
-            common.run_cell(args.results, args.mode, c, quiet=args.quiet)
-            report(args, cells, time.perf_counter() - t0)
-    report(args, cells, time.perf_counter() - t0)
+    common.run_and_report(args, cells, report, t0)
     print(f"wrote {args.results / 'ablation.md'}")
 
 

@@ -295,6 +295,26 @@ def parse_common(parser, default_envs=ENVS, quick_envs=("cartpole",)):
     return args
 
 
+def run_and_report(args, cells, report, t0: float) -> None:
+    """Train the cells one at a time (unless ``--report-only``), rewriting the report after
+    each, so an interrupted run leaves its tables up to date; then write it once more."""
+    if not args.report_only:
+        for c in cells:
+            run_cell(args.results, args.mode, c, quiet=args.quiet)
+            report(args, cells, time.perf_counter() - t0)
+    report(args, cells, time.perf_counter() - t0)
+
+
+def save_figure(fig, path: pathlib.Path) -> None:
+    """Write a matplotlib figure as PNG atomically (temp file, then rename) and close it."""
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
 def suptitle(fig, title: str, mode: str) -> None:
     if mode == "quick":
         fig.suptitle("QUICK MODE (tiny budgets, not the paper's)\n" + title, fontsize=8,

@@ -112,11 +112,7 @@ def report(args, cells, wall_s):
     common.suptitle(fig, "Fig. 3 reproduction: final return over seeds\n(box: quartiles, "
                          "whiskers: min/max)", args.mode)
     fig.tight_layout()
-    png = args.results / "fig3.png"
-    tmp = png.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(png)
+    common.save_figure(fig, args.results / "fig3.png")
     lines += ["", f"![fig3](fig3.png)", ""]
     common.write_text(args.results / "fig3.md", "\n".join(lines))
 
@@ -131,11 +127,7 @@ def main():
     if args.controller is None and args.quick:
         args.controller = ["mlp"]
     cells = cells_for(args.envs, args.controller)
-    if not args.report_only:
-        for c in cells:  # one system at a time, tables rewritten as cells land
-            common.run_cell(args.results, args.mode, c, quiet=args.quiet)
-            report(args, cells, time.perf_counter() - t0)
-    report(args, cells, time.perf_counter() - t0)
+    common.run_and_report(args, cells, report, t0)
     print(f"wrote {args.results / 'fig3.md'} and {args.results / 'fig3.png'}")
 
 

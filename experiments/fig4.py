@@ -85,11 +85,7 @@ def report(args, cells, wall_s):
     common.suptitle(fig, "Fig. 4 reproduction: median, min, max over seeds (hatched: median "
                          "not solved; bars capped at the budget)", args.mode)
     fig.tight_layout()
-    png = args.results / "fig4.png"
-    tmp = png.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(png)
+    common.save_figure(fig, args.results / "fig4.png")
     lines += ["", "![fig4](fig4.png)", ""]
     common.write_text(args.results / "fig4.md", "\n".join(lines))
 
@@ -99,11 +95,7 @@ def main():
     args = common.parse_common(p)
     t0 = time.perf_counter()
     cells = [Cell(env, "mlp", m) for env in args.envs for m in METHODS]
-    if not args.report_only:
-        for c in cells:
-            common.run_cell(args.results, args.mode, c, quiet=args.quiet)
-            report(args, cells, time.perf_counter() - t0)
-    report(args, cells, time.perf_counter() - t0)
+    common.run_and_report(args, cells, report, t0)
     print(f"wrote {args.results / 'fig4.md'} and {args.results / 'fig4.png'}")
 
 

@@ -101,11 +101,7 @@ def main():
         args.controller = ["mlp"]
     t0 = time.perf_counter()
     cells = cells_for(args.envs, args.controller)
-    if not args.report_only:
-        for c in cells:
-            common.run_cell(args.results, args.mode, c, quiet=args.quiet)
-            report(args, cells, time.perf_counter() - t0)
-    report(args, cells, time.perf_counter() - t0)
+    common.run_and_report(args, cells, report, t0)
     print(f"wrote {args.results / 'table1.md'}")
 
 
