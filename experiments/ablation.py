@@ -66,7 +66,7 @@ def main():
     t0 = time.perf_counter()
     cells = [c for c in cells_for(args.envs)
              if not (args.no_complete and c.variant == "complete")]
-    common.run_and_report(args, cells, report, t0)
+    common.run_and_report(args, cells, cells_for(args.report_envs), report, t0)
     print(f"wrote {args.results / 'ablation.md'}")
 
 

@@ -288,21 +288,26 @@ def parse_common(parser, default_envs=ENVS, quick_envs=("cartpole",)):
                         help="do not train: write the tables from the cells already present")
     args = parser.parse_args()
     args.mode = "quick" if args.quick else "full"
-    args.envs = tuple(args.env) if args.env else (quick_envs if args.quick else default_envs)
+    defaults = quick_envs if args.quick else default_envs
+    args.envs = tuple(args.env) if args.env else defaults
+    # A report shows the mode's systems and any selected ones, so training one system at a
+    # time (--env) keeps the others' rows (cached, or pending) instead of dropping them.
+    args.report_envs = tuple(e for e in ENVS if e in set(defaults) | set(args.envs))
     args.results = pathlib.Path(args.results_dir)
     args.results.mkdir(parents=True, exist_ok=True)
     args.argv = sys.argv[1:]
     return args
 
 
-def run_and_report(args, cells, report, t0: float) -> None:
-    """Train the cells one at a time (unless ``--report-only``), rewriting the report after
-    each, so an interrupted run leaves its tables up to date; then write it once more."""
+def run_and_report(args, cells, shown, report, t0: float) -> None:
+    """Train ``cells`` one at a time (unless ``--report-only``), rewriting the report of
+    ``shown`` (a superset: the cells the table covers) after each, so an interrupted run
+    leaves its tables up to date; then write it once more."""
     if not args.report_only:
         for c in cells:
             run_cell(args.results, args.mode, c, quiet=args.quiet)
-            report(args, cells, time.perf_counter() - t0)
-    report(args, cells, time.perf_counter() - t0)
+            report(args, shown, time.perf_counter() - t0)
+    report(args, shown, time.perf_counter() - t0)
 
 
 def save_figure(fig, path: pathlib.Path) -> None:

@@ -36,6 +36,13 @@ def cells_for(envs, controllers=None):
     return out
 
 
+def shown_cells(args):
+    """The cells fig3's (and table1's) report covers: the mode's systems and controllers plus
+    any selected on the command line."""
+    ctrls = None if args.mode == "full" else sorted({"mlp", *(args.controller or [])})
+    return cells_for(args.report_envs, ctrls)
+
+
 def stats(values):
     v = np.asarray([x for x in values if x is not None], float)
     if v.size == 0:
@@ -127,7 +134,7 @@ def main():
     if args.controller is None and args.quick:
         args.controller = ["mlp"]
     cells = cells_for(args.envs, args.controller)
-    common.run_and_report(args, cells, report, t0)
+    common.run_and_report(args, cells, shown_cells(args), report, t0)
     print(f"wrote {args.results / 'fig3.md'} and {args.results / 'fig3.png'}")
 
 

@@ -95,7 +95,8 @@ def main():
     args = common.parse_common(p)
     t0 = time.perf_counter()
     cells = [Cell(env, "mlp", m) for env in args.envs for m in METHODS]
-    common.run_and_report(args, cells, report, t0)
+    shown = [Cell(env, "mlp", m) for env in args.report_envs for m in METHODS]
+    common.run_and_report(args, cells, shown, report, t0)
     print(f"wrote {args.results / 'fig4.md'} and {args.results / 'fig4.png'}")
 
 

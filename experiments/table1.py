@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import common  # noqa: E402
 from common import Cell  # noqa: E402
-from fig3 import cells_for  # noqa: E402
+from fig3 import cells_for, shown_cells  # noqa: E402
 
 SCRIPT = "experiments/table1.py"
 #: Table I of the paper: hours to convergence, average over 10 runs.
@@ -101,7 +101,7 @@ def main():
         args.controller = ["mlp"]
     t0 = time.perf_counter()
     cells = cells_for(args.envs, args.controller)
-    common.run_and_report(args, cells, report, t0)
+    common.run_and_report(args, cells, shown_cells(args), report, t0)
     print(f"wrote {args.results / 'table1.md'}")
 
 

@@ -147,6 +147,19 @@ def test_reports_write_plots_and_tables_from_cells(tmp_path):
     assert "| balancer | pid | orchid | 3 | 120.0 |" in md
 
 
+def test_one_system_at_a_time_keeps_the_other_rows(tmp_path):
+    """`--env X` trains only X but rewrites the whole table: the other systems' cached cells
+    stay in it (and missing ones show as pending) instead of being dropped."""
+    populate(tmp_path, "full")
+    for script, row in (("fig3", "| balancer | pid | orchid | 3 | 120.0 |"),
+                        ("table1", "| balancer | pid | orchid |"),
+                        ("ablation", "| pendulum | orchid | analytic | yes | – | pending |")):
+        subprocess.run([sys.executable, str(EXP / f"{script}.py"), "--env", "cartpole",
+                        "--report-only", "--results-dir", str(tmp_path)], check=True,
+                       capture_output=True)
+        assert row in (tmp_path / f"{script}.md").read_text(), script
+
+
 @pytest.mark.slow
 def test_fig4_quick_end_to_end(tmp_path):
     """The real thing: --quick trains the cells and writes the plot and the table."""
