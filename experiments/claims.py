@@ -227,17 +227,12 @@ def claim4(results):
         if s is None:
             rows.append(f"| {c} | pending | | |")
             continue
-        L = np.array([d["upright_length"] for d in s["design"]])
-        M = np.array([d["chassis_mass"] for d in s["design"]])
-        shorter, heavier = np.median(L) < d0["upright_length"], np.median(M) > d0["chassis_mass"]
-        ok = bool(shorter and heavier)
+        shorter, heavier, cols = _balancer_move(s, space)
+        ok = shorter and heavier
         verdicts.append(ok)
-        heavier_all.append(bool(heavier))
-        shorter_all.append(bool(shorter))
-        rows.append(f"| {c} | {100 * np.median(L):.1f} cm ({int((L < d0['upright_length']).sum())}"
-                    f"/{L.size} seeds shorter) | {1000 * np.median(M):.0f} g "
-                    f"({int((M > d0['chassis_mass']).sum())}/{M.size} seeds heavier) | "
-                    f"{'holds' if ok else 'fails'} |")
+        heavier_all.append(heavier)
+        shorter_all.append(shorter)
+        rows.append(f"| {c} | {cols} | {'holds' if ok else 'fails'} |")
     if len(verdicts) < 2:
         verdict = "incomplete"
     else:
@@ -273,9 +268,10 @@ def claim4(results):
                          "here, so a weak design gradient need not point that way")
         if not all(shorter_all):
             if truth and all(t["upright_length"] > 0 for t in truth.values()):
-                notes.append("the upright did not get shorter, and on this model a shorter "
-                             "upright is not uphill: the true gradient (above) favours a "
-                             "longer, slower-falling one")
+                notes.append("the upright did not get shorter, and at the default design a "
+                             "shorter upright is not uphill on this model: the true gradient "
+                             "(above) favours a longer, slower-falling one, and the paper's "
+                             "estimator moved the design that way")
             else:
                 notes.append("the upright did not get shorter: ORCHID's design gradient did "
                              "not favour the faster-falling short pendulum over the longer, "
@@ -284,7 +280,101 @@ def claim4(results):
             notes.append("quick mode: 16 updates cannot move the design far in any direction")
         out += ["Likely causes (hypotheses, from the numbers above): " + "; ".join(notes) + ".",
                 ""]
+    return out + _balancer_other_estimators(results, mode, space, truth)
+
+
+def _balancer_move(s, space):
+    """(median upright shorter, median chassis heavier, the table's two cells) of a cell."""
+    d0 = dict(zip(space.names, space.default))
+    L = np.array([d["upright_length"] for d in s["design"]])
+    M = np.array([d["chassis_mass"] for d in s["design"]])
+    cols = (f"{100 * np.median(L):.1f} cm ({int((L < d0['upright_length']).sum())}/{L.size} "
+            f"seeds shorter) | {1000 * np.median(M):.0f} g "
+            f"({int((M > d0['chassis_mass']).sum())}/{M.size} seeds heavier)")
+    return (bool(np.median(L) < d0["upright_length"]), bool(np.median(M) > d0["chassis_mass"]),
+            cols)
+
+
+def _balancer_other_estimators(results, mode, space, truth) -> list:
+    """The balancer's design under the ablation's other estimators (MLP), beside the claim:
+    not the paper's method, so not part of the verdict."""
+    rows, paper_way = [], []
+    m_hi = dict(zip(space.names, space.upper))["chassis_mass"]
+    for variant in ("analytic", "complete", "hybrid"):
+        s = common.load_cell(results, mode, Cell("balancer", "mlp", "orchid", variant))
+        if s is None:
+            continue
+        shorter, heavier, cols = _balancer_move(s, space)
+        at_bound = sum(d["chassis_mass"] >= 0.99 * m_hi for d in s["design"])
+        rows.append(f"| {variant} | {cols} | {at_bound}/{len(s['design'])} | "
+                    f"{np.median(returns(s)):.1f} |")
+        if shorter and heavier:
+            paper_way.append(variant)
+    if not rows:
+        return []
+    out = ["With the ablation's other design estimators (MLP controller, "
+           "`results/ablation.md`; not the paper's method, so not part of the verdict):", "",
+           "| estimator | upright length | chassis mass | chassis at its upper bound "
+           f"({1000 * m_hi:.0f} g) | median final return |", "|---|---|---|---|---|", *rows, ""]
+    if paper_way:
+        local = (", although the true gradient at the default design favours a longer upright "
+                 "(above): the direction is not the same along the path, and the estimator "
+                 "decides whether the design gets there"
+                 if truth and all(t["upright_length"] > 0 for t in truth.values()) else "")
+        out += [f"With {', '.join(paper_way)} the median design does move the paper's way "
+                f"(shorter upright, heavier chassis){local}.", ""]
     return out
+
+
+def estimators(results):
+    """Beside the claims: the ablation (results/ablation.md) in one table of medians, and
+    what it says about the estimator and the critic's design conditioning."""
+    from ablation import ROWS, cells_for
+
+    cells = cells_for(common.ENVS)
+    mode, got = pick(results, cells)
+    if all(v is None for v in got.values()):
+        return []
+    names = ["orchid, critic without v" if v == "nocritic" else v or m for m, v, _, _ in ROWS]
+    out = ["## Beside the claims: estimators and the critic's design conditioning", "",
+           f"{'Full' if mode == 'full' else 'QUICK'} mode, MLP controller "
+           "(`results/ablation.md` has the spread and the designs): median final return over "
+           "seeds (in brackets: seeds whose final return reached the solved threshold).", "",
+           "| system | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    med, cond_helped, analytic_beats = {}, [], []
+    for env in common.ENVS:
+        row = []
+        for m, v, _, _ in ROWS:
+            s = got[Cell(env, "mlp", m, v)]
+            if s is None:
+                row.append("pending")
+                continue
+            r = returns(s)
+            med[(env, v or m)] = float(np.median(r))
+            row.append(f"{np.median(r):.1f} ({int((r >= s['solved_threshold']).sum())}/{r.size})")
+        out.append(f"| {env} | " + " | ".join(row) + " |")
+        if (env, "orchid") in med and (env, "nocritic") in med:
+            cond_helped.append((env, med[(env, "orchid")] > med[(env, "nocritic")]))
+        if (env, "orchid") in med and (env, "analytic") in med:
+            analytic_beats.append((env, med[(env, "analytic")] > med[(env, "orchid")]))
+    out.append("")
+    def which(pairs, a, b):
+        yes = [e for e, h in pairs if h]
+        return f"{len(yes)} of {len(pairs)} systems" + (" (" + ", ".join(
+            f"{e} {med[(e, a)]:.3g} vs {med[(e, b)]:.3g}" for e in yes) + ")" if yes else "")
+
+    if cond_helped:
+        out.append("- A critic that sees the design gave the paper's estimator the higher median "
+                   f"in {which(cond_helped, 'orchid', 'nocritic')}.")
+    if analytic_beats:
+        out.append("- The analytic estimator's median beat the paper's in "
+                   f"{which(analytic_beats, 'analytic', 'orchid')}.")
+    for env in common.ENVS:
+        scored = {k[1]: x for k, x in med.items() if k[0] == env}
+        if len(scored) == len(ROWS):
+            best = max(scored, key=scored.get)
+            out.append(f"- {env}: highest median with `{best}` ({scored[best]:.1f}).")
+    return out + [""]
 
 
 def _balancer_truth(results) -> dict:
@@ -311,7 +401,7 @@ def build(results: pathlib.Path) -> str:
              "full mode (the rest are pending), else the quick-mode ones (labelled). Do not edit "
              "this section by hand; "
              "rerun `python experiments/claims.py`.", ""]
-    for fn in (claim1, claim2, claim3, claim4):
+    for fn in (claim1, claim2, claim3, claim4, estimators):
         parts += fn(results)
     parts.append(END)
     return "\n".join(parts)

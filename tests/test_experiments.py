@@ -108,6 +108,17 @@ def test_claims_are_computed_from_the_files(tmp_path):
     assert "**supported**" in text.split("### 2.")[1].split("### 3.")[0]
     assert "**supported**" in text.split("### 4.")[1]
     assert "quick-mode evidence" not in text
+    assert "ablation's other design estimators" not in text  # no ablation cells yet
+    for variant, design in (("analytic", [0.2, 0.5]), ("complete", [0.35, 0.5])):
+        cell = Cell("balancer", "mlp", "orchid", variant)
+        put(tmp_path, "full", cell, fake_summary("full", cell, [1.0] * 3, np.array(design)))
+    c4 = claims.build(tmp_path).split("### 4.")[1]
+    assert "| analytic | 20.0 cm (3/3 seeds shorter) | 500 g (3/3 seeds heavier) |" in c4
+    assert "With analytic the median design does move the paper's way" in c4  # not complete
+    extra = c4.split("## Beside the claims")[1]
+    assert "| balancer | 100.0 (0/3) | 120.0 (0/3) | pending | 1.0 (0/3) | 1.0 (0/3) | " \
+           "pending |" in extra
+    assert "analytic estimator's median beat the paper's in 0 of 1 systems." in extra
     path = claims.write(tmp_path)
     readme = path.read_text()
     assert readme.count(claims.START) == 1
