@@ -122,7 +122,10 @@ class TrainConfig:
 #: design frozen: 124, 126); pendulum/mlp "analytic" -35 at 500k ("orchid" -1024 at 1M);
 #: mountain_car/mlp "analytic" 97 at 300k ("orchid", "complete" never reached the goal);
 #: balancer/mlp "analytic" 989 at 500k ("orchid" collapsed to 13). The design update of
-#: every default is "analytic"'s, the one results/gradient_check.md finds uphill.
+#: every default is "analytic"'s, the one results/gradient_check.md finds uphill. Over 10
+#: seeds (results/ablation.md) the defaults give medians of 488 (cartpole, "hybrid"), -42
+#: (pendulum), 98 (mountain_car) and 570 (balancer, seeds 73-990); the paper's "orchid"
+#: 294, -1130, 0 and 50.
 DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
     "cartpole": {"common": dict(num_envs=64, window=16, total_steps=300_000,
                                 estimator="hybrid"),
