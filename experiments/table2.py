@@ -15,6 +15,11 @@ within 0.4 rad and axle within 2 m). The same random push times, signs and initi
 are used for every design (common random numbers). The paper's prototype success rates
 (7 % vs 83 %) were measured on the real robot, so they are beside, not comparable.
 
+With the MLP controller the table also has ORCHID trained with the library's default
+balancer estimator ("analytic", the ablation's cell ``balancer-mlp-orchid-analytic``), which
+moves the design the paper's way (shorter upright, heavier chassis) where the paper's
+estimator does not.
+
     python experiments/table2.py [--quick]     # quick: the PID cells only
 """
 
@@ -38,6 +43,23 @@ PUSHES, PUSH_STEPS = 3, 5
 EPISODES = {"full": 32, "quick": 4}
 PAPER = dict(fixed=dict(chassis_mass=226, upright_length=28, reward=102, success=7),
              orchid=dict(chassis_mass=404, upright_length=17, reward=967, success=83))
+LABELS = {"fixed": "default (fixed)", "orchid": "ORCHID",
+          "orchid-analytic": "ORCHID, analytic estimator"}
+
+
+def cells_for(ctrls):
+    """The table's rows: default and ORCHID per controller, and ORCHID with the library's
+    balancer estimator for the MLP."""
+    out = []
+    for c in ctrls:
+        out += [Cell(ENV, c, "fixed"), Cell(ENV, c, "orchid")]
+        if c == "mlp":
+            out.append(Cell(ENV, c, "orchid", "analytic"))
+    return out
+
+
+def row_name(cell: Cell) -> str:
+    return "-".join(x for x in (cell.method, cell.variant) if x)
 
 
 def load_actor(run_dir: pathlib.Path):
@@ -112,8 +134,7 @@ def design_stats(summary, name):
 
 
 def report(args, ctrls, wall_s, surv):
-    loaded = {(c, m): common.load_cell(args.results, args.mode, Cell(ENV, c, m))
-              for c in ctrls for m in ("fixed", "orchid")}
+    loaded = {cell: common.load_cell(args.results, args.mode, cell) for cell in cells_for(ctrls)}
     lines = [common.header("Table II: balancer, default design vs ORCHID's", args.mode,
                            args.argv, wall_s, list(loaded.values()), SCRIPT,
                            args.results)]
@@ -122,21 +143,19 @@ def report(args, ctrls, wall_s, surv):
               "controller; the paper does not say which controller ORCHID's row used).", "",
               "| controller | design | chassis mass (g) | upright length (cm) | sim reward | "
               "paper: mass / length / reward |", "|---|---|---|---|---|---|"]
-    for c in ctrls:
-        for m in ("fixed", "orchid"):
-            s = loaded[(c, m)]
-            p = PAPER[m]
-            paper = f"{p['chassis_mass']} g / {p['upright_length']} cm / {p['reward']}"
-            label = "default (fixed)" if m == "fixed" else "ORCHID"
-            if s is None:
-                lines.append(f"| {c} | {label} | pending | | | {paper} |")
-                continue
-            mm, ml, mh = design_stats(s, "chassis_mass")
-            lm, ll, lh = design_stats(s, "upright_length")
-            r = [x for x in s["eval_return"] if x is not None]
-            lines.append(f"| {c} | {label} | {1e3 * mm:.0f} [{1e3 * ml:.0f}–{1e3 * mh:.0f}] | "
-                         f"{1e2 * lm:.1f} [{1e2 * ll:.1f}–{1e2 * lh:.1f}] | "
-                         f"{np.mean(r):.1f} [{np.max(r):.1f}] | {paper} |")
+    for cell, s in loaded.items():
+        c, label = cell.controller, LABELS[row_name(cell)]
+        p = PAPER[cell.method]
+        paper = f"{p['chassis_mass']} g / {p['upright_length']} cm / {p['reward']}"
+        if s is None:
+            lines.append(f"| {c} | {label} | pending | | | {paper} |")
+            continue
+        mm, ml, mh = design_stats(s, "chassis_mass")
+        lm, ll, lh = design_stats(s, "upright_length")
+        r = [x for x in s["eval_return"] if x is not None]
+        lines.append(f"| {c} | {label} | {1e3 * mm:.0f} [{1e3 * ml:.0f}–{1e3 * mh:.0f}] | "
+                     f"{1e2 * lm:.1f} [{1e2 * ll:.1f}–{1e2 * lh:.1f}] | "
+                     f"{np.mean(r):.1f} [{np.max(r):.1f}] | {paper} |")
     lines += ["", f"Perturbations: {PUSHES} pushes per 1000-step episode (20 s), each a "
               f"horizontal force on the upright held for "
               f"{PUSH_STEPS} steps (0.1 s), random instants in [2 s, 18 s] and signs; "
@@ -145,15 +164,14 @@ def report(args, ctrls, wall_s, surv):
               "real prototype (7 % default, 83 % ORCHID).", "",
               "| controller | design | " + " | ".join(f"{i:g} N s" for i in IMPULSES) + " |",
               "|---|---|" + "---|" * len(IMPULSES)]
-    for c in ctrls:
-        for m in ("fixed", "orchid"):
-            label = "default (fixed)" if m == "fixed" else "ORCHID"
-            if (c, m) not in surv:
-                lines.append(f"| {c} | {label} | pending |" + " |" * (len(IMPULSES) - 1))
-                continue
-            alive = surv[(c, m)][0]
-            lines.append(f"| {c} | {label} | " + " | ".join(
-                f"{100 * alive[i].mean():.0f} %" for i in range(len(IMPULSES))) + " |")
+    for cell in loaded:
+        c, label = cell.controller, LABELS[row_name(cell)]
+        if cell not in surv:
+            lines.append(f"| {c} | {label} | pending |" + " |" * (len(IMPULSES) - 1))
+            continue
+        alive = surv[cell][0]
+        lines.append(f"| {c} | {label} | " + " | ".join(
+            f"{100 * alive[i].mean():.0f} %" for i in range(len(IMPULSES))) + " |")
     lines.append("")
     common.write_text(args.results / "table2.md", "\n".join(lines))
     return loaded
@@ -167,25 +185,22 @@ def main():
     ctrls = tuple(args.controller or (("pid",) if args.quick else ("pid", "mlp")))
     t0 = time.perf_counter()
     surv = {}
-    for c in ctrls:
-        for m in ("fixed", "orchid"):
-            cell = Cell(ENV, c, m)
-            if not args.report_only:
-                common.run_cell(args.results, args.mode, cell, quiet=args.quiet)
-            s = common.load_cell(args.results, args.mode, cell)
-            if s is None:
-                continue
-            run_dir = common.cell_dir(args.results, args.mode, cell)
-            names = list(s["design_default"])
-            designs = np.array([[d[n] for n in names] for d in s["design"]])
-            surv[(c, m)] = survival(c, load_actor(run_dir), designs, IMPULSES,
-                                    EPISODES[args.mode])
-            report(args, ctrls, time.perf_counter() - t0, surv)
+    for cell in cells_for(ctrls):
+        if not args.report_only:
+            common.run_cell(args.results, args.mode, cell, quiet=args.quiet)
+        s = common.load_cell(args.results, args.mode, cell)
+        if s is None:
+            continue
+        run_dir = common.cell_dir(args.results, args.mode, cell)
+        names = list(s["design_default"])
+        designs = np.array([[d[n] for n in names] for d in s["design"]])
+        surv[cell] = survival(cell.controller, load_actor(run_dir), designs, IMPULSES,
+                              EPISODES[args.mode])
+        report(args, ctrls, time.perf_counter() - t0, surv)
     report(args, ctrls, time.perf_counter() - t0, surv)
-    raw = {f"{c}-{m}": dict(survived=surv[(c, m)][0].mean(axis=(1, 2)).tolist(),
-                            impulses=list(IMPULSES), episodes=EPISODES[args.mode],
-                            seeds=int(surv[(c, m)][0].shape[1]))
-           for (c, m) in surv}
+    raw = {f"{cell.controller}-{row_name(cell)}": dict(
+        survived=a.mean(axis=(1, 2)).tolist(), impulses=list(IMPULSES),
+        episodes=EPISODES[args.mode], seeds=int(a.shape[1])) for cell, (a, _) in surv.items()}
     from orchid_jax import io
 
     io.atomic_write_json(args.results / "raw" / args.mode / "table2_perturbation.json", raw)

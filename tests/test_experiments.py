@@ -22,6 +22,7 @@ import common  # noqa: E402
 import fig3  # noqa: E402
 import fig4  # noqa: E402
 import table1  # noqa: E402
+import table2  # noqa: E402
 from common import Cell  # noqa: E402
 
 from orchid_jax.envs import make  # noqa: E402
@@ -156,6 +157,20 @@ def test_reports_write_plots_and_tables_from_cells(tmp_path):
     assert "QUICK MODE" in md and "- command: `python experiments/fig3.py --quick`" in md
     assert "- machine:" in md and "- date:" in md and "- wall time" in md
     assert "| balancer | pid | orchid | 3 | 120.0 |" in md
+
+
+def test_table2_rows_include_the_analytic_orchid_cell(tmp_path):
+    populate(tmp_path, "full")
+    cell = Cell("balancer", "mlp", "orchid", "analytic")
+    put(tmp_path, "full", cell, fake_summary("full", cell, [900.0] * 3, np.array([0.2, 0.5])))
+    alive = np.zeros((len(table2.IMPULSES), 3, 4))
+    alive[0, :, :3] = 1.0  # 75 % survive without a push, none with one
+    args = types.SimpleNamespace(results=tmp_path, mode="full", argv=[])
+    table2.report(args, ("pid", "mlp"), 1.0, {cell: (alive, None)})
+    md = (tmp_path / "table2.md").read_text()
+    assert "| mlp | ORCHID, analytic estimator | 500 [500–500] | 20.0 [20.0–20.0] | 900.0" in md
+    assert "| mlp | ORCHID, analytic estimator | 75 % | 0 % |" in md
+    assert "| pid | ORCHID | pending |" in md  # no survival computed for it here
 
 
 def test_one_system_at_a_time_keeps_the_other_rows(tmp_path):
