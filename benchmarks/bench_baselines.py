@@ -7,19 +7,27 @@ ratio is what a CMA-ES / random batch saves over training its candidates one by 
 
     python benchmarks/bench_baselines.py [--env cartpole] [--controller mlp]
         [--population 6] [--steps N] [--repeats 2] [--no-write]
+    python benchmarks/bench_baselines.py --cli [...]
 
 Appends (or refreshes) the section "## Baselines: vmapped candidates vs separate runs" of
-benchmarks/RESULTS.md, leaving the other sections alone.
+benchmarks/RESULTS.md, leaving the other sections alone. With ``--cli`` it measures instead
+what a user's commands cost, process start, tracing and the persistent compilation cache
+included: one ``python -m orchid_jax.train --method random --population P --generations 1``
+against P ``--method fixed --design-init ...`` commands on P designs, each after one untimed
+warm-up run that fills the cache (section "## Baselines from the command line").
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import pathlib
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 
 import orchid_jax  # noqa: F401  (first: quiets XLA's C++ logs)
@@ -31,6 +39,7 @@ from orchid_jax.cli import setup_compilation_cache
 from orchid_jax.train import TrainConfig, Trainer
 
 HEADING = "## Baselines: vmapped candidates vs separate runs"
+CLI_HEADING = "## Baselines from the command line: one batched search vs separate runs"
 RESULTS = pathlib.Path(__file__).resolve().parent / "RESULTS.md"
 
 
@@ -85,6 +94,91 @@ def measure(env, controller, P, steps, num_envs, repeats):
                 n_steps=P * cfg.num_updates * cfg.steps_per_update)
 
 
+def measure_cli(env, controller, P, steps, repeats):
+    """Wall seconds of the batched search command and of P separate fixed-design commands."""
+    space = Trainer(TrainConfig.for_env(env, controller)).space
+    rng = np.random.default_rng(0)
+    designs = rng.uniform(space.lower, space.upper, (P, space.size))
+    base = [sys.executable, "-m", "orchid_jax.train", "--env", env, "--controller",
+            controller, "--steps", str(steps), "--quiet"]
+    batch = base + ["--method", "random", "--population", str(P), "--generations", "1",
+                    "--refit-steps", "0"]
+    singles = [base + ["--method", "fixed", "--design-init", ",".join(f"{x:.4f}" for x in d)]
+               for d in designs]
+
+    def wall(cmd, out):
+        t = time.perf_counter()
+        subprocess.run(cmd + ["--out", out], check=True, capture_output=True)
+        return time.perf_counter() - t
+
+    def run_s(out):  # one command's training and evaluation, its compile estimate excluded
+        s = json.loads((pathlib.Path(out) / "summary.json").read_text())
+        return s["wall_time_s"] - s["compile_time_s"]
+
+    with tempfile.TemporaryDirectory() as tmp:
+        warm = (wall(batch, f"{tmp}/warm-b"), wall(singles[0], f"{tmp}/warm-s"))
+        tb, ts, train = [], [], []
+        for r in range(repeats):
+            tb.append(wall(batch, f"{tmp}/b{r}"))
+            outs = [f"{tmp}/s{r}-{i}" for i in range(P)]
+            ts.append(sum(wall(c, o) for c, o in zip(singles, outs)))
+            train.append(sum(run_s(o) for o in outs))
+    return dict(warm=warm, tb=tb, ts=ts, train=train, batch=batch, single=singles[0])
+
+
+def cli_section(args, P, steps):
+    m = measure_cli(args.env, args.controller, P, steps, args.repeats)
+    wb, ws = float(np.median(m["tb"])), float(np.median(m["ts"]))
+    show = lambda cmd: " ".join(cmd[1:]).replace(" --quiet", "")  # noqa: E731
+    lines = [
+        f"Command: `python benchmarks/bench_baselines.py --cli --env {args.env} --controller "
+        f"{args.controller} --population {P} --steps {steps} --repeats {args.repeats}`",
+        f"Date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}; machine: "
+        f"{platform.node()}, {os.cpu_count()} CPU cores, jax {jax.__version__} on "
+        f"{jax.default_backend()}.",
+        "",
+        f"What a user's commands cost for one batch of {P} candidates of {args.env}/"
+        f"{args.controller}, {steps:,} env steps each: `python {show(m['batch'])}` against "
+        f"{P} commands `python {show(m['single'])}` (one design each, uniform in the bounds), "
+        "wall seconds of the processes: start-up, tracing, loading the programs from JAX's "
+        "persistent compilation cache (filled by one untimed warm-up of each, which took "
+        f"{m['warm'][0]:.0f} s and {m['warm'][1]:.0f} s), training, "
+        f"evaluation and writing the run files; medians of {args.repeats} repeats.",
+        "",
+        f"| one batched command s | {P} separate commands s | separate / batched |",
+        "|---|---|---|",
+        f"| {wb:.1f} | {ws:.1f} | **{ws / wb:.2f}x** |",
+        "",
+        f"Repeats: batched {', '.join(f'{x:.1f}' for x in m['tb'])} s, separate "
+        f"{', '.join(f'{x:.1f}' for x in m['ts'])} s, of which the {P} separate runs' "
+        "training and evaluation (summary.json `wall_time_s` minus `compile_time_s`, the "
+        "runner's estimate of the first calls' extra time) took "
+        f"{np.median(m['train']):.1f} s: the rest is what every process pays again (start-up, "
+        "building the system, tracing the differentiated MJX program, which the persistent "
+        "cache does not skip, and loading it) and the batch pays once. The section above "
+        "isolates the training itself.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_section(heading: str, text: str) -> None:
+    """Replace (or append) one ``## `` section of RESULTS.md, leaving the others alone."""
+    old = RESULTS.read_text() if RESULTS.exists() else "# Benchmarks\n"
+    if heading in old:
+        a = old.index(heading)
+        rest = old[a + len(heading):]
+        nxt = rest.find("\n## ")
+        tail = "" if nxt < 0 else rest[nxt + 1:]
+        new = old[:a] + heading + "\n\n" + text + ("\n" + tail if tail else "")
+    else:
+        new = old.rstrip("\n") + "\n\n" + heading + "\n\n" + text
+    tmp = RESULTS.with_suffix(".md.tmp")
+    tmp.write_text(new)
+    tmp.replace(RESULTS)
+    print(f"updated {RESULTS}")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--env", default="cartpole")
@@ -98,11 +192,19 @@ def main():
     p.add_argument("--repeats", type=int, default=3,
                    help="timed repeats, vmapped and separate interleaved (medians reported)")
     p.add_argument("--no-write", action="store_true", help="do not touch RESULTS.md")
+    p.add_argument("--cli", action="store_true",
+                   help="time the command-line runs instead (see the module docstring)")
     args = p.parse_args()
     setup_compilation_cache()
     tuned = TrainConfig.for_env(args.env, args.controller)
     steps = args.steps or tuned.total_steps // baselines.INNER_FRACTION
     P = args.population
+    if args.cli:
+        text = cli_section(args, P, steps)
+        print(CLI_HEADING + "\n\n" + text)
+        if not args.no_write:
+            write_section(CLI_HEADING, text)
+        return
     rows, notes, slot_diffs = [], [], []
     for ne in args.num_envs:
         m = measure(args.env, args.controller, P, steps, ne, args.repeats)
@@ -166,19 +268,8 @@ def main():
     ]
     text = "\n".join(lines)
     print(HEADING + "\n\n" + text)
-    if args.no_write:
-        return
-    old = RESULTS.read_text() if RESULTS.exists() else "# Benchmarks\n"
-    if HEADING in old:  # refresh our own section only
-        a = old.index(HEADING)
-        rest = old[a + len(HEADING):]
-        nxt = rest.find("\n## ")
-        tail = "" if nxt < 0 else rest[nxt + 1:]
-        new = old[:a] + HEADING + "\n\n" + text + ("\n" + tail if tail else "")
-    else:
-        new = old.rstrip("\n") + "\n\n" + HEADING + "\n\n" + text
-    RESULTS.write_text(new)
-    print(f"updated {RESULTS}")
+    if not args.no_write:
+        write_section(HEADING, text)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@
 Each artefact skips the cells already in results/raw/<mode>/ (and resumes interrupted
 cmaes/random studies), so an interrupted full run continues where it stopped. The artefacts
 share cells: fig4, table1 and table2 reuse fig3's; the ablation reuses fig3's orchid and
-fixed cells.
+fixed cells, and table2 the ablation's balancer "analytic" cell (whichever runs first trains it).
 """
 
 from __future__ import annotations
