@@ -217,7 +217,7 @@ def claim3(results):
 def claim4(results):
     cells = [Cell("balancer", c, "orchid") for c in ("pid", "mlp")]
     mode, got = pick(results, cells)
-    rows, verdicts, heavier_all, shorter_all = [], [], [], []
+    rows, verdicts, heavier_all, shorter_all, longer_all = [], [], [], [], True
     from orchid_jax.envs import make
 
     space = make("balancer").design_space
@@ -229,6 +229,8 @@ def claim4(results):
             continue
         shorter, heavier, cols = _balancer_move(s, space)
         ok = shorter and heavier
+        longer_all = longer_all and np.median(
+            [d["upright_length"] for d in s["design"]]) > d0["upright_length"]
         verdicts.append(ok)
         heavier_all.append(heavier)
         shorter_all.append(shorter)
@@ -270,8 +272,9 @@ def claim4(results):
             if truth and all(t["upright_length"] > 0 for t in truth.values()):
                 notes.append("the upright did not get shorter, and at the default design a "
                              "shorter upright is not uphill on this model: the true gradient "
-                             "(above) favours a longer, slower-falling one, and the paper's "
-                             "estimator moved the design that way")
+                             "(above) favours a longer, slower-falling one"
+                             + (", and the paper's estimator lengthened it" if longer_all
+                                else ""))
             else:
                 notes.append("the upright did not get shorter: ORCHID's design gradient did "
                              "not favour the faster-falling short pendulum over the longer, "
@@ -358,6 +361,7 @@ def estimators(results):
         if (env, "orchid") in med and (env, "analytic") in med:
             analytic_beats.append((env, med[(env, "analytic")] > med[(env, "orchid")]))
     out.append("")
+
     def which(pairs, a, b):
         yes = [e for e, h in pairs if h]
         return f"{len(yes)} of {len(pairs)} systems" + (" (" + ", ".join(
