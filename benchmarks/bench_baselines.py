@@ -108,7 +108,10 @@ def measure_cli(env, controller, P, steps, repeats):
 
     def wall(cmd, out):
         t = time.perf_counter()
-        subprocess.run(cmd + ["--out", out], check=True, capture_output=True)
+        r = subprocess.run(cmd + ["--out", out], capture_output=True, text=True)
+        if r.returncode != 0:
+            sys.exit(f"benchmark command failed (exit {r.returncode}): {' '.join(cmd[1:])}\n"
+                     f"{r.stderr[-2000:]}")
         return time.perf_counter() - t
 
     def run_s(out):  # one command's training and evaluation, its compile estimate excluded
@@ -129,7 +132,10 @@ def measure_cli(env, controller, P, steps, repeats):
 def cli_section(args, P, steps):
     m = measure_cli(args.env, args.controller, P, steps, args.repeats)
     wb, ws = float(np.median(m["tb"])), float(np.median(m["ts"]))
-    show = lambda cmd: " ".join(cmd[1:]).replace(" --quiet", "")  # noqa: E731
+
+    def show(cmd):
+        return " ".join(cmd[1:]).replace(" --quiet", "")
+
     lines = [
         f"Command: `python benchmarks/bench_baselines.py --cli --env {args.env} --controller "
         f"{args.controller} --population {P} --steps {steps} --repeats {args.repeats}`",
