@@ -49,15 +49,18 @@ def timed(fn):
     return time.perf_counter() - t, out
 
 
+def candidate_designs(space, P):
+    """P designs uniform in the bounds, the same in every measurement."""
+    return np.random.default_rng(0).uniform(space.lower, space.upper, (P, space.size))
+
+
 def measure(env, controller, P, steps, num_envs, repeats):
     """Times and agreement of one configuration (see the module docstring)."""
     overrides = dict(method="fixed", total_steps=steps)
     if num_envs:
         overrides["num_envs"] = num_envs
     cfg = TrainConfig.for_env(env, controller, **overrides)
-    space = Trainer(cfg).space
-    rng = np.random.default_rng(0)
-    designs = rng.uniform(space.lower, space.upper, (P, space.size)).astype(np.float32)
+    designs = candidate_designs(Trainer(cfg).space, P).astype(np.float32)
     keys = jax.random.split(jax.random.PRNGKey(0), P)
     t = time.perf_counter()
     batch = baselines.batched_train(cfg).lower(keys, designs).compile()
@@ -96,9 +99,7 @@ def measure(env, controller, P, steps, num_envs, repeats):
 
 def measure_cli(env, controller, P, steps, repeats):
     """Wall seconds of the batched search command and of P separate fixed-design commands."""
-    space = Trainer(TrainConfig.for_env(env, controller)).space
-    rng = np.random.default_rng(0)
-    designs = rng.uniform(space.lower, space.upper, (P, space.size))
+    designs = candidate_designs(Trainer(TrainConfig.for_env(env, controller)).space, P)
     base = [sys.executable, "-m", "orchid_jax.train", "--env", env, "--controller",
             controller, "--steps", str(steps), "--quiet"]
     batch = base + ["--method", "random", "--population", str(P), "--generations", "1",

@@ -227,10 +227,10 @@ def claim4(results):
         if s is None:
             rows.append(f"| {c} | pending | | |")
             continue
-        shorter, heavier, cols = _balancer_move(s, space)
+        d_len, d_mass, cols = _balancer_move(s, space)
+        shorter, heavier = d_len < 0, d_mass > 0
         ok = shorter and heavier
-        longer_all = longer_all and np.median(
-            [d["upright_length"] for d in s["design"]]) > d0["upright_length"]
+        longer_all = longer_all and d_len > 0
         verdicts.append(ok)
         heavier_all.append(heavier)
         shorter_all.append(shorter)
@@ -248,6 +248,7 @@ def claim4(results):
            "| controller | upright length | chassis mass | verdict |", "|---|---|---|---|",
            *rows, ""]
     truth = _balancer_truth(results)
+    truth_longer = bool(truth) and all(t["upright_length"] > 0 for t in truth.values())
     if truth:
         out += ["The true design gradient at the default design (finite differences, "
                 "results/gradient_check.md; return per unit): " + "; ".join(
@@ -269,7 +270,7 @@ def claim4(results):
                          "extra mass steadies the upright. A heavier chassis has less to offer "
                          "here, so a weak design gradient need not point that way")
         if not all(shorter_all):
-            if truth and all(t["upright_length"] > 0 for t in truth.values()):
+            if truth_longer:
                 notes.append("the upright did not get shorter, and at the default design a "
                              "shorter upright is not uphill on this model: the true gradient "
                              "(above) favours a longer, slower-falling one"
@@ -283,22 +284,23 @@ def claim4(results):
             notes.append("quick mode: 16 updates cannot move the design far in any direction")
         out += ["Likely causes (hypotheses, from the numbers above): " + "; ".join(notes) + ".",
                 ""]
-    return out + _balancer_other_estimators(results, mode, space, truth)
+    return out + _balancer_other_estimators(results, mode, space, truth_longer)
 
 
 def _balancer_move(s, space):
-    """(median upright shorter, median chassis heavier, the table's two cells) of a cell."""
+    """(sign of the median upright length's change, sign of the median chassis mass's change,
+    the table's two cells) of a cell, changes from the default design."""
     d0 = dict(zip(space.names, space.default))
     L = np.array([d["upright_length"] for d in s["design"]])
     M = np.array([d["chassis_mass"] for d in s["design"]])
     cols = (f"{100 * np.median(L):.1f} cm ({int((L < d0['upright_length']).sum())}/{L.size} "
             f"seeds shorter) | {1000 * np.median(M):.0f} g "
             f"({int((M > d0['chassis_mass']).sum())}/{M.size} seeds heavier)")
-    return (bool(np.median(L) < d0["upright_length"]), bool(np.median(M) > d0["chassis_mass"]),
-            cols)
+    return (int(np.sign(np.median(L) - d0["upright_length"])),
+            int(np.sign(np.median(M) - d0["chassis_mass"])), cols)
 
 
-def _balancer_other_estimators(results, mode, space, truth) -> list:
+def _balancer_other_estimators(results, mode, space, truth_longer: bool) -> list:
     """The balancer's design under the ablation's other estimators (MLP), beside the claim:
     not the paper's method, so not part of the verdict."""
     rows, paper_way = [], []
@@ -307,11 +309,11 @@ def _balancer_other_estimators(results, mode, space, truth) -> list:
         s = common.load_cell(results, mode, Cell("balancer", "mlp", "orchid", variant))
         if s is None:
             continue
-        shorter, heavier, cols = _balancer_move(s, space)
+        d_len, d_mass, cols = _balancer_move(s, space)
         at_bound = sum(d["chassis_mass"] >= 0.99 * m_hi for d in s["design"])
         rows.append(f"| {variant} | {cols} | {at_bound}/{len(s['design'])} | "
                     f"{np.median(returns(s)):.1f} |")
-        if shorter and heavier:
+        if d_len < 0 and d_mass > 0:
             paper_way.append(variant)
     if not rows:
         return []
@@ -322,8 +324,7 @@ def _balancer_other_estimators(results, mode, space, truth) -> list:
     if paper_way:
         local = (", although the true gradient at the default design favours a longer upright "
                  "(above): the direction is not the same along the path, and the estimator "
-                 "decides whether the design gets there"
-                 if truth and all(t["upright_length"] > 0 for t in truth.values()) else "")
+                 "decides whether the design gets there" if truth_longer else "")
         out += [f"With {', '.join(paper_way)} the median design does move the paper's way "
                 f"(shorter upright, heavier chassis){local}.", ""]
     return out

@@ -90,13 +90,15 @@ def report(args, cells, wall_s):
     common.write_text(args.results / "fig4.md", "\n".join(lines))
 
 
+def cells_for(envs):
+    return [Cell(env, "mlp", m) for env in envs for m in METHODS]
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     args = common.parse_common(p)
     t0 = time.perf_counter()
-    cells = [Cell(env, "mlp", m) for env in args.envs for m in METHODS]
-    shown = [Cell(env, "mlp", m) for env in args.report_envs for m in METHODS]
-    common.run_and_report(args, cells, shown, report, t0)
+    common.run_and_report(args, cells_for(args.envs), cells_for(args.report_envs), report, t0)
     print(f"wrote {args.results / 'fig4.md'} and {args.results / 'fig4.png'}")
 
 

@@ -149,7 +149,7 @@ def test_reports_write_plots_and_tables_from_cells(tmp_path):
     args = types.SimpleNamespace(results=tmp_path, mode="quick", argv=["--quick"])
     cells = fig3.cells_for(("cartpole", "balancer"))
     fig3.report(args, cells, 1.0)
-    fig4.report(args, [Cell(e, "mlp", m) for e in ("cartpole",) for m in fig4.METHODS], 1.0)
+    fig4.report(args, fig4.cells_for(("cartpole",)), 1.0)
     table1.report(args, cells, 1.0)
     for name in ("fig3.png", "fig3.md", "fig4.png", "fig4.md", "table1.md"):
         assert (tmp_path / name).stat().st_size > 0

@@ -351,8 +351,8 @@ class DesignGradientCheck:
         diff = ret[:, 0::2] - ret[:, 1::2]                                 # (n, s*d)
         return diff.reshape(-1, s, d) / dw[None]
 
-    def run(self, estimators: Sequence[str] = DEFAULT_ESTIMATORS, windows: Sequence[int] = (16,), *,
-            episodes: int = 1024, batch_size: int = 256,
+    def run(self, estimators: Sequence[str] = DEFAULT_ESTIMATORS,
+            windows: Sequence[int] = (16,), *, episodes: int = 1024, batch_size: int = 256,
             fd_fractions: Sequence[float] = DEFAULT_FD_STEPS, seed: int = 0,
             bootstrap: int = 2000, confidence: float = 0.95,
             progress: Optional[Callable[[str], None]] = print) -> dict:
