@@ -35,7 +35,7 @@ import jax
 import numpy as np
 
 from orchid_jax import baselines
-from orchid_jax.cli import setup_compilation_cache
+from orchid_jax.cache import setup_compilation_cache
 from orchid_jax.train import TrainConfig, Trainer
 
 HEADING = "## Baselines: vmapped candidates vs separate runs"

@@ -135,7 +135,8 @@ def check_handwritten(steps, n=64):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--systems", nargs="+", default=list(orchid_jax.list_envs()))
+    p.add_argument("--systems", nargs="+",
+                   default=[n for n in orchid_jax.list_envs() if n != "fast"])
     p.add_argument("--n", nargs="+", type=int, default=[1, 64, 256, 1024])
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--repeats", type=int, default=3, help="timed calls per program (best)")

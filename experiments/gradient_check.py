@@ -181,7 +181,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
         pass
     import jax
 
-    from orchid_jax.cli import setup_compilation_cache
+    from orchid_jax.cache import setup_compilation_cache
 
     setup_compilation_cache()
     trained = gradcheck.DesignGradientCheck.from_run(common._rel(run), 0, design=kind[1],

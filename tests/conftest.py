@@ -1,16 +1,30 @@
-"""Shared test set-up: JAX's persistent compilation cache (saves minutes on reruns)."""
+"""Shared test set-up: one on-disk cache root (JAX's persistent compilation cache in it
+saves minutes on reruns), XLA without its backend optimisations, and float64 for the
+modules that ask for it.
+
+Compiling dominates the suite. ``--xla_backend_optimization_level=0`` roughly halves XLA's
+compile time of the training programs here, and makes their (short) runs slower
+(benchmarks/RESULTS.md); it does not change what the programs compute: the oracle tests pass
+at the same tolerances with it. Set ``ORCHID_TEST_XLA_OPT=1`` to test with the optimisations.
+"""
 
 import os
 import pathlib
 
-import jax
-import pytest
+if os.environ.get("ORCHID_TEST_XLA_OPT") != "1" and \
+        "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               " --xla_backend_optimization_level=0").strip()
 
-_CACHE = pathlib.Path(os.environ.get("ORCHID_JAX_CACHE",
-                                     pathlib.Path(__file__).resolve().parents[1] / ".jax_cache"))
-os.environ["ORCHID_JAX_CACHE"] = str(_CACHE)  # CLI subprocesses share it
-jax.config.update("jax_compilation_cache_dir", str(_CACHE))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+# the CLI, called in-process or in a subprocess, finds the same root
+os.environ.setdefault("ORCHID_JAX_CACHE",
+                      str(pathlib.Path(__file__).resolve().parents[1] / ".jax_cache"))
+from orchid_jax.cache import setup_compilation_cache  # noqa: E402
+
+setup_compilation_cache()
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 

@@ -32,12 +32,6 @@ FILES = ("config.json", "metrics.csv", "summary.json", "design_seed0.xml", "chec
          baselines.STORAGE_FILE)
 
 
-@pytest.fixture(autouse=True)
-def _same_cache(monkeypatch):
-    """The CLI sets JAX's cache directory: point it at the one conftest chose."""
-    monkeypatch.setenv("ORCHID_JAX_CACHE", jax.config.jax_compilation_cache_dir)
-
-
 def _cli(argv) -> int:
     with pytest.raises(SystemExit) as info:
         cli.main(argv)
@@ -187,7 +181,7 @@ def test_baseline_flag_errors(tmp_path):
 def test_resume_after_sigkill(tmp_path):
     """A real worker process killed mid-study; --resume finishes it, each trial once."""
     out = tmp_path / "run"
-    env = dict(os.environ, ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir)
+    env = dict(os.environ)  # conftest set ORCHID_JAX_CACHE
     cmd = [sys.executable, "-m", "orchid_jax.train", *TINY, "--method", "cmaes",
            "--generations", "30", "--refit-steps", "0", "--out", str(out)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

@@ -1,4 +1,9 @@
-"""The command line: files and fields of a run, one-line errors, non-finite stops, checkpoints."""
+"""The command line: files and fields of a run, one-line errors, non-finite stops, checkpoints.
+
+Runs go through ``cli.main(argv)`` in-process on the trivial ``fast`` system (the CLI's
+plumbing does not depend on the physics); ``test_cli_subprocess_runs_cartpole`` (slow) is the
+real command on the real default system.
+"""
 
 import csv
 import json
@@ -10,14 +15,21 @@ import numpy as np
 import pytest
 
 from orchid_jax import io
+from _cli import run_cli
 
-TINY = ["--env", "cartpole", "--steps", "64", "--num-envs", "8", "--window", "4",
+TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
 
 
-def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "orchid_jax.train", *args],
-                          capture_output=True, text=True, cwd=cwd, env=dict(os.environ))
+class _Proc:
+    """The outcome of one CLI call, shaped like ``subprocess.CompletedProcess``."""
+
+    def __init__(self, argv):
+        self.returncode, self.stdout, self.stderr = run_cli(argv)
+
+
+def _cli(*args):
+    return _Proc(args)
 
 
 @pytest.fixture(scope="module")
@@ -39,18 +51,18 @@ def test_tiny_run_writes_every_file(tiny_run):
                 "design_default", "env_steps", "wall_time_s", "compile_time_s"):
         assert key in summary, key
     assert summary["seeds"] == 2 and len(summary["eval_return"]) == 2
-    assert set(summary["design"][0]) == {"cart_mass", "pole_length"}
+    assert set(summary["design"][0]) == {"mass"}
     assert summary["env_steps"] == 64
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert len(rows) == 2 * 2  # 2 updates x 2 seeds
-    for col in ("env_steps", "episode_return", "cart_mass", "pole_length", "grad_norm_actor",
+    for col in ("env_steps", "episode_return", "mass", "grad_norm_actor",
                 "grad_norm_critic", "grad_norm_design", "actor_loss", "critic_loss"):
         assert col in rows[0], col
     import mujoco
     m = mujoco.MjModel.from_xml_string((out / "design_seed1.xml").read_text())
-    assert abs(m.body_mass[1] - summary["design"][1]["cart_mass"]) < 1e-6
+    assert abs(m.body_mass[1] - summary["design"][1]["mass"]) < 1e-6
     # progress lines and the final table
-    assert "steps" in proc.stdout and "eval return" in proc.stdout and "cart_mass [kg]" in proc.stdout
+    assert "steps" in proc.stdout and "eval return" in proc.stdout and "mass [kg]" in proc.stdout
     # the checkpoint reads back
     tree, meta = io.load_checkpoint(out / "checkpoint.msgpack")
     assert meta["seeds"] == 2 and "params" in tree
@@ -103,3 +115,16 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
         io.atomic_write_json(path, {"a": Boom()})
     assert json.loads(path.read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["f.json"]
+
+
+@pytest.mark.slow
+def test_cli_subprocess_runs_cartpole(tmp_path):
+    """The real command in its own process on the default system: exit 0 and the files."""
+    proc = subprocess.run([sys.executable, "-m", "orchid_jax.train", "--env", "cartpole",
+                           "--steps", "64", "--num-envs", "8", "--window", "4",
+                           "--eval-episodes", "2", "--quiet", "--out", str(tmp_path)],
+                          capture_output=True, text=True, env=dict(os.environ))
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "ok" and set(summary["design"][0]) == {"cart_mass",
+                                                                        "pole_length"}

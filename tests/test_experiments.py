@@ -189,7 +189,7 @@ def test_one_system_at_a_time_keeps_the_other_rows(tmp_path):
 @pytest.mark.slow
 def test_fig4_quick_end_to_end(tmp_path):
     """The real thing: --quick trains the cells and writes the plot and the table."""
-    env = dict(os.environ, ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir)
+    env = dict(os.environ)  # conftest set ORCHID_JAX_CACHE
     subprocess.run([sys.executable, str(EXP / "fig4.py"), "--quick", "--quiet",
                     "--results-dir", str(tmp_path)], check=True, env=env, timeout=1800)
     md = (tmp_path / "fig4.md").read_text()

@@ -346,3 +346,53 @@ def test_user_mjcf_limited_trajectory_matches_mj_step(arm):
         q_s, v_s = rollout(stale, jnp.asarray(qpos), jnp.asarray(qvel), jnp.asarray(actions))
         err_s = max(np.abs(np.asarray(q_s) - q_c).max(), np.abs(np.asarray(v_s) - v_c).max())
         assert err_s > 1e3 * TRAJ_TOL, f"stale constants went unnoticed ({err_s:.3g})"
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "balancer" else
+                                               pytest.mark.slow) for n in ENVS])
+def test_step_flags_leave_the_step_unchanged(name):
+    """The disable bits that ``env.step`` adds (``envs/step_flags.py``) change no state:
+    the flagged step equals ``mjx.step`` of the model as compiled, in float64."""
+    env = orchid_jax.make(name)
+    assert env.step_flags, "no flag derived: the fast path is not exercised"
+    plain = type(env)()
+    plain.step_flags = 0
+    v = np.asarray(env.design_space.default) * 1.1
+    actions = np.random.default_rng(0).uniform(-1, 1, (60, env.action_size))
+
+    @jax.jit
+    def both(v, actions):
+        sys = env.system(v)
+        start = env.reset(sys, jax.random.PRNGKey(3))
+
+        def run(e):
+            def body(state, a):
+                state = e.step(sys, state, a)
+                return state, (state.data.qpos, state.data.qvel, state.data.qacc)
+            return jax.lax.scan(body, start, actions)[1]
+        return run(env), run(plain)
+
+    flagged, unflagged = both(jnp.asarray(v), jnp.asarray(actions))
+    for a, b in zip(flagged, unflagged):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
+
+
+def test_fast_system_steps_as_mujoco_compiles_it():
+    """The hand-written ``fast`` test system equals ``mj_step`` of its own exported MJCF."""
+    env = orchid_jax.make("fast")
+    rng = np.random.default_rng(1)
+    for mass in (0.3, 1.0, 4.0):
+        m = mujoco.MjModel.from_xml_string(env.to_mjcf([mass]))
+        d = mujoco.MjData(m)
+        sys = env.system(jnp.array([mass]))
+        state = env.reset(sys, jax.random.PRNGKey(0))
+        d.qpos[:] = np.array(state.data.qpos, copy=True)
+        d.qvel[:] = np.array(state.data.qvel, copy=True)
+        for a in rng.uniform(-1.5, 1.5, (40, 1)):
+            state = env.step(sys, state, jnp.asarray(a))
+            d.ctrl[:] = a
+            mujoco.mj_step(m, d)
+            np.testing.assert_allclose(np.asarray(state.data.qpos), d.qpos, rtol=1e-12,
+                                       atol=1e-12)
+            np.testing.assert_allclose(np.asarray(state.data.qvel), d.qvel, rtol=1e-12,
+                                       atol=1e-12)

@@ -1,7 +1,10 @@
 """The trainer: gradient paths of the ORCHID estimator, optimiser groups, seeds, learning.
 
 Gradient paths are checked against an independent assembly of the paper's eq. (8) from
-``jax.jacobian`` of the pieces (policy mean, one physics step), in float64.
+``jax.jacobian`` of the pieces (policy mean, one MJX physics step), in float64, on cartpole.
+The estimators' other gradient semantics and the trainer's plumbing do not depend on the
+physics: by default they run on the trivial ``fast`` system (seconds to compile), and on
+cartpole too under ``-m slow``.
 """
 
 import jax
@@ -26,6 +29,11 @@ def _objective(env, window, estimator="orchid"):
                      window=window, gamma=0.9, normalize_advantages=False)
 
 
+# start away from rest so the steps are not near a fixed point: (qpos, qvel) offsets
+OFFSETS = {"cartpole": ([0.1, 0.05], [0.3, -0.4]), "fast": ([0.1], [0.3])}
+SYSTEMS = ["fast", pytest.param("cartpole", marks=pytest.mark.slow)]
+
+
 def _setup(obj, seed=0):
     env = obj.env
     k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(seed), 4)
@@ -36,10 +44,10 @@ def _setup(obj, seed=0):
               "design": env.design_space.unbound(jnp.asarray(env.design_space.default))}
     sys = env.system(env.design_space.bound(params["design"]))
     carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(sys, jax.random.split(k3, 1))
-    # Start away from upright so the three steps are not near a fixed point.
+    dq, dv = OFFSETS[env.name]
     st = carries.state
-    st = st.replace(data=st.data.replace(qpos=st.data.qpos + jnp.array([0.1, 0.05]),
-                                         qvel=st.data.qvel + jnp.array([0.3, -0.4])))
+    st = st.replace(data=st.data.replace(qpos=st.data.qpos + jnp.array(dq),
+                                         qvel=st.data.qvel + jnp.array(dv)))
     st = st.replace(obs=jax.vmap(env._obs)(st.data))
     carries = carries.replace(state=st)
     return params, carries, k4
@@ -108,8 +116,9 @@ def test_eq8_by_hand(x64):
     assert np.linalg.norm(np.asarray(by_hand)) > 1e-6
 
 
-def test_window_one_gives_no_design_gradient(x64):
-    env = orchid_jax.make("cartpole")
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_window_one_gives_no_design_gradient(x64, name):
+    env = orchid_jax.make(name)
     for window, zero in ((1, True), (2, False)):
         obj = _objective(env, window=window)
         params, carries, key = _setup(obj)
@@ -121,10 +130,11 @@ def test_window_one_gives_no_design_gradient(x64):
             assert norm > 1e-8
 
 
-def test_hybrid_takes_each_gradient_from_its_estimator(x64):
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_hybrid_takes_each_gradient_from_its_estimator(x64, name):
     """"hybrid": actor and critic gradients are exactly "orchid"'s, the design's exactly
     "analytic"'s (same window, same key)."""
-    env = orchid_jax.make("cartpole")
+    env = orchid_jax.make(name)
     grads = {}
     for est in ("orchid", "analytic", "hybrid"):
         obj = _objective(env, window=3, estimator=est)
@@ -141,8 +151,9 @@ def test_hybrid_takes_each_gradient_from_its_estimator(x64):
                            np.asarray(grads["analytic"]["design"]), rtol=1e-3)
 
 
-def test_critic_loss_reaches_only_the_critic(x64):
-    env = orchid_jax.make("cartpole")
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_critic_loss_reaches_only_the_critic(x64, name):
+    env = orchid_jax.make(name)
     obj = _objective(env, window=3)
     params, carries, key = _setup(obj)
 
@@ -155,14 +166,12 @@ def test_critic_loss_reaches_only_the_critic(x64):
     assert max(float(jnp.max(jnp.abs(x))) for x in jax.tree.leaves(g["critic"])) > 0.0
 
 
-# "orchid" (one rollout per window) keeps these compiles short; the default cartpole
-# estimator ("hybrid") is trained in test_short_cartpole_run_learns and the CLI tests.
 TINY = dict(num_envs=8, window=4, total_steps=8 * 4 * 3, eval_episodes=2, estimator="orchid")
 
 
 def test_fixed_method_freezes_design_and_optimizer_groups():
     for method in ("fixed", "orchid"):
-        cfg = TrainConfig.for_env("cartpole", "mlp", method=method, **TINY)
+        cfg = TrainConfig.for_env("fast", "mlp", method=method, **TINY)
         tr = Trainer(cfg)
         ts = tr.init(jax.random.PRNGKey(1))
         w0 = np.asarray(ts.params["design"])
@@ -176,10 +185,10 @@ def test_fixed_method_freezes_design_and_optimizer_groups():
 
 
 def test_vmapped_seeds_equal_separate_runs():
-    cfg = TrainConfig.for_env("cartpole", "mlp", **TINY)
+    cfg = TrainConfig.for_env("fast", "mlp", **TINY)
     train = make_train(cfg)
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
-    designs = jnp.array([[1.0, 1.0], [2.0, 0.6]])
+    designs = jnp.array([[1.0], [2.0]])
     batched = jax.jit(jax.vmap(train))(keys, designs)
     single = jax.jit(train)
     for i in range(2):
@@ -198,6 +207,20 @@ def _curve_mean(result, frac):
     return np.nanmean(curve[:n]), np.nanmean(curve[-n:])
 
 
+def test_fast_run_learns_and_lightens_the_mass():
+    """The whole trainer on the trivial system (seconds): the return rises and the design
+    goes the way the physics says (a lighter mass reaches the origin sooner)."""
+    cfg = TrainConfig.for_env("fast", "mlp", num_envs=16, window=8, total_steps=16 * 8 * 150,
+                              eval_episodes=8)
+    result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
+    first, last = _curve_mean(result, 0.1)
+    assert np.all(np.asarray(result.metrics["finite"]))
+    assert last > first + 5.0, (first, last)
+    hist = np.asarray(result.design_history)[:, 0]
+    assert hist[-1] < 0.95 * hist[0], hist[::15]
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["mlp", "pid"])
 def test_short_cartpole_run_learns(controller):
     """~60k steps (seconds of compute after compiling) lift the return well above random.
@@ -211,6 +234,7 @@ def test_short_cartpole_run_learns(controller):
     assert last > 2.0 * first and last > first + 50.0, (first, last)
 
 
+@pytest.mark.slow
 def test_design_moves_uphill_on_mountain_car():
     """A lighter car needs less engine effort to reach the goal: the design must get lighter.
 
@@ -222,3 +246,22 @@ def test_design_moves_uphill_on_mountain_car():
     space = orchid_jax.make("mountain_car").design_space
     assert np.all(hist > space.lower[0]) and np.all(hist < space.upper[0])
     assert hist[-1] < space.default[0] - 0.03, hist[::5]
+
+
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_one_rollout_hybrid_equals_differentiating_its_definition(x64, name):
+    """``Objective.value_and_grad`` (one rollout, a batched adjoint pass) gives the loss and
+    every gradient of ``jax.value_and_grad(Objective.loss)`` (two rollouts)."""
+    env = orchid_jax.make(name)
+    obj = _objective(env, window=3, estimator="hybrid")
+    params, carries, key = _setup(obj)
+    bound = env.design_space.bound
+    (l_ref, _), g_ref = jax.jit(lambda p, c, k: jax.value_and_grad(obj.loss, has_aux=True)(
+        p, c, k, bound))(params, carries, key)
+    (l_one, aux), g_one = jax.jit(lambda p, c, k: obj.value_and_grad(p, c, k, bound))(
+        params, carries, key)
+    np.testing.assert_allclose(float(l_one), float(l_ref), rtol=1e-12)
+    assert jax.tree.structure(g_one) == jax.tree.structure(g_ref)
+    for a, b in zip(jax.tree.leaves(g_one), jax.tree.leaves(g_ref)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-14)
+    assert float(jnp.linalg.norm(g_one["design"])) > 0.0

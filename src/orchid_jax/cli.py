@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from orchid_jax.cache import setup_compilation_cache
+
 METHODS_ALL = ("orchid", "fixed", "cmaes", "random")
 
 
@@ -108,16 +110,6 @@ def _number(conv, ok, what):
 _positive_int = _number(int, lambda x: x >= 1, "a positive integer")
 _nonnegative_int = _number(int, lambda x: x >= 0, "an integer >= 0")
 _positive_float = _number(float, lambda x: x > 0 and np.isfinite(x), "a positive number")
-
-
-def setup_compilation_cache():
-    """JAX's persistent compilation cache (repeated runs skip most of the compile)."""
-    import jax
-
-    cache = os.environ.get("ORCHID_JAX_CACHE",
-                           str(pathlib.Path.home() / ".cache" / "orchid_jax" / "jax"))
-    jax.config.update("jax_compilation_cache_dir", cache)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def config_from_args(args):

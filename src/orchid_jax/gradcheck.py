@@ -872,7 +872,7 @@ def _run(args, argv) -> int:
         except ValueError:
             raise ValueError(f"--design must be 'default', 'run' or comma-separated numbers; "
                              f"got {args.design!r}") from None
-    from orchid_jax.cli import setup_compilation_cache
+    from orchid_jax.cache import setup_compilation_cache
 
     setup_compilation_cache()
     if args.run is not None:

@@ -22,7 +22,9 @@ the critic at the window end and on truncation, not on termination) and
   the ``"analytic"`` one (the paper's controller update, the design update that
   results/gradient_check.md finds uphill): the sum of the ``"orchid"`` loss with the design
   held constant and the ``"analytic"`` window return with actor and critic held constant.
-  Both windows see the same key, so they are the same trajectory; it costs two rollouts.
+  Both windows see the same key, so they are the same trajectory; :meth:`Objective.loss`
+  writes it as two rollouts, :meth:`Objective.value_and_grad` computes the same gradients
+  from one.
 
 All three add the entropy bonus ``-beta H`` and the critic loss (eq. 10 with the n-step
 target) ``c_v mean (stop_grad(R_t) - V_phi(stop_grad(s_t), stop_grad(v)))^2``, whose
@@ -106,7 +108,7 @@ class Objective:
 
     # -- the window ------------------------------------------------------------------------
 
-    def _rollout(self, actor, critic_params, v, sys, carry: EnvCarry, key):
+    def _rollout(self, actor, sys, carry: EnvCarry, key):
         """K steps of one environment; returns (final carry, per-step records)."""
         env, policy = self.env, self.policy
         k_reset, k_steps = jax.random.split(key)
@@ -148,6 +150,73 @@ class Objective:
                                reverse=True)
         return rets
 
+    def _window(self, actor, w, carries: EnvCarry, key, design_bound):
+        """The rollout of one window over a batch: the part every loss differentiates.
+
+        Returns:
+          (diff, rest): ``diff`` holds the float records a loss differentiates (per-step
+          ``obs``, ``mean``, ``log_std``, ``reward``, ``final_obs``, and ``end_obs``, the
+          observation after the window), ``rest`` the next carries, the design v and the
+          records no gradient passes through.
+        """
+        v = design_bound(w)
+        sys = self.env.system(v)
+        n = jax.tree.leaves(carries)[0].shape[0]
+        keys = jax.random.split(key, n)
+        final, rec = jax.vmap(self._rollout, in_axes=(None, None, 0, 0))(
+            actor, sys, carries, keys)
+        # rec leaves: (n_envs, K, ...)
+        diff = dict(obs=rec["obs"], mean=rec["mean"], log_std=rec["log_std"],
+                    reward=rec["reward"], final_obs=rec["final_obs"], end_obs=final.state.obs)
+        rest = dict(carries=final, v=v, a=rec["a"], terminated=rec["terminated"],
+                    truncated=rec["truncated"], finished_return=rec["finished_return"],
+                    finished=rec["finished"])
+        return diff, rest
+
+    def _terms(self, estimator, diff, rest, phi):
+        """The loss of one estimator from a window's records (``_window``'s outputs).
+
+        Gradients reach the records and ``phi`` exactly as the estimator's semantics say
+        (module docstring); the records carry them on to theta and w.
+        """
+        critic, v_c = self.critic, sg(rest["v"])
+        value = jax.vmap(jax.vmap(critic.apply, in_axes=(None, 0, None)),
+                         in_axes=(None, 0, None))
+        end_value = jax.vmap(critic.apply, in_axes=(None, 0, None))
+        if estimator == "analytic":
+            phi_b = sg(phi)
+            v_final = value(phi_b, diff["final_obs"], v_c)
+            v_end = end_value(phi_b, diff["end_obs"], v_c)
+            rewards = diff["reward"]
+        else:
+            v_final = sg(value(phi, sg(diff["final_obs"]), v_c))
+            v_end = sg(end_value(phi, sg(diff["end_obs"]), v_c))
+            rewards = sg(diff["reward"])
+        returns = jax.vmap(self._returns)(rewards, rest["terminated"], rest["truncated"],
+                                          v_final, v_end)
+        values = value(phi, sg(diff["obs"]), v_c)
+        target = sg(returns)
+        critic_loss = jnp.mean((target - values) ** 2)
+        adv = sg(target - values)
+        if self.normalize_advantages:
+            adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
+        entropy = jnp.mean(gaussian_entropy(diff["log_std"]))
+        if estimator == "analytic":
+            actor_term = -jnp.mean(returns[:, 0]) / self.window
+        else:
+            logp = gaussian_log_prob(rest["a"], diff["mean"], diff["log_std"])
+            actor_term = -jnp.mean(adv * logp)
+            if estimator == "complete":
+                actor_term = actor_term - jnp.mean(diff["reward"])
+        total = actor_term - self.entropy_coef * entropy + self.value_coef * critic_loss
+        aux = dict(carries=rest["carries"], design=rest["v"], actor_loss=actor_term,
+                   critic_loss=critic_loss, advantages=adv, actions=rest["a"],
+                   returns=sg(returns), entropy=entropy,
+                   finished_return_sum=jnp.sum(rest["finished_return"]),
+                   finished_count=jnp.sum(rest["finished"]),
+                   mean_reward=jnp.mean(sg(diff["reward"])))
+        return total, aux
+
     def loss(self, params, carries: EnvCarry, key, design_bound):
         """Loss of one window over a batch of environments.
 
@@ -164,55 +233,13 @@ class Objective:
         if self.estimator == "hybrid":
             return self._hybrid_loss(params, carries, key, design_bound)
         w = params["design"] if self.design_trainable else sg(params["design"])
-        v = design_bound(w)
-        sys = self.env.system(v)
-        actor, phi = params["actor"], params["critic"]
-        critic = self.critic
-        n = jax.tree.leaves(carries)[0].shape[0]
-        keys = jax.random.split(key, n)
-        final, rec = jax.vmap(self._rollout, in_axes=(None, None, None, None, 0, 0))(
-            actor, phi, v, sys, carries, keys)
-        # rec leaves: (n_envs, K, ...)
-        value = jax.vmap(jax.vmap(critic.apply, in_axes=(None, 0, None)),
-                         in_axes=(None, 0, None))
-        v_c = sg(v)
-        if self.estimator == "analytic":
-            phi_b = sg(phi)
-            v_final = value(phi_b, rec["final_obs"], v_c)
-            v_end = jax.vmap(critic.apply, in_axes=(None, 0, None))(phi_b, final.state.obs, v_c)
-            rewards = rec["reward"]
-        else:
-            v_final = sg(value(phi, sg(rec["final_obs"]), v_c))
-            v_end = sg(jax.vmap(critic.apply, in_axes=(None, 0, None))(
-                phi, sg(final.state.obs), v_c))
-            rewards = sg(rec["reward"])
-        returns = jax.vmap(self._returns)(rewards, rec["terminated"], rec["truncated"],
-                                          v_final, v_end)
-        values = value(phi, sg(rec["obs"]), v_c)
-        target = sg(returns)
-        critic_loss = jnp.mean((target - values) ** 2)
-        adv = sg(target - values)
-        if self.normalize_advantages:
-            adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + 1e-8)
-        entropy = jnp.mean(gaussian_entropy(rec["log_std"]))
-        if self.estimator == "analytic":
-            actor_term = -jnp.mean(returns[:, 0]) / self.window
-        else:
-            logp = gaussian_log_prob(rec["a"], rec["mean"], rec["log_std"])
-            actor_term = -jnp.mean(adv * logp)
-            if self.estimator == "complete":
-                actor_term = actor_term - jnp.mean(rec["reward"])
-        total = actor_term - self.entropy_coef * entropy + self.value_coef * critic_loss
-        aux = dict(carries=final, design=v, actor_loss=actor_term, critic_loss=critic_loss,
-                   advantages=adv, actions=rec["a"], returns=sg(returns),
-                   entropy=entropy, finished_return_sum=jnp.sum(rec["finished_return"]),
-                   finished_count=jnp.sum(rec["finished"]),
-                   mean_reward=jnp.mean(sg(rec["reward"])))
-        return total, aux
+        diff, rest = self._window(params["actor"], w, carries, key, design_bound)
+        return self._terms(self.estimator, diff, rest, params["critic"])
 
     def _hybrid_loss(self, params, carries, key, design_bound):
-        """"hybrid": the "orchid" loss for theta and phi plus the "analytic" window return
-        for the design (each with the other's parameters held constant)."""
+        """"hybrid" by its definition: the "orchid" loss for theta and phi plus the
+        "analytic" window return for the design (each with the other's parameters held
+        constant), as two rollouts. :meth:`value_and_grad` gets the same from one."""
         controller = dataclasses.replace(self, estimator="orchid")
         total, aux = controller.loss(dict(params, design=sg(params["design"])), carries, key,
                                      design_bound)
@@ -224,3 +251,38 @@ class Objective:
                      design=params["design"])
         design_term, _ = design.loss(fixed, carries, key, design_bound)
         return total + design_term, aux
+
+    def value_and_grad(self, params, carries: EnvCarry, key, design_bound):
+        """``jax.value_and_grad(self.loss, has_aux=True)``, with one rollout per window.
+
+        For "hybrid" the window is rolled out (and traced) once; its two losses are
+        pulled back through that one rollout in a single batched adjoint pass (the
+        vjp vmapped over their two cotangents), and theta takes the first's gradient, w
+        the second's. The result equals differentiating :meth:`loss` (tested).
+
+        Args: as :meth:`loss`.
+
+        Returns:
+          ``((total loss, aux), grads)`` with grads shaped like ``params``.
+        """
+        if self.estimator != "hybrid" or not self.design_trainable:
+            return jax.value_and_grad(self.loss, has_aux=True)(params, carries, key,
+                                                               design_bound)
+        phi = params["critic"]
+        (diff, vjp, rest) = jax.vjp(
+            lambda actor, w: self._window(actor, w, carries, key, design_bound),
+            params["actor"], params["design"], has_aux=True)
+        analytic = dataclasses.replace(self, entropy_coef=0.0, value_coef=0.0)
+
+        def controller_loss(d, p):
+            return self._terms("orchid", d, rest, p)
+
+        (total, aux), (ct_controller, g_critic) = jax.value_and_grad(
+            controller_loss, argnums=(0, 1), has_aux=True)(diff, phi)
+        design_term, ct_design = jax.value_and_grad(
+            lambda d: analytic._terms("analytic", d, rest, phi)[0])(diff)
+        cts = jax.tree.map(lambda a, b: jnp.stack([a, b]), ct_controller, ct_design)
+        g_actor, g_w = jax.vmap(vjp)(cts)
+        grads = dict(actor=jax.tree.map(lambda g: g[0], g_actor), critic=g_critic,
+                     design=g_w[1])
+        return (total + design_term, aux), grads

@@ -257,8 +257,8 @@ class Trainer:
     def update(self, ts: TrainState):
         """One window and one optax update; returns (new state, metrics of this update)."""
         key, k = jax.random.split(ts.key)
-        grad_fn = jax.value_and_grad(self.objective.loss, has_aux=True)
-        (loss, aux), grads = grad_fn(ts.params, ts.carries, k, self.space.bound)
+        (loss, aux), grads = self.objective.value_and_grad(ts.params, ts.carries, k,
+                                                           self.space.bound)
         updates, opt_state = self.tx.update(grads, ts.opt_state, ts.params)
         params = optax.apply_updates(ts.params, updates)
         count = aux["finished_count"]

@@ -1,14 +1,16 @@
-"""The four systems of the ORCHID paper, and the registry behind ``orchid_jax.make``."""
+"""The four systems of the ORCHID paper, the trivial ``fast`` test system, and the registry
+behind ``orchid_jax.make``."""
 
 from __future__ import annotations
 
 from orchid_jax.envs.balancer import Balancer
 from orchid_jax.envs.base import Env, State
 from orchid_jax.envs.cartpole import CartPole
+from orchid_jax.envs.fast import Fast
 from orchid_jax.envs.mountain_car import MountainCar
 from orchid_jax.envs.pendulum import Pendulum
 
-_REGISTRY = {cls.name: cls for cls in (CartPole, Pendulum, MountainCar, Balancer)}
+_REGISTRY = {cls.name: cls for cls in (CartPole, Pendulum, MountainCar, Balancer, Fast)}
 _CACHE: dict[str, Env] = {}
 
 

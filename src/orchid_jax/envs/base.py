@@ -19,6 +19,7 @@ from mujoco import mjx
 
 from orchid_jax import _assets
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
+from orchid_jax.envs.step_flags import exact_disable_flags, with_flags
 
 __all__ = ["Env", "State"]
 
@@ -74,6 +75,8 @@ class Env:
         self.design_space: DesignSpace = self.model.space
         self.action_size: int = self.model.mj_model.nu
         self.dt: float = float(self.model.mj_model.opt.timestep)
+        #: disable bits that cannot change this model's step (see ``envs/step_flags.py``)
+        self.step_flags: int = exact_disable_flags(self.model.mj_model)
         self.observation_size: int = int(
             jax.eval_shape(self._obs, self._dummy_data()).shape[-1])
 
@@ -135,7 +138,7 @@ class Env:
                              f"got {action.shape}")
         data = state.data.replace(ctrl=action.astype(state.data.ctrl.dtype))
         data = self._apply_forces(sys, data)
-        data = mjx.step(sys, data)
+        data = mjx.step(with_flags(sys, self.step_flags), data)
         data = self._post_step(sys, data)
         obs = self._obs(data)
         terminated = self._terminated(obs)
