@@ -1,9 +1,8 @@
 """Where orchid_jax keeps its on-disk caches: one directory, so a cold start is reproducible.
 
-The root is ``$ORCHID_JAX_CACHE`` when set, else ``~/.cache/orchid_jax``. Inside it:
-``jax/`` holds JAX's persistent compilation cache (XLA executables) and ``programs/`` the
-exported (traced and lowered) training programs of :mod:`orchid_jax.programs`. Point the
-variable at an empty folder to measure a cold start.
+The root is ``$ORCHID_JAX_CACHE`` when set, else ``~/.cache/orchid_jax``. Inside it,
+``jax/`` holds JAX's persistent compilation cache (XLA executables). Point the variable at
+an empty folder to measure a cold start.
 """
 
 from __future__ import annotations

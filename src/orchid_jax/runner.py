@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import io
+from orchid_jax import io, programs
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -66,22 +66,27 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update, argv=list(argv)))
 
-    # Compile time = first call minus a repeat call (init, evaluate) or minus a later chunk.
-    init_fn = jax.jit(jax.vmap(trainer.init))
-    t = time.perf_counter()
-    ts = jax.block_until_ready(init_fn(k_init, v0))
-    t_first = time.perf_counter() - t
-    t = time.perf_counter()
-    ts = jax.block_until_ready(init_fn(k_init, v0))
-    compile_s = max(0.0, t_first - (time.perf_counter() - t))
     n_up = cfg.num_updates
     clen = chunk_length(n_up, progress_every)
-    run_fn = jax.jit(jax.vmap(lambda s: trainer.run(s, clen)))
-    eval_fn = jax.jit(jax.vmap(trainer.evaluate))
     if not quiet:
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s), "
-              f"{n_up} updates of {cfg.steps_per_update} env steps each (first chunk "
-              f"includes compilation)", flush=True)
+              f"{n_up} updates of {cfg.steps_per_update} env steps each", flush=True)
+    # Initialisation and evaluation run seed by seed: their programs serve any seed count.
+    with programs.Compiler(quiet=quiet) as comp:
+        init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]))
+        ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
+                               init_fn.out_shapes)
+        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
+                          (ts_spec,))
+        eval_fn = comp.add("evaluation", trainer.evaluate,
+                           (init_fn.out_shapes.params, k_eval[0]))
+        ts = jax.tree.map(lambda *xs: jnp.stack(xs),
+                          *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
+    compile_s = comp.wall_s
+
+    def evaluate(params):
+        return np.stack([np.asarray(eval_fn(jax.tree.map(lambda x: x[s], params), k_eval[s]))
+                         for s in range(seeds)])
 
     names = list(space.names)
     header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
@@ -127,23 +132,17 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             return 1
         good_ts = ts
         if not quiet:
-            recent = np.nanmean(m["episode_return"]) if np.isfinite(m["episode_return"]).any() \
-                else float("nan")
+            # "-" until an episode has finished: there is no return to report yet
+            recent = (f"{np.nanmean(m['episode_return']):9.2f}"
+                      if np.isfinite(m["episode_return"]).any() else f"{'–':>9}")
             dmean = m["design"][:, -1].mean(axis=0)
             design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
                                    zip(names, dmean, space.units))
             print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
-                  f"  return {recent:9.2f}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
+                  f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
     run_s = time.perf_counter() - t_run
-    t = time.perf_counter()
-    returns = np.asarray(eval_fn(ts.params, k_eval))
-    t_first = time.perf_counter() - t
-    t = time.perf_counter()
-    returns = np.asarray(eval_fn(ts.params, k_eval))
-    # Chunk 0 includes the compile: count every chunk at the speed of the later ones.
-    steady = min(chunk_times[1:]) if len(chunk_times) > 1 else chunk_times[0]
-    compile_s += chunk_times[0] - steady + max(0.0, t_first - (time.perf_counter() - t))
-    chunk_end_wall = np.repeat(steady * np.arange(1, len(chunk_times) + 1), clen)
+    returns = evaluate(ts.params)
+    chunk_end_wall = np.repeat(np.cumsum(chunk_times), clen)
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
