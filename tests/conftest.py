@@ -28,6 +28,17 @@ setup_compilation_cache()
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+ALL_SYSTEMS = ("cartpole", "pendulum", "mountain_car", "balancer")
+
+
+def systems(default=("cartpole",)):
+    """Parameters over the four systems for a physics oracle: those in ``default`` run in
+    the default suite, the others under ``-m slow`` (each oracle still runs on at least one
+    system by default; every system compiles its own MJX programs)."""
+    return [pytest.param(n, marks=() if n in default else pytest.mark.slow)
+            for n in ALL_SYSTEMS]
+
+
 @pytest.fixture(scope="module")
 def x64_module():
     """float64 for one test module (``pytestmark = pytest.mark.usefixtures("x64_module")``);

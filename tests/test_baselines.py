@@ -1,8 +1,8 @@
 """The CMA-ES / random design-search baselines: files, vmapped batches, resume, workers.
 
-Every test trains the same tiny inner configuration (cartpole, MLP, 8 envs, 2,048 steps,
-batches of 2 candidates), so the whole module compiles two training programs: the
-vmapped batch and, for the oracle test, the single-candidate run.
+Every test trains the same tiny inner configuration (the trivial ``fast`` system, MLP, 8
+envs, 2,048 steps, batches of 2 candidates), so the whole module compiles two training
+programs: the vmapped batch and, for the oracle test, the single-candidate run.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ import pytest
 from orchid_jax import baselines, cli, io
 from orchid_jax.train import TrainConfig, Trainer
 
-TINY = ["--env", "cartpole", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
+TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
         "--eval-episodes", "2", "--population", "2", "--refit-steps", "2048", "--quiet"]
-CFG = TrainConfig.for_env("cartpole", "mlp", method="fixed", total_steps=2048, num_envs=8,
+CFG = TrainConfig.for_env("fast", "mlp", method="fixed", total_steps=2048, num_envs=8,
                           eval_episodes=2)
 FILES = ("config.json", "metrics.csv", "summary.json", "design_seed0.xml", "checkpoint.msgpack",
          baselines.STORAGE_FILE)
@@ -60,7 +60,7 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
                 "design_default", "env_steps", "env_steps_total", "wall_time_s",
                 "compile_time_s", "best_score", "trials"):
         assert key in s, key
-    assert (s["status"], s["method"], s["env"], s["seeds"]) == ("ok", method, "cartpole", 1)
+    assert (s["status"], s["method"], s["env"], s["seeds"]) == ("ok", method, "fast", 1)
     # 2 generations x 2 candidates x 2,048 steps, plus a 2,048-step refit of the best
     assert s["env_steps_total"] == 4 * 2048 + 2048
     assert len(s["trials"][0]) == 4 and all(t["state"] == "COMPLETE" for t in s["trials"][0])
@@ -71,9 +71,9 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
     assert np.all(v >= space.lower) and np.all(v <= space.upper)
     best = s["trials"][0][s["best_trial"][0]]
     assert np.allclose([best["design"][n] for n in space.names], v)
-    # the best design as MJCF compiles in MuJoCo with the chosen cart mass
+    # the best design as MJCF compiles in MuJoCo with the chosen mass
     model = mujoco.MjModel.from_xml_string((out / "design_seed0.xml").read_text())
-    assert model.body("cart").mass[0] == pytest.approx(v[0], rel=1e-5)
+    assert model.body("mass").mass[0] == pytest.approx(v[0], rel=1e-5)
     rows = _rows(out)
     assert [int(r["trial"]) for r in rows] == [0, 1, 2, 3]
     assert {r["generation"] for r in rows} == {"0", "1"}
@@ -85,7 +85,7 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
 def test_batch_of_candidates_matches_separate_runs():
     """One vmapped program over designs gives the scores of one run per design."""
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
-    designs = np.array([[1.0, 1.0], [2.5, 0.6]], np.float32)
+    designs = np.array([[1.0], [2.5]], np.float32)
     batch = baselines.train_candidates(CFG, keys, designs)
     single = jax.jit(Trainer(CFG).train)
     for i in range(2):

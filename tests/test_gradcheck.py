@@ -290,6 +290,7 @@ def test_check_is_deterministic():
     _assert_same([_check()[0].run(("orchid", "complete"), (H,), **kw) for _ in range(2)])
 
 
+@pytest.mark.slow  # the same check runs on the point-mass systems by default
 def test_cartpole_check_is_deterministic():
     """The same on cartpole (about 50 s of compilation on 2 cores)."""
     env = orchid_jax.make("cartpole")

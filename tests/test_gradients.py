@@ -20,6 +20,7 @@ import pytest
 
 import orchid_jax
 from orchid_jax import DesignableModel, Mass
+from conftest import systems
 
 STEPS = 60
 BATCH = 64
@@ -96,7 +97,7 @@ def _designs(space):
     return [space.default, rng.uniform(inner_lo, inner_hi)]
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", systems())
 def test_grad_matches_central_differences(name):
     """|grad - fd| <= 1e-6 max|fd| + 1e-9. Central differences with h = 1e-6 (upper - lower):
     truncation ~ h^2 |L'''| (< 1e-10 relative here) and rounding ~ eps |L| / h (~1e-9

@@ -77,6 +77,7 @@ def _tolerance(delta, ref):
 PENDULUM_DESIGNS = [(1.0, 1.0), (0.3, 1.0), (2.7, 1.0), (1.0, 0.6), (0.5, 1.5), (3.0, 2.0)]
 
 
+@pytest.mark.slow  # the default suite checks Gymnasium on cartpole (shares its MJX program)
 @pytest.mark.parametrize("design", PENDULUM_DESIGNS, ids=lambda d: f"m{d[0]}-l{d[1]}")
 def test_pendulum_follows_gym(design):
     m, l = design
@@ -171,6 +172,7 @@ def _gym_mountain_car_run(x0, rng, steps=STEPS):
     return np.array(actions), np.array(states), np.array(rewards), np.array(terms)
 
 
+@pytest.mark.slow  # as the pendulum
 def test_mountain_car_follows_gym():
     rng = np.random.default_rng(11)
     reached_wall = reached_goal = False

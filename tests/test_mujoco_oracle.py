@@ -47,6 +47,7 @@ from mujoco import mjx
 import orchid_jax
 from orchid_jax import DesignableModel, Length, Mass
 from _rollout import FIELDS, STEPS, env_rollout
+from conftest import systems
 
 ENVS = ("cartpole", "pendulum", "mountain_car", "balancer")
 FIELD_RTOL = 1e-10
@@ -78,7 +79,7 @@ def _assert_fields(sys, mj, label):
 _system = jax.jit(lambda dm, v: dm.system(v), static_argnums=0)
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", systems())
 def test_design_fields_match_compiler(name):
     env = orchid_jax.make(name)
     q0, v0 = np.zeros(env.model.mj_model.nq), np.zeros(env.model.mj_model.nv)
@@ -185,7 +186,7 @@ def _initial_state(name, rng, m):
     return rng.uniform(-0.3, 0.3, m.nq), rng.uniform(-0.5, 0.5, m.nv)
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", systems())
 def test_trajectories_match_mj_step(name):
     env = orchid_jax.make(name)
     rng = np.random.default_rng(2)
@@ -348,8 +349,7 @@ def test_user_mjcf_limited_trajectory_matches_mj_step(arm):
         assert err_s > 1e3 * TRAJ_TOL, f"stale constants went unnoticed ({err_s:.3g})"
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "balancer" else
-                                               pytest.mark.slow) for n in ENVS])
+@pytest.mark.parametrize("name", systems(default=("balancer",)))
 def test_step_flags_leave_the_step_unchanged(name):
     """The disable bits that ``env.step`` adds (``envs/step_flags.py``) change no state:
     the flagged step equals ``mjx.step`` of the model as compiled, in float64."""

@@ -75,13 +75,17 @@ class Env:
         self.design_space: DesignSpace = self.model.space
         self.action_size: int = self.model.mj_model.nu
         self.dt: float = float(self.model.mj_model.opt.timestep)
-        #: disable bits that cannot change this model's step (see ``envs/step_flags.py``)
-        self.step_flags: int = exact_disable_flags(self.model.mj_model)
         self.observation_size: int = int(
             jax.eval_shape(self._obs, self._dummy_data()).shape[-1])
 
     def __repr__(self):
         return f"orchid_jax.make({self.name!r})"
+
+    @functools.cached_property
+    def step_flags(self) -> int:
+        """MuJoCo disable bits that cannot change this model's step, added by :meth:`step`
+        (``envs/step_flags.py``); assign 0 to step the model exactly as compiled."""
+        return exact_disable_flags(self.model.mj_model)
 
     # Env objects are static configuration: hash by identity so they can be jit-static.
     __hash__ = object.__hash__
