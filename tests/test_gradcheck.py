@@ -2,7 +2,9 @@
 
 The oracle system is a point mass on a frictionless slider (MJCF made here, the mass
 designable), pushed by ``u = a`` (the test env undoes the trainer's tanh, so the plant is
-exactly linear), with a linear Gaussian policy ``a = -k s + sigma eps`` and the quadratic
+exactly linear), stepped by the hand-written update of the ``fast`` system (MuJoCo's Euler
+step of a slider, which test_mujoco_oracle.py checks against ``mj_step``; the check's
+machinery, not MJX, is under test here, and MJX programs would cost minutes of compiling), with a linear Gaussian policy ``a = -k s + sigma eps`` and the quadratic
 reward ``r_t = -(s_{t+1}^T Q s_{t+1} + rho a_t^2)``. MuJoCo's Euler step is
 ``xdot' = xdot + dt a / m``, ``x' = x + dt xdot'``, i.e. ``s' = A s + B(m) a`` with
 ``A = [[1, dt], [0, 1]]``, ``B = (dt^2/m, dt/m)``, and the closed loop is ``s' = M s + B sigma eps``,
@@ -35,7 +37,7 @@ import pytest
 import orchid_jax
 from orchid_jax import gradcheck
 from orchid_jax.design import DesignableModel, Mass
-from orchid_jax.envs.base import Env
+from orchid_jax.envs.fast import Fast
 from orchid_jax.gradcheck import DesignGradientCheck, ZeroCritic
 from orchid_jax.io import CheckpointError
 
@@ -59,7 +61,7 @@ QX, QV, RHO = 1.0, 0.1, 0.1
 X0 = 0.5                     # x, xdot uniform in [-X0, X0]
 
 
-class PointMass(Env):
+class PointMass(Fast):
     """A point mass on a slider, force = raw action (the trainer's tanh undone)."""
 
     name = "point_mass"
@@ -79,8 +81,11 @@ class PointMass(Env):
         s = jax.random.uniform(key, (2,), minval=-X0, maxval=X0)
         return s[:1], s[1:]
 
-    def _obs(self, data):
-        return jnp.stack([data.qpos[0], data.qvel[0]])
+    def _force(self, action):
+        return action
+
+    def _terminated(self, obs):
+        return jnp.zeros((), bool)
 
     def _reward(self, prev_obs, obs, action, terminated):
         s = obs if self.reward_on_next else prev_obs

@@ -66,11 +66,20 @@ class Fast(Env):
         """The design's model: just its mass (no MJX; see the module docstring)."""
         return FastModel(mass=jnp.asarray(v)[0])
 
-    def reset(self, sys: FastModel, key, forward: bool = True) -> State:
+    def _init_q(self, key, sys):
         k1, k2 = jax.random.split(key)
         dtype = jnp.result_type(float)
-        data = FastData(qpos=jax.random.uniform(k1, (1,), dtype, -1.0, 1.0),
-                        qvel=jax.random.uniform(k2, (1,), dtype, -0.5, 0.5),
+        return (jax.random.uniform(k1, (1,), dtype, -1.0, 1.0),
+                jax.random.uniform(k2, (1,), dtype, -0.5, 0.5))
+
+    def _force(self, action):
+        """The force on the mass [N] for an action."""
+        return FORCE * jnp.clip(action, -1.0, 1.0)
+
+    def reset(self, sys: FastModel, key, forward: bool = True) -> State:
+        qpos, qvel = self._init_q(key, sys)
+        dtype = jnp.result_type(float)
+        data = FastData(qpos=qpos.astype(dtype), qvel=qvel.astype(dtype),
                         ctrl=jnp.zeros((1,), dtype))
         obs = self._obs(data)
         zero, false = jnp.zeros((), dtype), jnp.zeros((), bool)
@@ -83,9 +92,9 @@ class Fast(Env):
             raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
                              f"got {action.shape}")
         d = state.data
-        u = jnp.clip(action, -1.0, 1.0).astype(d.qvel.dtype)
-        qvel = d.qvel + self.dt * FORCE * u / sys.mass.astype(d.qvel.dtype)
-        data = FastData(qpos=d.qpos + self.dt * qvel, qvel=qvel, ctrl=u)
+        force = self._force(action).astype(d.qvel.dtype)
+        qvel = d.qvel + self.dt * force / sys.mass.astype(d.qvel.dtype)
+        data = FastData(qpos=d.qpos + self.dt * qvel, qvel=qvel, ctrl=action.astype(d.qvel.dtype))
         obs = self._obs(data)
         terminated = self._terminated(obs)
         t = state.info["t"] + 1
