@@ -11,7 +11,7 @@ reward ``r_t = -(s_{t+1}^T Q s_{t+1} + rho a_t^2)``. MuJoCo's Euler step is
 - the second moment ``S_{t+1} = M S_t M^T + sigma^2 B B^T`` gives
   ``J(m) = -sum_t [tr(Q S_{t+1}) + rho (k S_t k^T + sigma^2)]``, and dJ/dm by central
   differences of this deterministic function;
-- the ORCHID estimator's expectation (DESIGN.md section 2, Stein's lemma)
+- the ORCHID estimator's expectation (docs/design.md section 2, Stein's lemma)
   ``E[G] = sum_t E[dQ_t/da * dmu/ds * ds_t/dm]``: with the value-to-go ``V_t(s) = -s^T W_t s - c``,
   ``W_t = M^T (Q + W_{t+1}) M + rho k^T k``, one has ``dQ_t/da = -2 (g_t s_t + c_t eps_t)`` with
   ``g_t = B^T (Q + W_{t+1}) M - rho k``, and ``dmu/ds ds_t/dm = -k D_t`` where
@@ -34,6 +34,7 @@ import pytest
 
 import orchid_jax
 from orchid_jax import gradcheck
+from orchid_jax.cli import gradcheck_main
 from orchid_jax.design import DesignableModel, Mass
 from orchid_jax.envs.base import Env
 from orchid_jax.gradcheck import DesignGradientCheck, ZeroCritic
@@ -314,7 +315,7 @@ def test_cartpole_check_is_deterministic():
 ])
 def test_cli_bad_input(argv, needle, capsys):
     with pytest.raises(SystemExit) as e:
-        gradcheck.main(argv)
+        gradcheck_main(argv)
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err and "Traceback" not in err
@@ -329,7 +330,7 @@ def test_cli_bad_run_directory(tmp_path, capsys):
         if setup == "corrupt":
             (run / "checkpoint.msgpack").write_bytes(b"\x00not a checkpoint")
         with pytest.raises(SystemExit) as e:
-            gradcheck.main(["--run", str(run)])
+            gradcheck_main(["--run", str(run)])
         assert e.value.code == 2
         err = capsys.readouterr().err.strip()
         assert "error:" in err and "\n" not in err, err
@@ -363,8 +364,8 @@ def test_load_run_picks_the_seed(tmp_path, capsys):
     assert got == cfg and raw["seeds"] == 2
     assert all(np.all(np.asarray(x) == 1) for x in jax.tree.leaves(params))
     with pytest.raises(SystemExit) as e:
-        gradcheck.main(["--run", str(tmp_path), "--seed-index", "2"])
+        gradcheck_main(["--run", str(tmp_path), "--seed-index", "2"])
     assert e.value.code == 2 and "out of range" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
-        gradcheck.main(["--env", "cartpole", "--untrained"])
+        gradcheck_main(["--env", "cartpole", "--untrained"])
     assert e.value.code == 2 and "needs --run" in capsys.readouterr().err

@@ -836,13 +836,13 @@ def config_from_saved(out) -> tuple[TrainConfig, SearchConfig, dict]:
     return TrainConfig(**tc), SearchConfig(**saved["search"]), saved
 
 
-def run_cli(args, cfg: TrainConfig, out) -> int:
+def run_cli(args, cfg: TrainConfig, out, argv=()) -> int:
     """``python -m orchid_jax.train --method cmaes|random`` (and ``--resume DIR``).
 
     Inner budget: ``--steps`` per candidate, default the system's tuned budget / 8;
     ``--refit-steps``, default 8 x the inner budget (the tuned budget by default).
+    ``argv`` (the command line) is recorded in config.json.
     """
-    argv = sys.argv[1:] if hasattr(sys, "argv") else []
     resume = getattr(args, "resume", None)
     if resume:
         out = pathlib.Path(resume)

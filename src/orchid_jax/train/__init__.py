@@ -334,8 +334,3 @@ def make_train(cfg: TrainConfig):
     """
     return Trainer(cfg).train
 
-
-if __name__ == "__main__":
-    from orchid_jax.cli import main
-
-    main()

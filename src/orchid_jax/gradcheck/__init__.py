@@ -1,7 +1,7 @@
 """Design-gradient check: does an estimator point uphill on this robot?
 
 Compares each design-gradient estimator of :class:`orchid_jax.objective.Objective` with a
-finite-difference ground truth, on any system, controller and design (DESIGN.md section 2).
+finite-difference ground truth, on any system, controller and design (docs/design.md section 2).
 
 **The quantity.** ``J(w) = E[sum_t r_t]``, the expected *undiscounted* return of one episode of
 the stochastic policy ``a_t = mu(s_t) + sigma eps_t`` (the environment receives
@@ -66,7 +66,6 @@ import dataclasses
 import json
 import math
 import pathlib
-import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
@@ -751,167 +750,3 @@ def load_run(run_dir, seed_index: int = 0):
                                      f"config.json describes ({np.shape(b)} vs {a.shape})")
     params = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), tree)
     return cfg, params, raw
-
-
-# ----------------------------------------------------------------------------- command line
-
-
-def _csv(kind, conv):
-    import argparse
-
-    def parse(s):
-        try:
-            vals = [conv(x) for x in s.split(",") if x.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {s!r}") \
-                from None
-        if not vals:
-            raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {s!r}")
-        return vals
-    return parse
-
-
-def build_parser():
-    from orchid_jax.cli import _Parser, _positive_int
-
-    p = _Parser(prog="python -m orchid_jax.gradcheck",
-                description="Design-gradient check: compare each estimator's design gradient "
-                            "with a finite-difference ground truth (common random numbers) and "
-                            "report the cosine, its bootstrap interval and the norm ratio.")
-    p.add_argument("--env", default=None,
-                   help="system (default: the run's, or cartpole without --run)")
-    p.add_argument("--run", default=None,
-                   help="training run directory (config.json + checkpoint.msgpack); without "
-                        "it the controller and critic are freshly initialised")
-    p.add_argument("--seed-index", type=int, default=0, help="which seed of the run (default 0)")
-    p.add_argument("--controller", default="mlp", choices=("mlp", "pid"),
-                   help="controller of a fresh check (default: mlp; a run brings its own)")
-    p.add_argument("--design", default="default",
-                   help="'default' (the env's default design), 'run' (the run's final design) "
-                        "or comma-separated SI values (default: default)")
-    p.add_argument("--estimators", type=_csv("estimator names", str),
-                   default=list(DEFAULT_ESTIMATORS),
-                   help=f"comma-separated, from {','.join(ESTIMATORS)} (default: "
-                        f"{','.join(DEFAULT_ESTIMATORS)}; hybrid's design gradient is "
-                        "analytic's)")
-    p.add_argument("--windows", type=_csv("integers", int), default=None,
-                   help="comma-separated window lengths K (default: the run's or the system's "
-                        "training window)")
-    p.add_argument("--episodes", type=_positive_int, default=1024,
-                   help="episodes per K (default 1024)")
-    p.add_argument("--batch", type=_positive_int, default=256,
-                   help="episodes per compiled batch; memory grows with batch x K (default 256)")
-    p.add_argument("--horizon", type=_positive_int, default=None,
-                   help="truncate episodes after this many steps (default: the env's full "
-                        "episode length)")
-    p.add_argument("--gamma", type=float, default=1.0,
-                   help="discount inside the estimators (default 1.0: the truth is the "
-                        "undiscounted return; the trainer uses its own gamma)")
-    p.add_argument("--critic", default=None, choices=CRITIC_MODES,
-                   help="run: the run's critic (default with --run); fresh: a freshly "
-                        "initialised one (default without); zero: V = 0")
-    p.add_argument("--fd-steps", type=_csv("fractions", float), default=list(DEFAULT_FD_STEPS),
-                   help="finite-difference steps as fractions of each parameter's range; the "
-                        "middle one is the reference (default 0.003,0.01,0.03)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the episodes, the bootstrap and a fresh initialisation")
-    p.add_argument("--bootstrap", type=_positive_int, default=2000,
-                   help="bootstrap resamples (default 2000)")
-    p.add_argument("--out", default=None,
-                   help="directory for gradient_check.json/.md (default: the run directory, "
-                        "or runs/gradcheck-<env>)")
-    p.add_argument("--name", default="gradient_check",
-                   help="file name stem of the outputs (default gradient_check)")
-    p.add_argument("--untrained", action="store_true",
-                   help="with --run: also check a freshly initialised controller and critic of "
-                        "the run's configuration at the same design (it reuses the compiled "
-                        "programs; written as <name>_untrained.json/.md)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    return p
-
-
-def main(argv=None) -> int:
-    """Command line entry point (exit code 0 ok, 2 bad input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        code = _run(args, list(sys.argv[1:] if argv is None else argv))
-    except KeyboardInterrupt:
-        print("interrupted; nothing was written", file=sys.stderr)
-        code = 130
-    except ValueError as e:  # includes orchid_jax.io.CheckpointError
-        print(f"{parser.prog}: error: {e}", file=sys.stderr)
-        code = 2
-    sys.exit(code)
-
-
-def _run(args, argv) -> int:
-    from orchid_jax import io
-    from orchid_jax.envs import list_envs, make
-    from orchid_jax.train import TrainConfig
-
-    _validate(args.estimators, args.windows or [1])
-    if args.run is None:
-        env_name = args.env or "cartpole"
-        if env_name not in list_envs():
-            raise ValueError(f"unknown env {env_name!r}; choose one of: {', '.join(list_envs())}")
-        if args.critic == "run":
-            raise ValueError("--critic run needs --run")
-        if args.design == "run":
-            raise ValueError("--design run needs --run")
-        if args.controller == "pid" and env_name == "mountain_car":
-            raise ValueError("mountain_car has no PID controller; use --controller mlp")
-        if args.untrained:
-            raise ValueError("--untrained needs --run (without --run the check is untrained)")
-    elif not pathlib.Path(args.run).is_dir():
-        raise io.CheckpointError(f"run directory {args.run} does not exist")
-    design = args.design
-    if design not in ("default", "run"):
-        try:
-            design = [float(x) for x in design.split(",")]
-        except ValueError:
-            raise ValueError(f"--design must be 'default', 'run' or comma-separated numbers; "
-                             f"got {args.design!r}") from None
-    from orchid_jax.cache import setup_compilation_cache
-
-    setup_compilation_cache()
-    if args.run is not None:
-        check = DesignGradientCheck.from_run(args.run, args.seed_index, design=design,
-                                             critic=args.critic or "run",
-                                             horizon=args.horizon, gamma=args.gamma)
-        if args.env is not None and args.env != check.env.name:
-            raise ValueError(f"--env {args.env} does not match the run's env "
-                             f"{check.env.name}")
-        windows = args.windows or [check.run_config.window]
-        out = pathlib.Path(args.out or args.run)
-    else:
-        env = make(env_name)
-        check = DesignGradientCheck.fresh(env, jax.random.PRNGKey(args.seed),
-                                          controller=args.controller,
-                                          design=None if design == "default" else design,
-                                          critic=args.critic or "fresh", horizon=args.horizon,
-                                          gamma=args.gamma)
-        windows = args.windows or [TrainConfig.for_env(env_name, args.controller).window]
-        out = pathlib.Path(args.out or f"runs/gradcheck-{env_name}")
-    checks = [("", check)]
-    if args.untrained:
-        checks.append(("_untrained", DesignGradientCheck.fresh(
-            check.env, jax.random.PRNGKey(args.seed), config=check.run_config,
-            design=check.design, critic="zero" if args.critic == "zero" else "fresh",
-            horizon=args.horizon, gamma=args.gamma)))
-    for suffix, c in checks:
-        result = c.run(args.estimators, windows, episodes=args.episodes,
-                       batch_size=args.batch, fd_fractions=args.fd_steps, seed=args.seed,
-                       bootstrap=args.bootstrap, progress=None if args.quiet else
-                       (lambda s: print(s, flush=True)))
-        result["argv"] = argv
-        stem = f"{args.name}{suffix}"
-        io.atomic_write_json(out / f"{stem}.json", result)
-        io.atomic_write_text(out / f"{stem}.md", format_markdown(result))
-        print(format_table(result))
-        print(f"wrote {out / stem}.json and .md ({result['seconds']:.1f} s)", flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    main()
