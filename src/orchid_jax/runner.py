@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import io, programs
+from orchid_jax import io, plots, programs
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -128,6 +128,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                 _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
                 wall_time_s=time.perf_counter() - t_start,
                 compile_time_s=compile_s))
+            plots.write_curves(out)
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
@@ -165,6 +166,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if extra_summary:
         summary.update(extra_summary)
     io.atomic_write_json(out / "summary.json", summary)
+    plots.write_curves(out)
     if not quiet:
         print_table(summary, space)
     return 0

@@ -1,0 +1,106 @@
+"""Pictures and plots of a run: ``--render`` and ``python -m orchid_jax.render``, curves.png,
+and the argv that ``main(argv)`` records.
+
+One tiny real run (in process, through ``orchid_jax.cli.main``; the same flags as
+tests/test_cli.py, so its compiled programs come from the persistent cache) serves every test
+here. Rendering is headless (EGL or OSMesa, see orchid_jax.render).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+from matplotlib import image as mpimg
+
+import orchid_jax
+from orchid_jax import cli, io, plots, render
+
+TINY = ["--env", "cartpole", "--steps", "64", "--num-envs", "8", "--window", "4",
+        "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    argv = [*TINY, "--out", str(out), "--render", "--quiet"]
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 0
+    return out, argv
+
+
+def test_main_records_the_argv_it_was_given(run):
+    out, argv = run
+    assert json.loads((out / "config.json").read_text())["argv"] == argv
+
+
+def test_render_flag_writes_pictures_and_videos(run):
+    out, _ = run
+    r = out / "render"
+    pngs = [mpimg.imread(r / n) for n in ("default.png", "design_seed0.png", "design_seed1.png")]
+    assert len({p.shape for p in pngs}) == 1  # same camera, same size
+    for s in (0, 1):
+        videos = [p for p in r.glob(f"rollout_seed{s}.*") if p.suffix in (".mp4", ".gif")]
+        assert len(videos) == 1 and videos[0].stat().st_size > 1000
+    gif = r / "rollout_seed0.gif"
+    if gif.exists():
+        from PIL import Image
+        with Image.open(gif) as im:
+            frames = [np.asarray(im.seek(i) or im.convert("RGB")) for i in range(im.n_frames)]
+        assert len(frames) >= 2 and np.abs(frames[0].astype(int) - frames[-1]).max() > 0
+
+
+def _pole_height(image):
+    """Pixel rows showing the orange pole (red well above blue; the cart is blue, the rail
+    grey, the background black)."""
+    rgb = image.astype(int)
+    return int((rgb[..., 0] > rgb[..., 2] + 30).any(axis=1).sum())
+
+
+def test_pictures_show_the_pole_length_at_one_scale():
+    env = orchid_jax.make("cartpole")
+    short, long_ = [1.0, 0.5], [1.0, 1.0]
+    cam = render.frame_designs(env, [short, long_])
+    h_short = _pole_height(render.render_design(env, short, camera=cam))
+    h_long = _pole_height(render.render_design(env, long_, camera=cam))
+    assert h_long > 100
+    # the pole rises from the cart's centre, the cart's upper half (0.05 m) hides its foot
+    expected = (0.5 - 0.05) / (1.0 - 0.05)
+    assert abs(h_short / h_long - expected) < 0.05 * expected, (h_short, h_long)
+
+
+def test_curves_plot_every_seed_and_design_parameter(run):
+    out, _ = run
+    assert mpimg.imread(out / "curves.png").ndim == 3
+    fig = plots.curves_figure(out)
+    ret_ax, *design_axes = fig.axes
+    assert [a.get_ylabel() for a in design_axes] == ["cart_mass [kg]", "pole_length [m]"]
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    seed1 = [r for r in rows if r["seed"] == "1"]
+    line = [ln for ln in design_axes[1].get_lines() if ln.get_label() == "seed 1"][0]
+    np.testing.assert_allclose(line.get_xdata(), [float(r["env_steps"]) for r in seed1])
+    np.testing.assert_allclose(line.get_ydata(), [float(r["pole_length"]) for r in seed1])
+    solved = [ln for ln in ret_ax.get_lines() if ln.get_label().startswith("solved")][0]
+    assert solved.get_ydata()[0] == orchid_jax.make("cartpole").solved_threshold
+
+
+def test_render_without_checkpoint_is_one_clear_error(tmp_path, capsys):
+    io.atomic_write_json(tmp_path / "config.json", {"env": "cartpole"})
+    assert render.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no checkpoint.msgpack" in err and "orchid_jax.train --out" in err
+    assert "\n" not in err and "Traceback" not in err
+
+
+def test_missing_gl_backend_names_the_package(monkeypatch):
+    # An EGL with no vendor library is what a machine without libegl1's drivers has.
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    monkeypatch.setenv("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent/egl_vendor.json")
+    monkeypatch.setattr(render, "_backend", None)
+    with pytest.raises(render.RenderError, match="libegl1"):
+        render.gl_backend()
+    assert os.environ["MUJOCO_GL"] == "egl"
