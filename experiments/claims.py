@@ -94,7 +94,7 @@ def claim1(results):  # noqa: C901 (one table, one diagnosis)
                 why.append("i.e. barely; likely cause: " + (
                     "the quick budget (16 updates) cannot move a design far, and "
                     if mode == "quick" else "") +
-                    "the paper's estimator gives the design a weak gradient (DESIGN.md "
+                    "the paper's estimator gives the design a weak gradient (docs/design.md "
                     "section 2: it keeps only the score-function channel through the policy's "
                     "reaction; see results/gradient_check.md)")
             om_f = float(np.median(returns(f)))

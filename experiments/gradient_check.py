@@ -65,7 +65,7 @@ NOTES = {
         "own design the paper's \"orchid\" points **downhill** (cosine -0.99, interval "
         "[-1.00, -0.29], P(uphill) 0.02 at K=16) while \"analytic\" is +1.00 with a tight "
         "interval and norm ratio 0.84-0.89: ascending the paper's estimator would make this "
-        "pendulum worse, as DESIGN.md section 2 found on a small model. \"complete\" is "
+        "pendulum worse, as docs/design.md section 2 found on a small model. \"complete\" is "
         "downhill there too: with a trained, narrow policy its score term (weights "
         "~1/sigma) dominates and is wrong. (The truth there is flagged unstable because the "
         "3 % step crosses a change of swing-up behaviour; the 0.3 % and 1 % steps agree to "

@@ -214,7 +214,7 @@ ARM_XML = """
        fromto; a geom declared after its child body; a full (non-diagonal) explicit inertia;
        gears with more digits than MjSpec.to_xml prints -->
   <!-- one solver iteration: with a single active limit row Newton is exact after one
-       step, and MJX and C then run the same arithmetic (see DESIGN.md section 3) -->
+       step, and MJX and C then run the same arithmetic (see docs/design.md section 3) -->
   <option timestep="0.005" integrator="Euler" iterations="1">
     <flag contact="disable"/>
   </option>
@@ -323,9 +323,9 @@ def _arm_rollout():
 
 def test_user_mjcf_limited_trajectory_matches_mj_step(arm):
     """A rollout that rests on the shoulder limit must follow MuJoCo: the limit's impedance
-    uses dof_invweight0, so this checks the recomputed constants (DESIGN.md: stale ones put a
-    limited pendulum 22 rad off after 200 steps). The same rollout with the default design's
-    constants must fail the tolerance, so the test can tell."""
+    uses dof_invweight0, so this checks the recomputed constants (docs/design.md section 3:
+    stale ones put a limited pendulum 22 rad off after 200 steps). The same rollout with the
+    default design's constants must fail the tolerance, so the test can tell."""
     rollout = _arm_rollout()
     rng = np.random.default_rng(5)
     shoulder = mujoco.mj_name2id(arm.mj_model, mujoco.mjtObj.mjOBJ_JOINT, "shoulder")

@@ -1,6 +1,6 @@
 """One differentiable window of experience and the losses of the three design estimators.
 
-This module is the single place where the gradient semantics of DESIGN.md section 2 live;
+This module is the single place where the gradient semantics of docs/design.md section 2 live;
 the trainer and the design-gradient check both call :meth:`Objective.loss`.
 
 A window is K environment steps from a carried state that enters from outside the
