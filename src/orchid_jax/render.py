@@ -328,15 +328,15 @@ def render_run(run_dir, seeds: Optional[Sequence[int]] = None, video: bool = Tru
     render_design(trainer.env, space.default, written[0], camera,
                   title=f"default: {_label(trainer.env, space.default)}")
     for s in seeds:
-        p = out / f"design_seed{s}.png"
-        render_design(trainer.env, finals[s], p, camera,
+        files = [out / f"design_seed{s}.png"]
+        render_design(trainer.env, finals[s], files[0], camera,
                       title=f"seed {s}: {_label(trainer.env, finals[s])}")
-        written.append(p)
         if video:
-            written.append(render_rollout(trainer, params[s], out / f"rollout_seed{s}.mp4",
-                                          camera=camera))
+            files.append(render_rollout(trainer, params[s], out / f"rollout_seed{s}.mp4",
+                                        camera=camera))
+        written += files
         if not quiet:
-            print(f"  seed {s}: {', '.join(str(w.name) for w in written[-2:])}", flush=True)
+            print(f"  seed {s}: {', '.join(f.name for f in files)}", flush=True)
     if not quiet:
         print(f"wrote {len(written)} files into {out}", flush=True)
     return written
