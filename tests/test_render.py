@@ -1,9 +1,9 @@
 """Pictures and plots of a run: ``--render`` and ``python -m orchid_jax.render``, curves.png,
 and the argv that ``main(argv)`` records.
 
-One tiny real run (in process, through ``orchid_jax.cli.main``; the same flags as
-tests/test_cli.py, so its compiled programs come from the persistent cache) serves every test
-here. Rendering is headless (EGL or OSMesa, see orchid_jax.render).
+One tiny real run on the ``fast`` test system (in process, through ``orchid_jax.cli.main``;
+the flags of tests/test_cli.py, so a session shares its compiled programs) serves the tests
+of the run's files. Rendering is headless (EGL or OSMesa, see orchid_jax.render).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from matplotlib import image as mpimg
 import orchid_jax
 from orchid_jax import cli, io, plots, render
 
-TINY = ["--env", "cartpole", "--steps", "64", "--num-envs", "8", "--window", "4",
+TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
 
 
@@ -78,14 +78,14 @@ def test_curves_plot_every_seed_and_design_parameter(run):
     assert mpimg.imread(out / "curves.png").ndim == 3
     fig = plots.curves_figure(out)
     ret_ax, *design_axes = fig.axes
-    assert [a.get_ylabel() for a in design_axes] == ["cart_mass [kg]", "pole_length [m]"]
+    assert [a.get_ylabel() for a in design_axes] == ["mass [kg]"]
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     seed1 = [r for r in rows if r["seed"] == "1"]
-    line = [ln for ln in design_axes[1].get_lines() if ln.get_label() == "seed 1"][0]
+    line = [ln for ln in design_axes[0].get_lines() if ln.get_label() == "seed 1"][0]
     np.testing.assert_allclose(line.get_xdata(), [float(r["env_steps"]) for r in seed1])
-    np.testing.assert_allclose(line.get_ydata(), [float(r["pole_length"]) for r in seed1])
+    np.testing.assert_allclose(line.get_ydata(), [float(r["mass"]) for r in seed1])
     solved = [ln for ln in ret_ax.get_lines() if ln.get_label().startswith("solved")][0]
-    assert solved.get_ydata()[0] == orchid_jax.make("cartpole").solved_threshold
+    assert solved.get_ydata()[0] == orchid_jax.make("fast").solved_threshold
 
 
 def test_render_without_checkpoint_is_one_clear_error(tmp_path, capsys):

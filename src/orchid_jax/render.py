@@ -116,8 +116,25 @@ def _compile(env, v) -> tuple[mujoco.MjModel, mujoco.MjData]:
     return m, d
 
 
+def _robot_box(m, d):
+    """Axis-aligned box (lo, hi) around every geom of the robot (every body but the world)."""
+    robot = m.geom_bodyid > 0
+    r = m.geom_rbound[robot, None]
+    return (d.geom_xpos[robot] - r).min(axis=0), (d.geom_xpos[robot] + r).max(axis=0)
+
+
+def _camera_for(boxes, m, aspect, margin) -> Camera:
+    lo = np.min([b[0] for b in boxes], axis=0)
+    hi = np.max([b[1] for b in boxes], axis=0)
+    fovy = np.deg2rad(m.vis.global_.fovy)
+    half = margin * max((hi[2] - lo[2]) / 2, (hi[0] - lo[0]) / 2 / aspect)
+    return Camera(lookat=tuple(map(float, (lo + hi) / 2)),
+                  distance=float(half / np.tan(fovy / 2)))
+
+
 def frame_designs(env, designs, aspect: float = 4 / 3, margin: float = 1.25) -> Camera:
-    """The camera that frames the robot (every body but the world's) at all ``designs``.
+    """The camera that frames the robot (every body but the world's) at all ``designs``,
+    at rest.
 
     Args:
       env: the :class:`orchid_jax.Env`.
@@ -125,17 +142,11 @@ def frame_designs(env, designs, aspect: float = 4 / 3, margin: float = 1.25) -> 
       aspect: image width / height.
       margin: room around the robot (1: tight).
     """
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    boxes = []
     for v in designs:
         m, d = _compile(env, v)
-        robot = m.geom_bodyid > 0
-        r = m.geom_rbound[robot, None]
-        lo = np.minimum(lo, (d.geom_xpos[robot] - r).min(axis=0))
-        hi = np.maximum(hi, (d.geom_xpos[robot] + r).max(axis=0))
-    center = (lo + hi) / 2
-    fovy = np.deg2rad(m.vis.global_.fovy)
-    half = margin * max((hi[2] - lo[2]) / 2, (hi[0] - lo[0]) / 2 / aspect)
-    return Camera(lookat=tuple(map(float, center)), distance=float(half / np.tan(fovy / 2)))
+        boxes.append(_robot_box(m, d))
+    return _camera_for(boxes, m, aspect, margin)
 
 
 def _label(env, v) -> str:
@@ -257,7 +268,8 @@ def render_rollout(trainer, params, path, key=None, camera: Optional[Camera] = N
       params: one seed's ``{"actor", "critic", "design"}``.
       path: output path; the suffix becomes ``.mp4`` (ffmpeg found) or ``.gif``.
       key: PRNG key of the initial state (default PRNGKey(0)).
-      camera: the view (default: framing this design); it follows the robot's root body.
+      camera: the closest view wanted (e.g. the design pictures'); the video's fixed camera
+        frames the robot's whole motion, and is never closer than this.
       width, height: frame size in pixels.
       every: render every ``every``-th control step.
 
@@ -268,21 +280,27 @@ def render_rollout(trainer, params, path, key=None, camera: Optional[Camera] = N
     env = trainer.env
     v = np.asarray(trainer.space.bound(params["design"]), np.float64)
     v = np.clip(v, trainer.space.lower, trainer.space.upper)
-    qpos = _rollout_qpos(trainer, params, jax.random.PRNGKey(0) if key is None else key)
+    qpos = _rollout_qpos(trainer, params, jax.random.PRNGKey(0) if key is None else key)[::every]
+    if not len(qpos):
+        raise RenderError("the episode ended before its first step; nothing to render")
     m, d = _compile(env, v)
-    camera = camera or frame_designs(env, [v], width / height)
-    cam = camera.mjv()
-    x0 = np.array(camera.lookat)
+    boxes = []
+    for q in qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        boxes.append(_robot_box(m, d))
+    # a fixed camera over the whole motion (so the motion shows), no closer than ``camera``
+    motion = _camera_for(boxes, m, width / height, 1.1)
+    if camera is not None:
+        motion = dataclasses.replace(motion, distance=max(motion.distance, camera.distance))
+    camera = motion
     frames = []
     with mujoco.Renderer(m, height, width) as r:
-        for q in qpos[::every]:
+        for q in qpos:
             d.qpos[:] = q
             mujoco.mj_forward(m, d)
-            cam.lookat[:] = x0 + np.array([d.xpos[1, 0], 0.0, 0.0])  # follow the root body
-            r.update_scene(d, camera=cam)
+            r.update_scene(d, camera=camera.mjv())
             frames.append(r.render().copy())
-    if not frames:
-        raise RenderError("the episode ended before its first step; nothing to render")
     return _write_video(frames, pathlib.Path(path), fps=1.0 / (env.dt * every))
 
 
