@@ -26,20 +26,17 @@ from brax.envs.wrappers import training as brax_training
 import orchid_jax
 from orchid_jax.brax import BraxEnv, design_randomization
 
-STEPS = 40
+STEPS = 200
 NUM_ENVS = 3
 FIELDS = ("body_mass", "body_inertia", "body_pos", "body_ipos", "body_subtreemass",
           "geom_size", "dof_invweight0", "body_invweight0", "dof_M0", "actuator_acc0")
 
 
-def _actions(key, steps=STEPS, n=NUM_ENVS):
-    return jax.random.uniform(key, (steps, n, 1), minval=-1.0, maxval=1.0)
-
-
 @functools.lru_cache(maxsize=None)
 def _rollouts():
     """One compile: Brax's training wrappers with design randomisation on BraxEnv, and our
-    own env.step at each environment's own design, under the same keys and actions."""
+    own env.step at each environment's own design, under the same keys and a constant push
+    (which drops every pole within the 200 steps, so Brax auto-resets)."""
     env = orchid_jax.make("cartpole")
     benv = BraxEnv("cartpole")
     rand = design_randomization(benv)
@@ -47,7 +44,7 @@ def _rollouts():
     wrapped = brax_training.wrap(benv, episode_length=env.episode_length,
                                  randomization_fn=functools.partial(rand, rng=keys))
     designs = rand.designs(keys)
-    actions = _actions(jax.random.PRNGKey(4))
+    actions = jnp.ones((STEPS, NUM_ENVS, 1))
 
     def run():
         def brax_body(s, a):
@@ -55,7 +52,8 @@ def _rollouts():
             return s, (s.obs, s.reward, s.done)
 
         reset_keys = jax.random.split(jax.random.PRNGKey(5), NUM_ENVS)
-        _, brax_traj = jax.lax.scan(brax_body, wrapped.reset(reset_keys), actions)
+        s0 = wrapped.reset(reset_keys)
+        _, brax_traj = jax.lax.scan(brax_body, s0, actions)
 
         def ours(v, k, acts):
             sys = env.system(v)
@@ -67,49 +65,27 @@ def _rollouts():
             return jax.lax.scan(body, env.reset(sys, k), acts)[1]
 
         our_traj = jax.vmap(ours, in_axes=(0, 0, 1), out_axes=1)(designs, reset_keys, actions)
-        return brax_traj, our_traj
+        return s0.obs, brax_traj, our_traj
 
-    brax_traj, our_traj = jax.jit(run)()
-    return designs, jax.tree.map(np.asarray, brax_traj), jax.tree.map(np.asarray, our_traj)
+    return jax.tree.map(np.asarray, (designs, *jax.jit(run)()))
 
 
 def test_brax_rollout_with_design_randomization_equals_ours():
-    designs, (b_obs, b_rew, b_done), (o_obs, o_rew, o_term) = _rollouts()
+    designs, first, (b_obs, b_rew, b_done), (o_obs, o_rew, o_term) = _rollouts()
     space = orchid_jax.make("cartpole").design_space
     assert np.all(designs >= space.lower) and np.all(designs <= space.upper)
     assert np.ptp(designs, axis=0).min() > 0.1  # the environments really differ
-    # until an environment's first termination (after which Brax auto-resets it)
+    assert np.abs(o_obs[5, 0] - o_obs[5, 1]).max() > 1e-6  # and so do their motions
     for i in range(NUM_ENVS):
-        end = int(np.argmax(o_term[:, i])) + 1 if o_term[:, i].any() else STEPS
-        np.testing.assert_array_equal(b_obs[:end - 1, i], o_obs[:end - 1, i])
-        np.testing.assert_array_equal(b_rew[:end, i], o_rew[:end, i])
-        np.testing.assert_array_equal(b_done[:end, i], o_term[:end, i].astype(np.float32))
-    # same actions on different designs give different motions
-    assert np.abs(o_obs[5, 0] - o_obs[5, 1]).max() > 1e-6
-
-
-def test_auto_reset_restores_our_state():
-    """After a termination Brax's AutoResetWrapper puts back the first observation."""
-    env = BraxEnv("cartpole")
-    wrapped = brax_training.wrap(env, episode_length=env.episode_length)
-    push = jnp.ones((200, 1, 1))
-
-    def run():
-        s0 = wrapped.reset(jax.random.PRNGKey(0)[None])
-
-        def body(s, a):
-            s = wrapped.step(s, a)
-            return s, (s.obs, s.done, s.pipeline_state.obs)
-
-        return s0.obs, jax.lax.scan(body, s0, push)[1]
-
-    first, (obs, done, inner_obs) = jax.tree.map(np.asarray, jax.jit(run)())
-    hit = np.nonzero(done[:, 0])[0]
-    assert hit.size >= 2, "a constant push must end several episodes"
-    np.testing.assert_array_equal(obs[hit[0], 0], first[0])
-    np.testing.assert_array_equal(inner_obs[hit[0], 0], first[0])
-    # the next episode lasts as long as the first (same start, same actions)
-    assert hit[1] - hit[0] == hit[0] + 1
+        assert o_term[:, i].any(), "the push must drop the pole"
+        end = int(np.argmax(o_term[:, i]))  # our first termination
+        np.testing.assert_array_equal(b_obs[:end, i], o_obs[:end, i])
+        np.testing.assert_array_equal(b_rew[:end + 1, i], o_rew[:end + 1, i])
+        np.testing.assert_array_equal(b_done[:end + 1, i], o_term[:end + 1, i])
+        # Brax's auto-reset puts back our whole first state: the same start and the same
+        # push end the next episode after as many steps again
+        np.testing.assert_array_equal(b_obs[end, i], first[i])
+        assert b_done[end + 1:, i].argmax() == end, (i, end)
 
 
 def test_randomized_models_match_mujoco_compiler():

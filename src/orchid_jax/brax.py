@@ -139,6 +139,8 @@ class DesignRandomization:
                              f"{np.asarray(lo).tolist()} exceeds upper "
                              f"{np.asarray(hi).tolist()}; swap them")
         self.lower, self.upper = np.asarray(lo, np.float32), np.asarray(hi, np.float32)
+        # Brax calls this once, outside jit: one compiled program beats op-by-op dispatch
+        self._models = jax.jit(jax.vmap(self.env.system))
 
     def designs(self, rng: jax.Array) -> jax.Array:
         """The design of each environment, shape (len(rng), n), SI units."""
@@ -148,7 +150,7 @@ class DesignRandomization:
 
     def __call__(self, sys: Optional[mjx.Model], rng: jax.Array):
         del sys
-        batched = jax.vmap(self.env.system)(self.designs(rng))
+        batched = self._models(self.designs(rng))
         return batched, jax.tree.map(lambda _: 0, batched)
 
 
