@@ -6,9 +6,10 @@ derived fields equal those of the MJCF that MuJoCo compiles for that design), an
 trainers (``ppo.train`` and ``apg.train`` run to the end; APG's policy gradient, which
 reaches the policy only through our physics, is finite and non-zero).
 
-Brax compiles are heavy here (a PPO or APG call costs 40-90 s of compile on the loaded
-2-core machine), so the default suite runs PPO with design randomisation and APG at one
-design; PPO at one design and APG with randomisation are marked slow.
+Brax compiles are heavy here: measured on the 2-core machine while loaded (load average
+7-9), PPO with randomisation 128-190 s, APG 108 s, APG with randomisation 226 s, PPO at one
+design 85 s, nearly all compiling. So the default suite runs one of each (PPO with design
+randomisation, APG at one design) and marks the other two slow.
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ import optuna
 from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
-from orchid_jax import io
+from orchid_jax import io, plots
 from orchid_jax.runner import first_solved, print_rows, seed_keys
 from orchid_jax.train import TrainConfig, Trainer
 
@@ -690,6 +690,7 @@ class _Search:
             wall_time_s=wall, compile_time_s=comp,
             trials=records, **self.extra_summary)
         io.atomic_write_json(self.out / "summary.json", summary)
+        plots.write_curves(self.out)
         self.studies[0].set_user_attr("finalized", True)
         if not self.quiet:
             _print_table(summary, self.space)

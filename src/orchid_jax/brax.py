@@ -17,6 +17,10 @@ own :class:`orchid_jax.State` (its ``.data`` is the ``mjx.Data``), so Brax's aut
 restores every part of it, and ``done`` is our ``terminated``. Time limits are Brax's
 ``EpisodeWrapper``'s: pass ``episode_length=env.episode_length`` to Brax's trainers, which
 then bootstrap at truncation as our trainer does.
+
+Brax 0.14.2's trainers call ``jax.device_put_replicated``, which jax 0.9 deprecates: each
+``ppo.train``/``apg.train`` call warns once (``DeprecationWarning``) and works; the test
+suite filters exactly that message (docs/design.md section 3).
 """
 
 from __future__ import annotations
