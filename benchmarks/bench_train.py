@@ -1,6 +1,7 @@
 """Trainer benchmarks (not a test): time to solve, vmapped seeds, loop overhead.
 
     python benchmarks/bench_train.py [--seeds-steps 50000] [--out benchmarks/train_bench.json]
+        [--only overhead overhead_analytic]   # some sections, updating the others' file
 
 1. The default cartpole ORCHID run (``python -m orchid_jax.train --env cartpole`` defaults)
    through ``runner.run_training``: compile time, run time, and the wall time (compile
@@ -9,7 +10,8 @@
    jitted single-seed ``train`` (same keys), run time and compile time separately.
 3. The training loop's env steps/s against the raw physics at the same batch size: a jitted,
    vmapped K-step rollout with random actions (forward), and its ``jax.grad`` w.r.t. the
-   design and the actions (forward+backward), as ratios measured in the same process.
+   design and the actions (forward+backward), as ratios measured in the same process; for
+   the cartpole default ("hybrid": one forward pass, two adjoint passes) and "analytic".
 """
 
 from __future__ import annotations
@@ -75,8 +77,9 @@ def bench_seeds(steps):
                 speedup=loop / best_v)
 
 
-def bench_overhead():
-    cfg = TrainConfig.for_env("cartpole", "mlp")
+def bench_overhead(estimator=None):
+    cfg = TrainConfig.for_env("cartpole", "mlp",
+                              **({"estimator": estimator} if estimator else {}))
     tr = Trainer(cfg)
     env, space = tr.env, tr.space
     ts = tr.init(jax.random.PRNGKey(0))
@@ -117,7 +120,7 @@ def bench_overhead():
     _, t_fwd = timed(jax.jit(fwd_many), v, acts)
     _, t_bwd = timed(jax.jit(bwd_many), v, acts)
     steps = n_up * n * k
-    return dict(batch=n, window=k, train_steps_per_s=train_sps,
+    return dict(estimator=cfg.estimator, batch=n, window=k, train_steps_per_s=train_sps,
                 rollout_fwd_steps_per_s=steps / t_fwd,
                 rollout_fwd_bwd_steps_per_s=steps / t_bwd,
                 train_over_fwd_bwd=train_sps / (steps / t_bwd),
@@ -128,17 +131,26 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("--seeds-steps", type=int, default=50_000)
     p.add_argument("--out", default="benchmarks/train_bench.json")
+    p.add_argument("--only", nargs="+", default=None,
+                   choices=("default_run", "seeds", "overhead", "overhead_analytic"),
+                   help="run these sections only")
     args = p.parse_args()
-    res = {"machine": f"{os.cpu_count()} CPU cores", "date": time.strftime("%Y-%m-%d"),
-           "command": "python " + " ".join(sys.argv)}
-    for name, fn in (("default_run", bench_default_run),
-                     ("seeds", lambda: bench_seeds(args.seeds_steps)),
-                     ("overhead", bench_overhead)):
+    out = pathlib.Path(args.out)
+    res = json.loads(out.read_text()) if args.only and out.exists() else {}
+    res.update({"machine": f"{os.cpu_count()} CPU cores", "date": time.strftime("%Y-%m-%d"),
+                "command": "python " + " ".join(sys.argv)})
+    sections = (("default_run", bench_default_run),
+                ("seeds", lambda: bench_seeds(args.seeds_steps)),
+                ("overhead", bench_overhead),
+                ("overhead_analytic", lambda: bench_overhead("analytic")))
+    for name, fn in sections:
+        if args.only and name not in args.only:
+            continue
         t = time.perf_counter()
         res[name] = fn()
         print(name, json.dumps(res[name], indent=1), f"({time.perf_counter() - t:.0f} s)",
               flush=True)
-    pathlib.Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+    out.write_text(json.dumps(res, indent=1) + "\n")
 
 
 if __name__ == "__main__":
