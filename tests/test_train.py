@@ -1,17 +1,17 @@
 """The trainer: gradient paths of the ORCHID estimator, optimiser groups, seeds, learning.
 
 Gradient paths are checked against an independent assembly of the paper's eq. (8) from
-``jax.jacobian`` of the pieces (policy mean, one MJX physics step), in float64, on cartpole.
-The estimators' other gradient semantics and the trainer's plumbing do not depend on the
-physics: by default they run on the trivial ``fast`` system (seconds to compile), and on
-cartpole too under ``-m slow``.
+``jax.jacobian`` of the pieces (policy mean, one physics step), in float64. The estimators'
+gradient semantics and the trainer's plumbing do not depend on the physics: by default they
+run on the trivial ``fast`` system (seconds to compile), and on MJX's cartpole too under
+``-m slow`` (``jax.grad`` through MJX itself is checked against central differences in
+test_gradients.py).
 """
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from mujoco import mjx
 
 import orchid_jax
 from orchid_jax.objective import Objective
@@ -66,9 +66,10 @@ def x64():
         yield
 
 
-def test_eq8_by_hand(x64):
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_eq8_by_hand(x64, name):
     """3-step window: the trainer's dJ/dw equals eq. (8) assembled from Jacobians."""
-    env = orchid_jax.make("cartpole")
+    env = orchid_jax.make(name)
     obj = _objective(env, window=3)
     params, carries, key = _setup(obj)
     grads, aux = _design_grad(obj, params, carries, key)
@@ -78,22 +79,22 @@ def test_eq8_by_hand(x64):
     actor = params["actor"]
     log_std = actor["log_std"]
     inv_sigma = jnp.exp(-log_std)  # float32 parameter, as in gaussian_log_prob
-    data0 = jax.tree.map(lambda x: x[0], carries.state.data)
+    state0 = jax.tree.map(lambda x: x[0], carries.state)
+    nq = state0.data.qpos.shape[0]
 
-    def obs_of(q):  # q = (qpos, qvel) stacked
-        return jnp.stack([q[0], q[2], q[1], q[3]])
+    def at(q):  # the state with q = (qpos, qvel) stacked
+        data = state0.data.replace(qpos=q[:nq], qvel=q[nq:])
+        return state0.replace(data=data, obs=env._obs(data))
 
     def mu(q):
-        return obj.policy.apply(actor, obs_of(q), (), env.dt)[0]
+        return obj.policy.apply(actor, at(q).obs, (), env.dt)[0]
 
-    def f(q, a, w):
-        sys = env.system(space.bound(w))
-        d = data0.replace(qpos=q[:2], qvel=q[2:], ctrl=jnp.tanh(a))
-        d = mjx.step(sys, d)
+    def f(q, a, w):  # one physics step, as the rollout takes it
+        d = env.step(env.system(space.bound(w)), at(q), jnp.tanh(a)).data
         return jnp.concatenate([d.qpos, d.qvel])
 
     w = params["design"]
-    q0 = jnp.concatenate([data0.qpos, data0.qvel])
+    q0 = jnp.concatenate([state0.data.qpos, state0.data.qvel])
     # Each piece jitted once (the Jacobians of one step w.r.t. q, a and w in one program).
     f_j, mu_j = jax.jit(f), jax.jit(mu)
     dmu_j = jax.jit(jax.jacobian(mu))
@@ -105,7 +106,7 @@ def test_eq8_by_hand(x64):
     # dJ_t/dmu_t for J_t = -(A_t / K) log N(a_t; mu_t, sigma): -(A_t / K) (a_t - mu_t) / sigma^2.
     K = 3
     dj_dmu = [-(adv[t] / K) * (acts[t] - mu_j(qs[t])) * inv_sigma * inv_sigma for t in range(3)]
-    dmu_ds = [dmu_j(qs[t]) for t in range(3)]                        # (1, 4)
+    dmu_ds = [dmu_j(qs[t]) for t in range(3)]                        # (1, 2 nq)
     df_ds, df_da, df_dv = zip(*(df_j(qs[t], jnp.asarray(acts[t]), w) for t in range(2)))
     # eq. (8): ds1/dv = df/dv; ds2/dv = df/dv + (df/ds + df/da dmu/ds) ds1/dv.
     ds1 = df_dv[0]
