@@ -269,8 +269,9 @@ def test_user_mjcf_design_space(arm):
     space = arm.space
     assert space.names == tuple(p.name for p in ARM_PARAMS)
     assert space.units == ("m", "kg", "m", "m")
-    # defaults read off the MJCF: link ends (capsule: end of the cylinder) and masses
-    np.testing.assert_allclose(space.default, [0.4, 0.6, 0.3, 0.2], rtol=1e-12)
+    # defaults read off the MJCF: link ends (capsule: end of the cylinder) measured from the
+    # proximal joint (the elbow sits 0.01 m into the forearm's frame), and masses
+    np.testing.assert_allclose(space.default, [0.4, 0.6, 0.29, 0.2], rtol=1e-12)
 
 
 def test_user_mjcf_fields_match_compiler(arm):
@@ -297,14 +298,17 @@ def test_user_mjcf_fields_match_compiler(arm):
     assert m1.body_mass[up] > 1.3 * m0.body_mass[up]            # density: mass grew
     assert m1.body_mass[fore] == pytest.approx(m0.body_mass[fore])  # fixed: mass kept
     np.testing.assert_allclose(m1.body_pos[fore], 1.5 * m0.body_pos[fore])  # child moved
-    np.testing.assert_allclose(m1.body_pos[tool], 0.5 * m0.body_pos[tool])
+    # the forearm stretches about its elbow (x = 0.01); its child translates with its end
+    elbow_x, half = 0.01, 0.5 * (0.3 - 0.01)
+    np.testing.assert_allclose(m1.body_pos[tool], m0.body_pos[tool] - [half, 0, 0])
     site = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_SITE, "tip")
-    np.testing.assert_allclose(m1.site_pos[site], 0.5 * m0.site_pos[site])
+    np.testing.assert_allclose(m1.site_pos[site], [elbow_x + half, 0, 0], atol=1e-15)
     strut = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_SITE, "strut")
-    np.testing.assert_allclose(m1.site_pos[strut], 0.5 * m0.site_pos[strut])
+    np.testing.assert_allclose(m1.site_pos[strut], [elbow_x + 0.5 * (0.15 - elbow_x), 0, 0],
+                               atol=1e-15)
     np.testing.assert_array_equal(m1.site_size[strut], m0.site_size[strut])  # sites keep size
     jnt = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_JOINT, "elbow")
-    np.testing.assert_allclose(m1.jnt_pos[jnt], 0.5 * m0.jnt_pos[jnt])
+    np.testing.assert_array_equal(m1.jnt_pos[jnt], m0.jnt_pos[jnt])  # the proximal end stays
 
 
 def _arm_rollout():

@@ -32,10 +32,10 @@ More: ``orchid_jax.brax`` (Brax's trainers on these systems), ``orchid_jax.rende
 """
 
 from orchid_jax import _logging  # noqa: F401  (silences MJX's optional-backend warnings)
-from orchid_jax.design import DesignableModel, DesignSpace, Length, Mass
+from orchid_jax.design import DesignableModel, DesignSpace, Gear, Length, Mass, Radius
 from orchid_jax.envs import Env, State, list_envs, make
 
-__all__ = ["make", "list_envs", "Env", "State", "DesignSpace", "DesignableModel", "Mass",
-           "Length"]
+__all__ = ["make", "list_envs", "Env", "State", "DesignSpace", "DesignableModel", "Mass", "Gear",
+           "Length", "Radius"]
 
 __version__ = "0.1.0"
