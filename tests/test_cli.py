@@ -69,7 +69,8 @@ def test_tiny_run_writes_every_file(tiny_run):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--env", "nope"], "invalid choice"),
+    (["--env", "nope"], "unknown env 'nope'"),
+    (["--env", "no_such_module:Robot"], "cannot import"),
     (["--steps", "-5"], "positive integer"),
     (["--controller", "pid", "--env", "mountain_car"], "mountain_car has no PID"),
     (["--design-init", "100,1"], "cart_mass"),

@@ -18,6 +18,10 @@ A system, its design space and one step of its physics at a design (SI units):
 >>> "<mujoco" in env.to_mjcf(v)           # the design as MJCF, for MuJoCo and the workshop
 True
 
+Your own system is a subclass of :class:`Env` in your module: ``orchid_jax.make(
+"my_module:MyRobot")`` (``--env my_module:MyRobot`` on the command line), or name it with
+``orchid_jax.register("my_robot", MyRobot)`` (README, "Co-design your own robot").
+
 Training is a pure function of a key; ``jax.jit(train)(key)`` compiles and runs it, and
 ``jax.jit(jax.vmap(train))(keys)`` is a seed sweep:
 
@@ -33,9 +37,9 @@ More: ``orchid_jax.brax`` (Brax's trainers on these systems), ``orchid_jax.rende
 
 from orchid_jax import _logging  # noqa: F401  (silences MJX's optional-backend warnings)
 from orchid_jax.design import DesignableModel, DesignSpace, Gear, Length, Mass, Radius
-from orchid_jax.envs import Env, State, list_envs, make
+from orchid_jax.envs import Env, State, list_envs, make, register
 
-__all__ = ["make", "list_envs", "Env", "State", "DesignSpace", "DesignableModel", "Mass", "Gear",
-           "Length", "Radius"]
+__all__ = ["make", "register", "list_envs", "Env", "State", "DesignSpace", "DesignableModel",
+           "Mass", "Length", "Radius", "Gear"]
 
 __version__ = "0.1.0"

@@ -35,8 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m orchid_jax.train",
                 description="Co-design a robot's hardware and controller with ORCHID "
                             "(or a baseline) and write the run files into --out.")
-    p.add_argument("--env", default="cartpole", choices=list_envs(),
-                   help="system to co-design (default: cartpole)")
+    p.add_argument("--env", default="cartpole",
+                   help=f"system to co-design: {', '.join(list_envs())}, or module:Class of "
+                        "your own orchid_jax.Env subclass (default: cartpole)")
     p.add_argument("--controller", default="mlp", choices=("mlp", "pid"),
                    help="controller: 3x64 MLP Gaussian policy or PID (eq. 5) (default: mlp)")
     p.add_argument("--method", default="orchid", choices=METHODS_ALL,
@@ -177,7 +178,8 @@ def _run(args, argv) -> int:
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
-    out = pathlib.Path(args.out or f"runs/{cfg.env}-{cfg.controller}-{args.method}")
+    out = pathlib.Path(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
+                                   f"{cfg.controller}-{args.method}")
     setup_compilation_cache()
     if args.render:
         from orchid_jax.render import gl_backend
@@ -290,7 +292,7 @@ def _run_gradcheck(args, argv) -> int:
     import jax
 
     from orchid_jax import io
-    from orchid_jax.envs import list_envs, make
+    from orchid_jax.envs import env_class, make
     from orchid_jax.gradcheck import DesignGradientCheck, _validate, format_markdown, \
         format_table
     from orchid_jax.train import TrainConfig
@@ -298,14 +300,12 @@ def _run_gradcheck(args, argv) -> int:
     _validate(args.estimators, args.windows or [1])
     if args.run is None:
         env_name = args.env or "cartpole"
-        if env_name not in list_envs():
-            raise ValueError(f"unknown env {env_name!r}; choose one of: {', '.join(list_envs())}")
+        system = env_class(env_name)  # ValueError naming the valid systems
         if args.critic == "run":
             raise ValueError("--critic run needs --run")
         if args.design == "run":
             raise ValueError("--design run needs --run")
-        if args.controller == "pid" and env_name == "mountain_car":
-            raise ValueError("mountain_car has no PID controller; use --controller mlp")
+        system.check_controller(args.controller)
         if args.untrained:
             raise ValueError("--untrained needs --run (without --run the check is untrained)")
     elif not pathlib.Path(args.run).is_dir():

@@ -9,7 +9,7 @@ into every ``reset`` and ``step``, so ``jax.grad`` and ``jax.vmap`` reach the de
 from __future__ import annotations
 
 import functools
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -53,11 +53,17 @@ class State:
 class Env:
     """A co-designable MJX environment.
 
-    Subclasses set ``name``, ``xml_file``, ``design_params``, ``episode_length`` and
-    implement ``_init_q``, ``_obs``, ``_reward`` and ``_terminated``.
+    Subclasses set ``name``, ``xml_file`` (or override :meth:`mjcf`), ``design_params``,
+    ``episode_length`` and implement ``_init_q``, ``_obs``, ``_reward`` and ``_terminated``.
+    What a system says about itself for training lives here too, once: the controllers it
+    supports (PID when it sets ``pid_obs_index``), ``solved_threshold`` and its tuned
+    ``train_defaults``. A user's own system is a subclass in their own module, run with
+    ``python -m orchid_jax.train --env my_module:MyRobot`` or registered with
+    :func:`orchid_jax.register`.
     """
 
     name: str = ""
+    #: MJCF file in orchid_jax's asset directory (a user system overrides :meth:`mjcf`).
     xml_file: str = ""
     design_params: Sequence[Primitive] = ()
     episode_length: int = 1000
@@ -69,9 +75,36 @@ class Env:
     solved_threshold: float = 0.0
     #: per-entry scale that brings observations to O(1) for the networks.
     obs_scale: Sequence[float] = ()
+    #: the controllers the system supports ("pid" needs ``pid_error``: ``pid_obs_index`` and
+    #: ``pid_reference``, or an override).
+    controllers: tuple[str, ...] = ("mlp", "pid")
+    #: why the system has no PID controller, when ``controllers`` leaves it out.
+    no_pid_reason: str = ""
+    #: tuned :class:`orchid_jax.train.TrainConfig` fields: ``{"common": {...}, "mlp": {...},
+    #: "pid": {...}}`` (controller entries override common ones; read, never written).
+    train_defaults: Mapping[str, Mapping[str, Any]] = {}
+
+    @classmethod
+    def check_controller(cls, controller: str) -> None:
+        """Raise ValueError (saying what to use instead) when ``controller`` is unsupported."""
+        if controller not in cls.controllers:
+            why = f" ({cls.no_pid_reason})" if controller == "pid" and cls.no_pid_reason else ""
+            raise ValueError(f"{cls.name or cls.__name__} has no {controller.upper()} "
+                             f"controller{why}; use --controller {' or '.join(cls.controllers)}")
+
+    @classmethod
+    def tuned_defaults(cls, controller: str) -> dict[str, Any]:
+        """The system's tuned training settings for ``controller`` (a fresh dict)."""
+        out = dict(cls.train_defaults.get("common", {}))
+        out.update(cls.train_defaults.get(controller, {}))
+        return out
+
+    def mjcf(self) -> str:
+        """The system's MJCF text (default: ``xml_file`` from orchid_jax's assets)."""
+        return _assets.read_mjcf(self.xml_file)
 
     def __init__(self):
-        self.model = DesignableModel(_assets.read_mjcf(self.xml_file), self.design_params)
+        self.model = DesignableModel(self.mjcf(), self.design_params)
         self.design_space: DesignSpace = self.model.space
         self.action_size: int = self.model.mj_model.nu
         self.dt: float = float(self.model.mj_model.opt.timestep)

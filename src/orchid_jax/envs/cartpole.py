@@ -52,6 +52,15 @@ class CartPole(Env):
     pid_reference = (0.0,)
     solved_threshold = 450.0
     obs_scale = (1 / 2.4, 1.0, 1 / 0.26, 1.0)
+    #: Measured (benchmarks/RESULTS.md; 2-core CPU, eval return of the deterministic policy):
+    #: mlp, 4 seeds at 300k steps, "hybrid" 496, 164, 491, 491 (3 of 4 above the threshold;
+    #: cart 1.29-1.41 kg, pole 0.27-0.68 m), the paper's "orchid" 483, 416, 492, 79,
+    #: "complete" 1 of 4, "analytic" 0 of 3 (its pathwise controller update fails here even
+    #: with the design frozen: 124, 126). Over 10 seeds (results/ablation.md) median 488
+    #: ("orchid": 294).
+    train_defaults = {"common": dict(num_envs=64, window=16, total_steps=300_000,
+                                     estimator="hybrid"),
+                      "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)}
 
     def _init_q(self, key, sys):
         import jax

@@ -36,7 +36,8 @@ class TrainConfig:
     """Static configuration of a training run (what the command line fills).
 
     Attributes:
-      env: system name (``orchid_jax.list_envs()``).
+      env: system name (``orchid_jax.list_envs()``) or ``"module:Class"`` of a user's
+        :class:`orchid_jax.Env` subclass.
       controller: "mlp" or "pid".
       method: "orchid" (design trained) or "fixed" (design frozen at its initial value).
       estimator: design-gradient estimator, "orchid", "analytic", "complete" or "hybrid"
@@ -79,17 +80,14 @@ class TrainConfig:
     pid_init_gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        from orchid_jax.envs import list_envs
-        if self.env not in list_envs():
-            raise ValueError(f"unknown env {self.env!r}; choose one of: {', '.join(list_envs())}")
+        from orchid_jax.envs import env_class
+        system = env_class(self.env)  # ValueError naming the valid systems
         for field, allowed in (("controller", CONTROLLERS), ("method", METHODS),
                                ("estimator", ESTIMATORS)):
             if getattr(self, field) not in allowed:
                 raise ValueError(f"{field} must be one of {', '.join(allowed)}; "
                                  f"got {getattr(self, field)!r}")
-        if self.controller == "pid" and self.env == "mountain_car":
-            raise ValueError("mountain_car has no PID controller (the task needs path planning; "
-                             "the paper uses the MLP only); use --controller mlp")
+        system.check_controller(self.controller)
         for field in ("num_envs", "window", "eval_episodes"):
             if getattr(self, field) < 1:
                 raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
@@ -105,38 +103,22 @@ class TrainConfig:
     def steps_per_update(self) -> int:
         return self.num_envs * self.window
 
+    # Each system's tuned defaults live on its class (``Env.train_defaults``, with the
+    # measurements behind them). The design update of every default is "analytic"'s, the one
+    # results/gradient_check.md finds uphill.
     @classmethod
     def for_env(cls, env: str, controller: str = "mlp", **overrides) -> "TrainConfig":
-        """The tuned defaults of one system and controller, with overrides."""
-        base = dict(DEFAULTS.get(env, {}).get("common", {}))
-        base.update(DEFAULTS.get(env, {}).get(controller, {}))
+        """The tuned defaults of one system and controller (its class's ``train_defaults``),
+        with overrides.
+
+        Raises:
+          ValueError: for an unknown system or a controller it does not support.
+        """
+        from orchid_jax.envs import env_class
+
+        base = env_class(env).tuned_defaults(controller)
         base.update(overrides)
         return cls(env=env, controller=controller, **base)
-
-
-#: Per-system defaults. Measured on this code (2-core CPU, eval return of the deterministic
-#: policy; benchmarks/RESULTS.md): cartpole/mlp, 4 seeds at 300k steps, "hybrid" 496, 164,
-#: 491, 491 (3 of 4 above the 450 threshold; cart 1.29-1.41 kg, pole 0.27-0.68 m), the
-#: paper's "orchid" 483, 416, 492, 79 (2 of 4; the design barely moved), "complete" 1 of 4
-#: and "analytic" 0 of 3 (its pathwise controller update fails on cartpole even with the
-#: design frozen: 124, 126); pendulum/mlp "analytic" -35 at 500k ("orchid" -1024 at 1M);
-#: mountain_car/mlp "analytic" 97 at 300k ("orchid", "complete" never reached the goal);
-#: balancer/mlp "analytic" 989 at 500k ("orchid" collapsed to 13). The design update of
-#: every default is "analytic"'s, the one results/gradient_check.md finds uphill. Over 10
-#: seeds (results/ablation.md) the defaults give medians of 488 (cartpole, "hybrid"), -42
-#: (pendulum), 98 (mountain_car) and 570 (balancer, seeds 73-990); the paper's "orchid"
-#: 294, -1130, 0 and 50.
-DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
-    "cartpole": {"common": dict(num_envs=64, window=16, total_steps=300_000,
-                                estimator="hybrid"),
-                 "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
-    "pendulum": {"common": dict(num_envs=64, window=16, total_steps=500_000),
-                 "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
-    "mountain_car": {"common": dict(num_envs=64, window=32, total_steps=300_000),
-                     "mlp": dict(lr_actor=1e-3)},
-    "balancer": {"common": dict(num_envs=64, window=16, total_steps=500_000),
-                 "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)},
-}
 
 
 @struct.dataclass
