@@ -1,8 +1,9 @@
 """Co-design your own robot: Gymnasium's two-link reacher arm (an MJCF from outside).
 
-The arm's MJCF is Gymnasium's ``reacher.xml``, unchanged. Its design: the two link lengths
-(their masses follow at the capsules' density) and the shoulder motor's gear ratio. The task
-is gym's Reacher: bring the fingertip to a random target in the plane.
+The arm's MJCF is Gymnasium's ``reacher.xml`` (two solver settings changed for training, see
+:meth:`Reacher.mjcf`). Its design: the two link lengths (their masses follow at the capsules'
+density; each child body moves with the end of its link). The task is gym's Reacher: bring
+the fingertip to a random target in the plane.
 
 Run it (from the repository root, so that ``examples`` is importable)::
 
@@ -15,7 +16,7 @@ State: shoulder and elbow angles [rad], the target's position (two unactuated sl
 and their rates. Observation: cos and sin of both angles, target x, y, both joint rates, and
 fingertip minus target (x, y) [m]; the fingertip is read from the kinematics of the last
 step (zero in the very first observation of an episode).
-Action: two values in [-1, 1], joint torques of ``gear`` N m per unit.
+Action: two values in [-1, 1], joint torques of 200 N m per unit (gym's gear).
 Reward: minus the fingertip-target distance [m] minus 0.1 |a|^2 (gym's Reacher-v5).
 Reset: both angles uniform in [-0.1, 0.1] rad, the target uniform in a 0.2 m square around
 the shoulder, joint rates uniform in [-0.005, 0.005] rad/s (gym).
@@ -30,7 +31,7 @@ import gymnasium
 import jax
 import jax.numpy as jnp
 
-from orchid_jax import Env, Gear, Length
+from orchid_jax import Env, Length
 
 REACHER_XML = pathlib.Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "reacher.xml"
 
@@ -43,8 +44,6 @@ class Reacher(Env):
                reason="5 to 20 cm: the workspace of a desk-top arm"),
         Length("forearm_length", "body1", 0.05, 0.2, mass="density",
                reason="as the upper arm"),
-        Gear("shoulder_gear", "joint0", 20.0, 400.0,
-             reason="a tenth to twice gym's 200 N m per unit of action"),
     )
     solved_threshold = -5.0
     obs_scale = (1.0, 1.0, 1.0, 1.0, 1 / 0.2, 1 / 0.2, 1 / 10.0, 1 / 10.0, 1 / 0.2, 1 / 0.2)
@@ -55,10 +54,14 @@ class Reacher(Env):
                       "mlp": dict(lr_actor=1e-3, lr_design=3e-3)}
 
     def mjcf(self) -> str:
-        # One constraint-solver iteration: MJX's solver otherwise runs a while_loop, which
-        # reverse-mode autodiff cannot pass, and the elbow's joint limit is a constraint.
-        # With one limit row active at a time, one Newton iteration is exact.
-        return REACHER_XML.read_text().replace("<option ", '<option iterations="1" ', 1)
+        # Two solver settings for training, the rest as Gymnasium ships it. One constraint-
+        # solver iteration: MJX's solver otherwise runs a while_loop, which reverse-mode
+        # autodiff cannot pass, and the elbow's joint limit is a constraint (with one limit
+        # row active at a time, one Newton iteration is exact). Semi-implicit Euler instead
+        # of RK4: one forward pass per step instead of four, a quarter of the program to
+        # compile and run (the arm is damped, dt = 0.01 s is well inside Euler's range).
+        xml = REACHER_XML.read_text().replace('integrator="RK4"', 'integrator="Euler"')
+        return xml.replace("<option ", '<option iterations="1" ', 1)
 
     def _init_q(self, key, sys):
         k1, k2, k3 = jax.random.split(key, 3)

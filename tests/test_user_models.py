@@ -13,11 +13,12 @@ default, both corners of the box, random ones):
   principal moments differently), relative 1e-10;
 - 100 steps of ``mjx.step`` on ``system(v)`` follow ``mj_step`` on the compiled model to
   1e-8 in float64 while no contact is active (checked on the C side at every step);
-- the gradient of a short rollout's cost w.r.t. v matches central differences.
+- the derivative of that rollout's cost w.r.t. each design parameter (forward mode) matches
+  central differences.
 
-The default suite runs the JAX checks on one model (reacher: Length, Radius, Gear, one
-compiled program each for fields + rollout and for the gradient); ``-m slow`` runs them on
-every model. The compiler-only checks run on every model by default (milliseconds).
+The default suite runs the JAX checks on one model (reacher: Length, Radius, Gear), all from
+one compiled program, integrating with semi-implicit Euler on both sides (a quarter of RK4's
+program to compile); ``-m slow`` runs them on every model with the model's own integrator. The compiler-only checks run on every model by default (milliseconds).
 """
 
 from __future__ import annotations
@@ -282,12 +283,20 @@ FIELDS = ("body_mass", "body_ipos", "body_pos", "geom_size", "geom_pos", "geom_r
 
 
 @functools.lru_cache(maxsize=None)
-def _rollout(name):
-    """One compiled program per model: system(v)'s fields and a rollout of STEPS steps."""
+def _program(name, euler):
+    """One compiled program per model: system(v)'s fields, a rollout of STEPS steps and its
+    cost, each with its forward-mode derivative along a direction u in design space.
+
+    Forward mode (``jax.jvp``): MJX's constraint solver is a while_loop, which reverse mode
+    cannot pass, and these models' joint limits make constraint rows. ``euler``: integrate
+    with semi-implicit Euler instead of the model's RK4 (both sides of the comparison), a
+    program with one forward pass per step instead of four, to compile in the default suite."""
     dm = _model(name)
 
     def run(v, qpos, qvel, actions):
         sys = dm.system(v)
+        if euler:
+            sys = sys.replace(opt=sys.opt.replace(integrator=mjx.IntegratorType.EULER))
         data = mjx.make_data(sys).replace(qpos=qpos, qvel=qvel)
 
         def body(d, a):
@@ -295,9 +304,10 @@ def _rollout(name):
             return d, (d.qpos, d.qvel)
 
         fields = {f: getattr(sys, f) for f in FIELDS + ("body_iquat", "body_inertia")}
-        return fields, jax.lax.scan(body, data, actions)[1]
+        q, qd = jax.lax.scan(body, data, actions)[1]
+        return fields, (q, qd), jnp.sum(q ** 2) + 0.1 * jnp.sum(qd ** 2)
 
-    return jax.jit(run)
+    return jax.jit(lambda v, u, *rest: jax.jvp(lambda x: run(x, *rest), (v,), (u,)))
 
 
 def _in_the_air(name, m, rng):
@@ -311,17 +321,19 @@ def _in_the_air(name, m, rng):
     return qpos, rng.uniform(-0.5, 0.5, m.nv)
 
 
-def _check_model(name):
+def _check_model(name, euler=False):
     dm = _model(name)
     rng = np.random.default_rng(3)
-    run = _rollout(name)
+    run = _program(name, euler)
     for v in _designs(dm.space, seed=4):
         m = _compile(dm, v)
+        if euler:
+            m.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
         qpos, qvel = _in_the_air(name, m, rng)
         actions = rng.uniform(-1, 1, (STEPS, m.nu))
         with jax.enable_x64(True):
-            fields, (q_j, v_j) = run(*(jnp.asarray(x, jnp.float64) for x in
-                                       (v, qpos, qvel, actions)))
+            (fields, (q_j, v_j), _), _ = run(*(jnp.asarray(x, jnp.float64) for x in (
+                v, np.zeros_like(v), qpos, qvel, actions)))
             fields = {k: np.asarray(x) for k, x in fields.items()}
             q_j, v_j = np.asarray(q_j), np.asarray(v_j)
         for f in FIELDS:
@@ -348,11 +360,11 @@ def _check_model(name):
 
 
 def test_system_matches_compiler_and_mj_step():
-    _check_model(DEFAULT_MODEL)
+    _check_model(DEFAULT_MODEL, euler=True)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in MODELS if n != DEFAULT_MODEL])
+@pytest.mark.parametrize("name", MODELS)
 def test_system_matches_compiler_and_mj_step_all_models(name):
     _check_model(name)
 
@@ -374,54 +386,35 @@ def test_several_geoms_system_matches_compiler():
                                        rtol=FIELD_RTOL, atol=1e-14, err_msg=f)
 
 
-GRAD_STEPS = 20
-
-
-@functools.lru_cache(maxsize=None)
-def _cost_and_grad(name):
+def _check_gradient(name, euler=False):
+    """d cost / d v_i of the STEPS-step rollout (same program as above) against central
+    differences of the cost, at a design between the default and the upper bounds."""
     dm = _model(name)
+    run = _program(name, euler)
     mj = dm.mj_model
     rng = np.random.default_rng(6)
     qpos, qvel = _in_the_air(name, mj, rng)
-    actions = rng.uniform(-1, 1, (GRAD_STEPS, mj.nu))
-
-    def cost(v):
-        sys = dm.system(v)
-        data = mjx.make_data(sys).replace(qpos=jnp.asarray(qpos), qvel=jnp.asarray(qvel))
-
-        def body(d, a):
-            d = mjx.step(sys, d.replace(ctrl=a))
-            return d, jnp.sum(d.qpos ** 2) + 0.1 * jnp.sum(d.qvel ** 2)
-
-        return jnp.sum(jax.lax.scan(body, data, jnp.asarray(actions))[1])
-
-    # forward mode: MJX's constraint solver is a while_loop (reverse mode cannot pass it),
-    # and the joint limits of these models make constraint rows
-    return jax.jit(lambda v: (cost(v), jax.jacfwd(cost)(v)))
-
-
-def _check_gradient(name):
-    dm = _model(name)
-    f = _cost_and_grad(name)
+    actions = rng.uniform(-1, 1, (STEPS, mj.nu))
     with jax.enable_x64(True):
+        rest = [jnp.asarray(x, jnp.float64) for x in (qpos, qvel, actions)]
         v = jnp.asarray(0.5 * (dm.space.default + dm.space.upper))
-        _, g = f(v)
-        g = np.asarray(g)
-        rng = dm.space.upper - dm.space.lower
+        span = dm.space.upper - dm.space.lower
         for i in range(dm.space.size):
-            h = 1e-5 * rng[i]
-            e = jnp.zeros_like(v).at[i].set(h)
-            fd = (float(f(v + e)[0]) - float(f(v - e)[0])) / (2 * h)
-            assert g[i] == pytest.approx(fd, rel=1e-5, abs=1e-7 * max(1.0, abs(fd))), (
-                name, dm.space.names[i], g[i], fd)
-    assert np.all(np.abs(g) > 0)  # every parameter reaches the cost
+            e = jnp.zeros_like(v).at[i].set(1.0)
+            g = float(run(v, e, *rest)[1][2])
+            h = 1e-5 * span[i]
+            fd = (float(run(v + h * e, e, *rest)[0][2])
+                  - float(run(v - h * e, e, *rest)[0][2])) / (2 * h)
+            assert g == pytest.approx(fd, rel=1e-5, abs=1e-7 * max(1.0, abs(fd))), (
+                name, dm.space.names[i], g, fd)
+            assert abs(g) > 0, (name, dm.space.names[i])  # the parameter reaches the cost
 
 
 def test_rollout_gradient_matches_central_differences():
-    _check_gradient(DEFAULT_MODEL)
+    _check_gradient(DEFAULT_MODEL, euler=True)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in MODELS if n != DEFAULT_MODEL])
+@pytest.mark.parametrize("name", MODELS)
 def test_rollout_gradient_matches_central_differences_all_models(name):
     _check_gradient(name)
