@@ -253,14 +253,13 @@ def _body_plan(spec, m, bname, slot, geom_specs) -> BodyPlan:
     if direct:  # its one geom carries the body's mass exactly as MuJoCo compiled it
         geoms[0] = dataclasses.replace(geoms[0], mass0=mass0)
     idx = {k: slot[k][0] if k in slot else None for k in ("Mass", "Length", "Radius")}
-    mode = lambda p: "fixed" if p is None else p.mass  # noqa: E731
-    if idx["Mass"] is not None and "density" in (mode(length_p), mode(radius_p)):
+    if idx["Mass"] is not None and "density" in (_mode(length_p), _mode(radius_p)):
         raise ValueError(f"body {bname!r}: a Mass parameter and a mass='density' Length or "
                          "Radius cannot both set its mass; use mass='fixed'")
     plan = BodyPlan(
         body=b, name=bname, mass_index=idx["Mass"], length_index=idx["Length"],
         radius_index=idx["Radius"], length0=length0, radius0=radius0, axis=axis,
-        proximal=proximal, length_mass=mode(length_p), radius_mass=mode(radius_p),
+        proximal=proximal, length_mass=_mode(length_p), radius_mass=_mode(radius_p),
         explicit=explicit, direct=direct, mass0=mass0, inertia0=np.array(m.body_inertia[b]),
         rot_i=rot_i, inertia_axis=inertia_axis, geoms=tuple(geoms),
         children=tuple(int(c) for c in np.nonzero(m.body_parentid == b)[0] if c != b),
@@ -269,6 +268,10 @@ def _body_plan(spec, m, bname, slot, geom_specs) -> BodyPlan:
     if not explicit and not direct:
         _check_geom_inertia(plan, m, slot)
     return plan
+
+
+def _mode(p) -> str:
+    return "fixed" if p is None else p.mass
 
 
 def _link_axis(m, gids, proximal, length_p, bname) -> np.ndarray:
