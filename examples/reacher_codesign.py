@@ -7,7 +7,7 @@ the fingertip to a random target in the plane.
 
 Run it (from the repository root, so that ``examples`` is importable)::
 
-    python -m orchid_jax.train --env examples.reacher_codesign:Reacher --steps 8000 \\
+    python -m orchid_jax.train --env examples.reacher_codesign:Reacher --steps 6400 \\
         --out runs/reacher
 
 and find the optimised arm in ``runs/reacher/design_seed0.xml``.

@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from orchid_jax import DesignableModel, Gear, Length, Mass, Radius
+from orchid_jax import DesignableModel, Gear, Length, Mass, Mount, Radius
 
 ASSETS = pathlib.Path(gymnasium.__file__).resolve().parent / "envs" / "mujoco" / "assets"
 FIELD_RTOL = 1e-10
@@ -51,6 +51,7 @@ MODELS = {
         Radius("shank_radius", "leg", 0.02, 0.08, mass="density"),
         Mass("torso_mass", "torso", 1.0, 10.0),
         Gear("hip_gear", "thigh_joint", 50.0, 400.0),   # an unnamed actuator, by its joint
+        Mount("hip_x", "thigh_joint", (1.0, 0.0, 0.0), -0.1, 0.1),  # hip along the torso
     ),
     "walker2d": (
         Length("thigh_length", "thigh", 0.2, 0.8),
@@ -79,7 +80,7 @@ MODELS = {
 DEFAULT_MODEL = "reacher"
 # the gym default of each design parameter, read off the asset by hand (not by our code)
 GYM_DEFAULTS = {
-    "hopper": [0.45, 0.5, 0.26, 0.04, None, 200.0],
+    "hopper": [0.45, 0.5, 0.26, 0.04, None, 200.0, 0.0],
     "walker2d": [0.45, 0.5, 0.05, 100.0],
     "ant": [0.2 * 2 ** 0.5, 0.2 * 2 ** 0.5, 0.08],
     "reacher": [0.1, 0.1, 0.01, 200.0],
@@ -159,8 +160,9 @@ def test_stretched_links_stay_connected(name):
             for k in offsets:
                 err = np.abs(offsets[k] - off0[k]).max()
                 assert err <= ANCHOR_TOL, f"{name} {plan.name} {k}: offset moved {err:.3g} m"
-            for k in own:  # the proximal joint does not move (its parent is not designed)
-                if plan.body not in [c for p in links for c in p.children]:
+            moved = [c for p in links for c in p.children] + [mp.body for mp in dm._mounts]
+            for k in own:  # the proximal joint does not move (unless its body is moved)
+                if plan.body not in moved:
                     assert np.abs(own[k] - own0[k]).max() <= ANCHOR_TOL, (name, plan.name, k)
 
 
@@ -183,6 +185,24 @@ def test_stretching_moves_children_by_the_change_in_length():
     assert m1.geom_size[thigh][1] == pytest.approx(0.275)
     assert m1.body_mass[2] == pytest.approx(m0.body_mass[2] * (
         0.05 ** 2 * 0.55 + 4 / 3 * 0.05 ** 3) / (0.05 ** 2 * 0.45 + 4 / 3 * 0.05 ** 3))
+
+
+def test_mount_translates_the_subtree():
+    """hopper's hip moved 0.05 m forward on the torso: at qpos0 the hip, knee and ankle
+    anchors all move by exactly that (MuJoCo's compile of to_mjcf as the oracle)."""
+    dm = _model("hopper")
+    i = dm.space.names.index("hip_x")
+    v = dm.space.default.copy()
+    m0 = _compile(dm, v)
+    v[i] = 0.05
+    m1 = _compile(dm, v)
+    d0, d1 = mujoco.MjData(m0), mujoco.MjData(m1)
+    mujoco.mj_kinematics(m0, d0)
+    mujoco.mj_kinematics(m1, d1)
+    for j in ("thigh_joint", "leg_joint", "foot_joint"):
+        k = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_JOINT, j)
+        np.testing.assert_allclose(d1.xanchor[k] - d0.xanchor[k], [0.05, 0, 0], atol=1e-12)
+    np.testing.assert_array_equal(m1.body_mass, m0.body_mass)
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -230,6 +250,7 @@ LEG_OK = "\n".join(line for line in LEG.splitlines() if "plate" not in line)
     ((Length("l", "shank", 0.1, 0.9),), ["l", "'plate'", "'shank'", "child body"]),
     ((Radius("r", "foot", 0.01, 0.9),), ["r", "'foot'", "mesh"]),
     ((Mass("m", "thigh", 0.1, 90.0), Mass("m2", "thigh", 0.1, 90.0)), ["'thigh'", "two Mass"]),
+    ((Mount("k", "ankle", (1, 0, 0), -0.1, 0.1),), ["k", "'ankle'", "no joint"]),
 ])
 def test_bad_primitives_are_refused_naming_them(params, words):
     with pytest.raises(ValueError) as info:
@@ -259,6 +280,12 @@ def test_turning_principal_axes_are_refused():
     xml = LEG.replace('euler="0 0.5 0" ', "")  # aligned, but off the shank's axis
     with pytest.raises(ValueError, match="'shank'.*principal axes"):
         DesignableModel(xml, (Length("s", "shank", 0.2, 0.8),))
+
+
+def test_mount_on_a_stretched_links_child_is_refused():
+    with pytest.raises(ValueError, match="'joint1' hangs on link 'body0'.*Length already"):
+        DesignableModel((ASSETS / "reacher.xml").read_text(),
+                        (Length("l", "body0", 0.05, 0.2), Mount("m", "joint1", (0, 1, 0), -1, 1)))
 
 
 def test_settotalmass_is_refused():

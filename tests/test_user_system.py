@@ -64,7 +64,10 @@ def test_make_module_class_builds_the_users_system():
     assert env.action_size == 1 and env.observation_size == 2
 
 
-def test_register_names_a_class():
+def test_register_names_a_class(monkeypatch):
+    # a registry of this test's own, so the name does not leak into other tests
+    monkeypatch.setattr(orchid_jax.envs, "_REGISTRY", dict(orchid_jax.envs._REGISTRY))
+    monkeypatch.setattr(orchid_jax.envs, "_CACHE", dict(orchid_jax.envs._CACHE))
     orchid_jax.register("tiny_arm_registered", TinyArm)
     orchid_jax.register("tiny_arm_registered", TinyArm)  # the same class again is fine
     assert "tiny_arm_registered" in orchid_jax.list_envs()

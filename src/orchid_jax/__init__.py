@@ -36,10 +36,10 @@ More: ``orchid_jax.brax`` (Brax's trainers on these systems), ``orchid_jax.rende
 """
 
 from orchid_jax import _logging  # noqa: F401  (silences MJX's optional-backend warnings)
-from orchid_jax.design import DesignableModel, DesignSpace, Gear, Length, Mass, Radius
+from orchid_jax.design import DesignableModel, DesignSpace, Gear, Length, Mass, Mount, Radius
 from orchid_jax.envs import Env, State, list_envs, make, register
 
 __all__ = ["make", "register", "list_envs", "Env", "State", "DesignSpace", "DesignableModel",
-           "Mass", "Length", "Radius", "Gear"]
+           "Mass", "Length", "Radius", "Gear", "Mount"]
 
 __version__ = "0.1.0"

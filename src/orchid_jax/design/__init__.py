@@ -2,7 +2,7 @@
 
 A design ``v`` is a vector of physical quantities (SI units) named by *primitives*
 (:mod:`~orchid_jax.design.primitives`): :class:`Mass`, :class:`Length`, :class:`Radius`,
-:class:`Gear`. :class:`DesignableModel` turns an MJCF text and a tuple of primitives into
+:class:`Gear`, :class:`Mount`. :class:`DesignableModel` turns an MJCF text and a tuple of primitives into
 
 - ``space`` — a :class:`DesignSpace` (names, units, default, bounds, smooth bounding);
 - ``system(v)`` — the ``mjx.Model`` of design ``v``, traced (jit, grad, vmap go through v);
@@ -24,9 +24,9 @@ case a stretch by ``s`` along a principal axis ``k`` scales the second moment
 """
 
 from orchid_jax.design.model import DesignableModel
-from orchid_jax.design.primitives import Gear, Length, Mass, Primitive, Radius
+from orchid_jax.design.primitives import Gear, Length, Mass, Mount, Primitive, Radius
 from orchid_jax.design.setconst import set_const
 from orchid_jax.design.space import DesignSpace, soft_bound, soft_unbound
 
-__all__ = ["Mass", "Length", "Radius", "Gear", "Primitive", "DesignSpace", "DesignableModel",
+__all__ = ["Mass", "Length", "Radius", "Gear", "Mount", "Primitive", "DesignSpace", "DesignableModel",
            "soft_bound", "soft_unbound", "set_const"]

@@ -22,7 +22,8 @@ _UNSET6 = np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0])  # MjSpec's "not given" fo
 _ORIENTATIONS = ("quat", "euler", "axisangle", "xyaxes", "zaxis")
 
 
-def edit_spec(spec: mujoco.MjSpec, m: mujoco.MjModel, plans, gears, v) -> mujoco.MjSpec:
+def edit_spec(spec: mujoco.MjSpec, m: mujoco.MjModel, plans, gears, mounts,
+              v) -> mujoco.MjSpec:
     """Apply design v (checked, float64) to ``spec`` (parsed from the MJCF ``m`` came from)."""
     geom_specs = {g.id: g for g in spec.geoms}
     site_specs = {s.id: s for s in spec.sites}
@@ -81,6 +82,9 @@ def edit_spec(spec: mujoco.MjSpec, m: mujoco.MjModel, plans, gears, v) -> mujoco
         gear = np.array(spec.actuators[gp.actuator].gear)
         gear[0] = v[gp.index]
         spec.actuators[gp.actuator].gear = gear
+    for mp in mounts:
+        body_specs[mp.body].pos = np.asarray(body_specs[mp.body].pos) + (
+            v[mp.index] - mp.value0) * mp.axis
     return spec
 
 
@@ -108,8 +112,8 @@ def _set_frame(elem, pos, quat):
     elem.set("quat", _fmt(quat))
 
 
-def precise_xml(xml: str, compiled: mujoco.MjModel, spec: mujoco.MjSpec, plans,
-                gears) -> str | None:
+def precise_xml(xml: str, compiled: mujoco.MjModel, spec: mujoco.MjSpec, plans, gears,
+                mounts) -> str | None:
     """Rewrite the designed attributes of ``xml`` from ``compiled`` (and the geom masses from
     the edited ``spec``) at full precision.
 
@@ -169,6 +173,9 @@ def precise_xml(xml: str, compiled: mujoco.MjModel, spec: mujoco.MjSpec, plans,
             moved.append(sites[st])
     for gp in gears:
         actuators[gp.actuator].set("gear", _fmt(m.actuator_gear[gp.actuator]))
+    for mp in mounts:
+        bodies[mp.body].set("pos", _fmt(m.body_pos[mp.body]))
+        moved.append(bodies[mp.body])
     if any(parent[e].tag == "frame" for e in moved):
         return None
     return ET.tostring(root, encoding="unicode")

@@ -26,7 +26,7 @@ class DesignableModel:
     Args:
       xml: MJCF text (assets referenced by relative paths are not supported).
       params: the design primitives (:class:`Mass`, :class:`Length`, :class:`Radius`,
-        :class:`Gear`), in the order of v.
+        :class:`Gear`, :class:`Mount`), in the order of v.
       margin_fraction: width of each soft bounding zone as a fraction of the range.
 
     Raises:
@@ -53,7 +53,8 @@ class DesignableModel:
         names = [p.name for p in self.params]
         if len(set(names)) != len(names):
             raise ValueError(f"design parameter names must be unique; got {names}")
-        self._plans, self._gears, default = make_plans(spec, self.mj_model, self.params)
+        self._plans, self._gears, self._mounts, default = make_plans(spec, self.mj_model,
+                                                                     self.params)
         lower = np.array([p.lower for p in self.params], float)
         upper = np.array([p.upper for p in self.params], float)
         for p, d in zip(self.params, default):
@@ -92,7 +93,7 @@ class DesignableModel:
         base = self.base_model()
         dtype = base.body_mass.dtype
         v = jnp.asarray(v, dtype)
-        fields = design_fields(self._plans, self._gears, base, v, dtype)
+        fields = design_fields(self._plans, self._gears, self._mounts, base, v, dtype)
         return set_const(base.replace(**fields), self.mj_model)
 
     def to_spec(self, v) -> mujoco.MjSpec:
@@ -100,7 +101,7 @@ class DesignableModel:
         v = self.space.check(v)
         spec = mujoco.MjSpec.from_string(self._xml)
         spec.compile()  # gives each element its id in the model
-        return edit_spec(spec, self.mj_model, self._plans, self._gears, v)
+        return edit_spec(spec, self.mj_model, self._plans, self._gears, self._mounts, v)
 
     def to_mjcf(self, v) -> str:
         """MJCF text of design v, compilable by ``mujoco.MjModel.from_xml_string``.
@@ -116,7 +117,7 @@ class DesignableModel:
         spec = self.to_spec(v)
         compiled = spec.compile()
         for xml in (self._xml, spec.to_xml()):
-            text = precise_xml(xml, compiled, spec, self._plans, self._gears)
+            text = precise_xml(xml, compiled, spec, self._plans, self._gears, self._mounts)
             if text is not None:
                 return text
         return spec.to_xml()

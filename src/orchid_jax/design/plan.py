@@ -15,9 +15,10 @@ import mujoco
 import numpy as np
 
 from orchid_jax.design import geometry as geo
-from orchid_jax.design.primitives import MASS_MODES, Gear, Length, Mass, Primitive, Radius
+from orchid_jax.design.primitives import (MASS_MODES, Gear, Length, Mass, Mount, Primitive,
+                                          Radius)
 
-__all__ = ["GeomPlan", "BodyPlan", "GearPlan", "make_plans"]
+__all__ = ["GeomPlan", "BodyPlan", "GearPlan", "MountPlan", "make_plans"]
 
 _ROTATIONAL = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_BALL))
 _GEAR_TRANSMISSIONS = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT),
@@ -76,6 +77,14 @@ class GearPlan:
     gear0: float
 
 
+@dataclasses.dataclass(frozen=True)
+class MountPlan:
+    body: int
+    index: int
+    axis: np.ndarray                # unit, parent frame
+    value0: float
+
+
 def quat_to_mat(q) -> np.ndarray:
     m = np.zeros(9)
     mujoco.mju_quat2Mat(m, np.asarray(q, np.float64))
@@ -108,7 +117,7 @@ def _name(m, obj, i) -> str:
 
 
 def make_plans(spec: mujoco.MjSpec, m: mujoco.MjModel, params: Sequence[Primitive]):
-    """(body plans, gear plans, default design) of ``params`` on the compiled ``m``.
+    """(body plans, gear plans, mount plans, default design) of ``params`` on ``m``.
 
     Raises:
       ValueError: naming the primitive and the element, for a missing body or actuator, a
@@ -117,13 +126,18 @@ def make_plans(spec: mujoco.MjSpec, m: mujoco.MjModel, params: Sequence[Primitiv
     """
     default = np.zeros(len(params))
     by_body: dict[str, dict] = {}
-    gears = []
+    gears, mounts = [], []
     for i, p in enumerate(params):
-        if not isinstance(p, (Mass, Length, Radius, Gear)):
-            raise ValueError(f"design parameter {i} is {p!r}; use Mass, Length, Radius or Gear")
+        if not isinstance(p, (Mass, Length, Radius, Gear, Mount)):
+            raise ValueError(f"design parameter {i} is {p!r}; use Mass, Length, Radius, Gear "
+                             "or Mount")
         if isinstance(p, Gear):
             gears.append(_gear_plan(m, i, p))
             default[i] = gears[-1].gear0
+            continue
+        if isinstance(p, Mount):
+            mounts.append(_mount_plan(spec, m, i, p, mounts))
+            default[i] = mounts[-1].value0
             continue
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, p.body) < 0:
             raise ValueError(f"design parameter {p.name}: no body named {p.body!r} in the MJCF")
@@ -147,7 +161,34 @@ def make_plans(spec: mujoco.MjSpec, m: mujoco.MjModel, params: Sequence[Primitiv
                          (plan.radius_index, plan.radius0)):
             if key is not None:
                 default[key] = val
-    return plans, tuple(gears), default
+        for mp in mounts:
+            if plan.length_index is not None and mp.body in plan.children:
+                p = params[mp.index]
+                raise ValueError(f"design parameter {p.name}: joint {p.joint!r} hangs on "
+                                 f"link {plan.name!r}, whose Length already places it; drop "
+                                 "one of the two")
+    return plans, tuple(gears), tuple(mounts), default
+
+
+def _mount_plan(spec, m, i, p: Mount, mounts) -> MountPlan:
+    j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p.joint)
+    if j < 0:
+        raise ValueError(f"design parameter {p.name}: no joint named {p.joint!r} in the MJCF")
+    b = int(m.jnt_bodyid[j])
+    bname = _name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+    if any(mp.body == b for mp in mounts):
+        raise ValueError(f"design parameter {p.name}: body {bname!r} already has a Mount; "
+                         "keep one")
+    if [bs for bs in spec.bodies if bs.id == b][0].frame is not None:
+        raise ValueError(f"design parameter {p.name}: body {bname!r} sits inside a <frame>; "
+                         "move it out of the frame (write its pos/quat in its parent's frame)")
+    axis = np.asarray(p.axis, float)
+    if axis.shape != (3,) or not np.linalg.norm(axis) > 0:
+        raise ValueError(f"design parameter {p.name}: axis must be a nonzero 3-vector, got "
+                         f"{p.axis!r}")
+    axis = _snap(axis / np.linalg.norm(axis))
+    anchor = m.body_pos[b] + quat_to_mat(m.body_quat[b]) @ m.jnt_pos[j]
+    return MountPlan(body=b, index=i, axis=axis, value0=float(anchor @ axis))
 
 
 def _gear_plan(m, i, p: Gear) -> GearPlan:

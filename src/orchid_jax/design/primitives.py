@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Union
 
-__all__ = ["Mass", "Length", "Radius", "Gear", "Primitive", "MASS_MODES"]
+__all__ = ["Mass", "Length", "Radius", "Gear", "Mount", "Primitive", "MASS_MODES"]
 
 MASS_MODES = ("fixed", "density")
 
@@ -125,4 +125,31 @@ class Gear:
     unit: str = "1"
 
 
-Primitive = Union[Mass, Length, Radius, Gear]
+@dataclasses.dataclass(frozen=True)
+class Mount:
+    """A designable mounting point: where a joint's body is attached on its parent.
+
+    The value is the coordinate, along ``axis`` (a unit vector in the parent's frame), of the
+    joint's anchor in the parent's frame. A new value translates the joint's body (and with
+    it everything below) along the axis; nothing is scaled. Not allowed on a child of a link
+    with a :class:`Length` (the length already places it).
+
+    Args:
+      name: parameter name, e.g. ``"hip_x"``.
+      joint: MJCF joint name.
+      axis: direction in the parent body's frame.
+      lower: lower bound in m.
+      upper: upper bound in m.
+      reason: why these bounds.
+    """
+
+    name: str
+    joint: str
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+    reason: str = ""
+    unit: str = "m"
+
+
+Primitive = Union[Mass, Length, Radius, Gear, Mount]

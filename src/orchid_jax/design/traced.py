@@ -124,7 +124,7 @@ def scales_at(plan: BodyPlan, slot):
     return [(s, r) for s in grid("Length", plan.length0) for r in grid("Radius", plan.radius0)]
 
 
-def design_fields(plans, gears, base, v, dtype) -> dict:
+def design_fields(plans, gears, mounts, base, v, dtype) -> dict:
     """The design-dependent primitive fields of ``base`` for design v (before set_const)."""
     f = {name: getattr(base, name) for name in FIELDS}
     for plan in plans:
@@ -155,4 +155,7 @@ def design_fields(plans, gears, base, v, dtype) -> dict:
             f["site_pos"] = f["site_pos"].at[st].set(stretch(base.site_pos[st], plan, s))
     for gp in gears:
         f["actuator_gear"] = f["actuator_gear"].at[gp.actuator, 0].set(v[gp.index])
+    for mp in mounts:
+        move = (v[mp.index] - mp.value0) * jnp.asarray(mp.axis, dtype)
+        f["body_pos"] = f["body_pos"].at[mp.body].add(move)
     return f

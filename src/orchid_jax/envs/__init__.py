@@ -1,7 +1,7 @@
 """The four systems of the ORCHID paper, the trivial ``fast`` test system, and the registry
 behind ``orchid_jax.make``.
 
-A system is named either by its registered name (:func:`register`; the four built-in ones
+A system is named either by its registered name (:func:`register`; the built-in ones
 are registered here) or as ``"module:Class"``, a subclass of :class:`Env` in an importable
 module (``python -m orchid_jax.train --env my_module:MyRobot``), which is imported and
 registered under that string on first use.
