@@ -78,6 +78,10 @@ MODELS = {
     ),
 }
 DEFAULT_MODEL = "reacher"
+# MJX's RK4 and MuJoCo's part from the first step on the ant (free joint), 1e-5 in 100 steps,
+# at the default design and with mjx.put_model of the plain asset too (with Euler: 5e-13), so
+# its trajectory is compared with Euler on both sides
+RK4_DIFFERS = ("ant",)
 # the gym default of each design parameter, read off the asset by hand (not by our code)
 GYM_DEFAULTS = {
     "hopper": [0.45, 0.5, 0.26, 0.04, None, 200.0, 0.0],
@@ -338,12 +342,14 @@ def _program(name, euler):
 
 
 def _in_the_air(name, m, rng):
-    """An initial state with no contact for STEPS steps: legged models are lifted 1.5 m."""
+    """An initial state with no contact for STEPS steps: legged models are lifted above the
+    distance they fall in that time (hopper, walker2d: dt = 0.002 s, 0.2 m; ant: dt = 0.01 s,
+    4.9 m)."""
     qpos = m.qpos0 + rng.uniform(-0.1, 0.1, m.nq)
     if name in ("hopper", "walker2d"):
         qpos[1] += 1.5
     if name == "ant":
-        qpos[2] += 1.5
+        qpos[2] += 6.0
         qpos[3:7] = [1, 0, 0, 0]
     return qpos, rng.uniform(-0.5, 0.5, m.nv)
 
@@ -393,7 +399,7 @@ def test_system_matches_compiler_and_mj_step():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", MODELS)
 def test_system_matches_compiler_and_mj_step_all_models(name):
-    _check_model(name)
+    _check_model(name, euler=name in RK4_DIFFERS)
 
 
 @pytest.mark.slow
@@ -444,4 +450,4 @@ def test_rollout_gradient_matches_central_differences():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", MODELS)
 def test_rollout_gradient_matches_central_differences_all_models(name):
-    _check_gradient(name)
+    _check_gradient(name, euler=name in RK4_DIFFERS)
