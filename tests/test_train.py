@@ -211,8 +211,7 @@ def _curve_mean(result, frac):
 def test_fast_run_learns_and_lightens_the_mass():
     """The whole trainer on the trivial system (seconds): the return rises and the design
     goes the way the physics says (a lighter mass reaches the origin sooner)."""
-    cfg = TrainConfig.for_env("fast", "mlp", num_envs=16, window=8, total_steps=16 * 8 * 150,
-                              eval_episodes=8)
+    cfg = TrainConfig.for_env("fast", "mlp")  # the system's defaults: 150 updates
     result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
     first, last = _curve_mean(result, 0.1)
     assert np.all(np.asarray(result.metrics["finite"]))
@@ -266,3 +265,21 @@ def test_one_rollout_hybrid_equals_differentiating_its_definition(x64, name):
     for a, b in zip(jax.tree.leaves(g_one), jax.tree.leaves(g_ref)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-14)
     assert float(jnp.linalg.norm(g_one["design"])) > 0.0
+
+
+def test_training_chunk_feeds_itself_without_retracing():
+    """The carry a chunk returns has the types it was given (no weak-type or dtype drift),
+    so the runner's loop reuses one compiled program: a second trace fails the test."""
+    import chex
+
+    tr = Trainer(TrainConfig.for_env("fast", "mlp", **TINY))
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def chunk(ts):
+        return tr.run(ts, 2)
+
+    ts = tr.init(jax.random.PRNGKey(0))
+    for _ in range(3):
+        ts, metrics = chunk(ts)
+    assert int(ts.update) == 6 and np.all(np.asarray(metrics["finite"]))
