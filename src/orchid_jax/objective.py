@@ -255,10 +255,11 @@ class Objective:
     def value_and_grad(self, params, carries: EnvCarry, key, design_bound):
         """``jax.value_and_grad(self.loss, has_aux=True)``, with one rollout per window.
 
-        For "hybrid" the window is rolled out (and traced) once; its two losses are
-        pulled back through that one rollout in a single batched adjoint pass (the
-        vjp vmapped over their two cotangents), and theta takes the first's gradient, w
-        the second's. The result equals differentiating :meth:`loss` (tested).
+        For "hybrid" the window is rolled out (and traced) once, with ``jax.vjp`` w.r.t.
+        theta and w; its two losses are pulled back through that one linearisation, theta
+        taking the first's gradient and w the second's. The result equals differentiating
+        :meth:`loss` (tested). Two pull-backs compiled faster than one batched over both
+        cotangents (``jax.vmap`` of the vjp; benchmarks/RESULTS.md).
 
         Args: as :meth:`loss`.
 
@@ -281,8 +282,5 @@ class Objective:
             controller_loss, argnums=(0, 1), has_aux=True)(diff, phi)
         design_term, ct_design = jax.value_and_grad(
             lambda d: analytic._terms("analytic", d, rest, phi)[0])(diff)
-        cts = jax.tree.map(lambda a, b: jnp.stack([a, b]), ct_controller, ct_design)
-        g_actor, g_w = jax.vmap(vjp)(cts)
-        grads = dict(actor=jax.tree.map(lambda g: g[0], g_actor), critic=g_critic,
-                     design=g_w[1])
+        grads = dict(actor=vjp(ct_controller)[0], critic=g_critic, design=vjp(ct_design)[1])
         return (total + design_term, aux), grads
