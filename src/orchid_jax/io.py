@@ -44,6 +44,20 @@ def atomic_write_bytes(path, data: bytes) -> None:
         raise
 
 
+def check_run_dir(out) -> pathlib.Path:
+    """``out`` as a run directory that exists and can be written (ValueError when not)."""
+    out = pathlib.Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a directory; choose a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=out).close()
+    except OSError as e:
+        raise ValueError(f"--out {out} cannot be written ({e.strerror}); choose a "
+                         "writable directory") from None
+    return out
+
+
 def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 

@@ -7,6 +7,7 @@ with the same key schedule, so a CLI run and ``jax.vmap(make_train(cfg))`` agree
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 import sys
 import time
@@ -15,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import io
+from orchid_jax import checkpoint, io
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -39,6 +40,15 @@ def chunk_length(num_updates: int, chunks: int) -> int:
     return 1
 
 
+@functools.lru_cache(maxsize=8)
+def _programs(cfg: TrainConfig, clen: int):
+    """(trainer, init, chunk of ``clen`` updates, evaluate), jitted over seeds; a second run
+    of one configuration in a process (a resume, a test) reuses the traced programs."""
+    trainer = Trainer(cfg)
+    return (trainer, jax.jit(jax.vmap(trainer.init)),
+            jax.jit(jax.vmap(lambda s: trainer.run(s, clen))), jax.jit(jax.vmap(trainer.evaluate)))
+
+
 def first_solved(curve: np.ndarray, threshold: float):
     """Index of the first update whose finished-episode mean return reaches threshold."""
     hit = np.nonzero(np.nan_to_num(curve, nan=-np.inf) >= threshold)[0]
@@ -47,37 +57,52 @@ def first_solved(curve: np.ndarray, threshold: float):
 
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                  design_init=None, progress_every: int = 20, quiet: bool = False,
-                 argv=(), extra_summary=None) -> int:
+                 argv=(), extra_summary=None, resume: bool = False) -> int:
     """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
+
+    Args:
+      resume: continue the run in ``out`` from its checkpoint (the other arguments must be
+        those of its config.json; see :mod:`orchid_jax.checkpoint`).
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
+
+    Raises:
+      orchid_jax.io.CheckpointError: ``resume`` with a missing, corrupt or foreign checkpoint.
     """
     t_start = time.perf_counter()
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(cfg)
+    trainer, init_fn, run_fn, eval_fn = _programs(cfg, chunk_length(cfg.num_updates,
+                                                                     progress_every))
     env, space = trainer.env, trainer.space
     keys = seed_keys(base_seed, seeds)
     k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
     v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
                          (seeds, space.size)).astype(np.float32)
-    io.atomic_write_json(out / "config.json", dict(
+    run_config = dict(
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
-        num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update, argv=list(argv)))
-
-    # Compile time = first call minus a repeat call (init, evaluate) or minus a later chunk.
-    init_fn = jax.jit(jax.vmap(trainer.init))
-    t = time.perf_counter()
-    ts = jax.block_until_ready(init_fn(k_init, v0))
-    t_first = time.perf_counter() - t
-    t = time.perf_counter()
-    ts = jax.block_until_ready(init_fn(k_init, v0))
-    compile_s = max(0.0, t_first - (time.perf_counter() - t))
+        num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
+        progress_every=progress_every, argv=list(argv))
     n_up = cfg.num_updates
     clen = chunk_length(n_up, progress_every)
-    run_fn = jax.jit(jax.vmap(lambda s: trainer.run(s, clen)))
-    eval_fn = jax.jit(jax.vmap(trainer.evaluate))
+    done = 0
+    if resume:
+        stored, done = checkpoint.read(out, run_config)
+        if done % clen or done > n_up:
+            raise io.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
+                                     f"end of a chunk of {clen} updates of this run")
+        ts = checkpoint.restore(stored, jax.eval_shape(init_fn, k_init, v0), out)
+        compile_s = 0.0
+    else:
+        io.atomic_write_json(out / "config.json", run_config)
+        # Compile time = first call minus a repeat call (init, evaluate) or minus a later chunk.
+        t = time.perf_counter()
+        ts = jax.block_until_ready(init_fn(k_init, v0))
+        t_first = time.perf_counter() - t
+        t = time.perf_counter()
+        ts = jax.block_until_ready(init_fn(k_init, v0))
+        compile_s = max(0.0, t_first - (time.perf_counter() - t))
     if not quiet:
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s), "
               f"{n_up} updates of {cfg.steps_per_update} env steps each (first chunk "
@@ -86,12 +111,17 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     names = list(space.names)
     header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
               *LOSS_COLUMNS]
-    rows: list[list] = []
+    rows: list[list] = checkpoint.metrics_rows(out / "metrics.csv", header, done) \
+        if resume else []
     curves = np.full((seeds, n_up), np.nan)
+    for r in rows:
+        curves[r[0], r[1] - 1] = float(r[3] or "nan")
+    if resume and not quiet:
+        print(f"resuming {out} at update {done} of {n_up}", flush=True)
     t_run = time.perf_counter()
     chunk_times = []
     good_ts = ts
-    for c in range(n_up // clen):
+    for c in range(done // clen, n_up // clen):
         t = time.perf_counter()
         ts, m = run_fn(ts)
         m = jax.tree.map(np.asarray, m)  # leaves: (seeds, clen, ...)
@@ -110,6 +140,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
         io.atomic_write_csv(out / "metrics.csv", header, sorted(rows, key=lambda r: (r[1], r[0])))
+        checkpoint.save(out, ts if not bad.any() else good_ts, run_config)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
             what = next((k for k in CHECK_ORDER
@@ -118,7 +149,6 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
                    f"up to update {update - 1} are in {out}. Lower the learning rates "
                    f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
-            _save_checkpoint(out, good_ts, cfg, seeds, base_seed)
             io.atomic_write_json(out / "summary.json", dict(
                 _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
                 wall_time_s=time.perf_counter() - t_start,
@@ -141,14 +171,15 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     t = time.perf_counter()
     returns = np.asarray(eval_fn(ts.params, k_eval))
     # Chunk 0 includes the compile: count every chunk at the speed of the later ones.
-    steady = min(chunk_times[1:]) if len(chunk_times) > 1 else chunk_times[0]
-    compile_s += chunk_times[0] - steady + max(0.0, t_first - (time.perf_counter() - t))
-    chunk_end_wall = np.repeat(steady * np.arange(1, len(chunk_times) + 1), clen)
+    steady = min(chunk_times[1:]) if len(chunk_times) > 1 else (chunk_times or [0.0])[0]
+    compile_s += ((chunk_times or [0.0])[0] - steady
+                  + max(0.0, t_first - (time.perf_counter() - t)))
+    chunk_end_wall = np.repeat(steady * np.arange(1, n_up // clen + 1), clen)
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         io.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
-    _save_checkpoint(out, ts, cfg, seeds, base_seed)
+    checkpoint.save(out, ts, run_config)
     solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
     wall = time.perf_counter() - t_start
     summary = dict(
@@ -162,7 +193,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                                 for i in solved_idx],
         first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
                              for i in solved_idx],
-        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s)
+        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s,
+        resumed_at_update=done if resume else None)
     if extra_summary:
         summary.update(extra_summary)
     io.atomic_write_json(out / "summary.json", summary)
@@ -179,12 +211,6 @@ def _summary_base(cfg, trainer, seeds):
                 design_default=space.as_dict(space.default),
                 design_units=dict(zip(space.names, space.units)),
                 solved_threshold=trainer.env.solved_threshold)
-
-
-def _save_checkpoint(out, ts, cfg, seeds, base_seed):
-    tree = {"params": ts.params, "opt_state": ts.opt_state, "key": ts.key, "update": ts.update}
-    io.save_checkpoint(out / "checkpoint.msgpack", tree,
-                       dict(config=dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed))
 
 
 def print_rows(head: list[str], rows: list[list[str]]) -> None:
