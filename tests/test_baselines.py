@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from orchid_jax import baselines, cli, io
+import _cli
+from orchid_jax import baselines, io, search_storage
 from orchid_jax.train import TrainConfig, Trainer
 
 TINY = ["--env", "cartpole", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
@@ -32,16 +33,8 @@ FILES = ("config.json", "metrics.csv", "summary.json", "design_seed0.xml", "chec
          baselines.STORAGE_FILE)
 
 
-@pytest.fixture(autouse=True)
-def _same_cache(monkeypatch):
-    """The CLI sets JAX's cache directory: point it at the one conftest chose."""
-    monkeypatch.setenv("ORCHID_JAX_CACHE", jax.config.jax_compilation_cache_dir)
 
 
-def _cli(argv) -> int:
-    with pytest.raises(SystemExit) as info:
-        cli.main(argv)
-    return info.value.code
 
 
 def _rows(out):
@@ -52,7 +45,7 @@ def _rows(out):
 @pytest.fixture(scope="module", params=baselines.BASELINES)
 def finished_run(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(request.param) / "run"
-    code = _cli([*TINY, "--method", request.param, "--generations", "2", "--out", str(out)])
+    code = _cli.code([*TINY, "--method", request.param, "--generations", "2", "--out", str(out)])
     return request.param, out, code
 
 
@@ -112,9 +105,9 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     before = {t.number: (t.value, t.datetime_complete) for t in study.get_trials()}
     assert len(before) == 2
     ghost = study.ask()  # a worker that asked and was killed before telling
-    ghost.set_user_attr("worker", dict(host=baselines.socket.gethostname(), pid=os.getpid(),
+    ghost.set_user_attr("worker", dict(host=search_storage.socket.gethostname(), pid=os.getpid(),
                                        start="not-this-process", token="dead"))
-    assert _cli(["--resume", str(out), "--quiet"]) == 0
+    assert _cli.code(["--resume", str(out), "--quiet"]) == 0
     trials = baselines.load_studies(out, 1)[0].get_trials()
     complete = [t for t in trials if t.state.name == "COMPLETE"]
     assert len(complete) == 6
@@ -130,7 +123,7 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     assert sorted(int(r["trial"]) for r in rows) == list(range(len(trials)))
     assert [r["state"] for r in rows].count("COMPLETE") == 6
     # resuming a finished study changes nothing
-    assert _cli(["--resume", str(out), "--quiet"]) == 0
+    assert _cli.code(["--resume", str(out), "--quiet"]) == 0
     assert len(baselines.load_studies(out, 1)[0].get_trials()) == len(trials)
 
 
@@ -171,16 +164,16 @@ def test_two_workers_share_one_study(tmp_path, monkeypatch):
 
 
 def test_baseline_flag_errors(tmp_path):
-    assert _cli(["--method", "cmaes", "--resume", str(tmp_path / "none")]) == 2
-    assert _cli([*TINY, "--method", "random", "--design-init", "1,1",
+    assert _cli.code(["--method", "cmaes", "--resume", str(tmp_path / "none")]) == 2
+    assert _cli.code([*TINY, "--method", "random", "--design-init", "1,1",
                  "--out", str(tmp_path / "x")]) == 2
     (tmp_path / "busy").mkdir()
     (tmp_path / "busy" / baselines.STORAGE_FILE).write_text("")
-    assert _cli([*TINY, "--method", "random", "--out", str(tmp_path / "busy")]) == 2
+    assert _cli.code([*TINY, "--method", "random", "--out", str(tmp_path / "busy")]) == 2
     (tmp_path / "orchid").mkdir()
     (tmp_path / "orchid" / "config.json").write_text(json.dumps({"env": "cartpole"}))
     (tmp_path / "orchid" / baselines.STORAGE_FILE).write_text("")
-    assert _cli(["--resume", str(tmp_path / "orchid")]) == 2
+    assert _cli.code(["--resume", str(tmp_path / "orchid")]) == 2
 
 
 @pytest.mark.slow

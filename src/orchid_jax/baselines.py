@@ -26,22 +26,24 @@ Seeds: ``--seeds N`` runs N independent studies (study k: sampler seed and PRNG 
 from ``fold_in(PRNGKey(seed), k)``), advanced in lockstep: every batch trains the N x P
 candidates in one program.
 
-Storage and resume: the studies live in ``<out>/study.journal`` (Optuna's ``JournalStorage``
-with ``JournalFileBackend``), one study per seed (``seed<k>``). Every asked trial records its
-worker (host, pid, process start time, random token). ``--resume DIR`` continues: trials
-that finished are kept (never re-run), trials a dead worker asked but never told are marked
-FAIL (``outcome=abandoned``) and their budget is asked again; an interrupted worker
-(Ctrl-C) fails its own running trials before it exits. A trial counts toward the budget when
-it is COMPLETE, or FAIL because its score was not finite (``outcome=nonfinite``). Two
-workers on the same directory (the first with ``--out DIR``, later ones with ``--resume DIR``)
-share the studies: asking is serialised by a file lock (``<out>/.study.lock``), so together
-they ask exactly the budget; the last one to finish writes the final files. Workers must run
-on one machine (liveness is checked by pid).
+Storage and resume (see :mod:`orchid_jax.search_storage`): by default the studies live in
+``<out>/study.journal`` (Optuna's ``JournalStorage``), one study per seed (``seed<k>``), for
+workers on one machine; ``--storage URL`` puts them in any Optuna database (PostgreSQL
+first) for workers on one or many machines, under ``<study-name>seed<k>``. ``--resume DIR``
+continues: trials that finished are kept (never re-run); a trial whose worker died (by pid
+for the journal, by Optuna's heartbeat for a database) is failed (``outcome=abandoned``)
+and queued again by Optuna's ``RetryHeartbeatStaleTrialCallback``, so the next ask re-runs
+the same design with the same key; an interrupted worker (Ctrl-C) fails its own running
+trials before it exits. A trial counts toward the budget when it is COMPLETE, or FAIL
+because its score was not finite (``outcome=nonfinite``). Several workers share the
+studies (the first with ``--out DIR``, later ones with ``--resume DIR``, or with a database
+any worker with the same settings and ``--study-name``): asking is serialised, so together
+they ask exactly the budget; the last one to finish writes the final files.
 
-Candidate keys: trial t of study k trains with ``fold_in(key_k, t)``, so a trial's score can
-be recomputed exactly; the best candidate's parameters are kept in memory and in
-``checkpoint.msgpack``, and re-trained from its key when another worker or an earlier session
-trained it.
+Candidate keys: trial t of study k trains with ``fold_in(key_k, t)`` (a retry with its
+original's t), so a trial's score can be recomputed exactly; the best candidate's parameters
+are kept in memory and in ``checkpoint.msgpack``, and re-trained from its key when another
+worker or an earlier session trained it.
 
 Files in ``out``, each written atomically: ``config.json``, ``metrics.csv`` (one row per
 trial), ``summary.json`` (written after every batch with ``status="running"``, and at the
@@ -51,17 +53,12 @@ candidate's parameters per study, and the refit's), ``study.journal``.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import fcntl
 import functools
 import json
-import os
 import pathlib
-import socket
 import sys
 import time
-import uuid
 import warnings
 from typing import Any, Optional
 
@@ -72,7 +69,8 @@ import optuna
 from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
-from orchid_jax import io
+from orchid_jax import checkpoint, io, search_storage
+from orchid_jax.search_storage import STORAGE_FILE
 from orchid_jax.runner import first_solved, print_rows, seed_keys
 from orchid_jax.train import TrainConfig, Trainer
 
@@ -84,8 +82,6 @@ BASELINES = ("cmaes", "random")
 INNER_FRACTION = 8
 DEFAULT_POPULATION = 6
 DEFAULT_GENERATIONS = 4
-STORAGE_FILE = "study.journal"
-LOCK_FILE = ".study.lock"
 #: candidate designs are kept this fraction of the range inside the bounds (a design exactly
 #: on a bound has an infinite raw parameter under the trainer's smooth bounding).
 _INSIDE = 1e-6
@@ -196,69 +192,7 @@ def _inside(space, v):
     return np.clip(v, space.lower + pad, space.upper - pad)
 
 
-# ----------------------------------------------------------------------------- workers
-
-
-def _process_start(pid: int) -> Optional[str]:
-    try:
-        stat = pathlib.Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return stat.rsplit(")", 1)[1].split()[19]
-
-
-@dataclasses.dataclass(frozen=True)
-class _Worker:
-    host: str
-    pid: int
-    start: Optional[str]
-    token: str
-
-    @classmethod
-    def me(cls) -> "_Worker":
-        pid = os.getpid()
-        return cls(socket.gethostname(), pid, _process_start(pid), uuid.uuid4().hex[:12])
-
-    def attr(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-def _alive(w: Optional[dict], me: _Worker) -> bool:
-    """Whether the worker recorded in ``w`` may still be running."""
-    if not w:
-        return False
-    if w.get("token") == me.token:
-        return True
-    if w.get("host") != me.host:
-        return True  # cannot tell from here: leave its trials alone
-    try:
-        os.kill(int(w["pid"]), 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        pass
-    start = _process_start(int(w["pid"]))
-    return w.get("start") is None or start is None or start == w["start"]
-
-
-@contextlib.contextmanager
-def _locked(out: pathlib.Path):
-    with open(out / LOCK_FILE, "a+") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
 # ----------------------------------------------------------------------------- studies
-
-
-def _storage(out: pathlib.Path):
-    from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
-
-    return JournalStorage(JournalFileBackend(str(out / STORAGE_FILE)))
 
 
 def _sampler(method: str, population: int, seed: int):
@@ -269,10 +203,22 @@ def _sampler(method: str, population: int, seed: int):
     return optuna.samplers.RandomSampler(seed=seed)
 
 
-def load_studies(out, seeds: int):
-    """The ``seeds`` Optuna studies of a baseline run directory (for inspection)."""
-    storage = _storage(pathlib.Path(out))
-    return [optuna.load_study(study_name=f"seed{k}", storage=storage) for k in range(seeds)]
+def load_studies(out, seeds: int, storage: Optional[str] = None, study_name: str = ""):
+    """The ``seeds`` Optuna studies of a baseline run (for inspection).
+
+    Args:
+      out: the run directory.
+      seeds: number of studies.
+      storage: the run's database URL (None: the journal file in ``out``).
+      study_name: the run's study name prefix (``--study-name``).
+    """
+    st = search_storage.Storage(out, storage).optuna
+    return [optuna.load_study(study_name=_study_name(study_name, k), storage=st)
+            for k in range(seeds)]
+
+
+def _study_name(prefix: str, k: int) -> str:
+    return f"{prefix}seed{k}"
 
 
 def _counts(study) -> tuple[int, int]:
@@ -285,18 +231,6 @@ def _counts(study) -> tuple[int, int]:
         elif t.state == TrialState.RUNNING:
             running += 1
     return done, running
-
-
-def _reclaim(study, me: _Worker) -> int:
-    """Fail the running trials of dead workers (call with the lock held)."""
-    n = 0
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        if _alive(t.user_attrs.get("worker"), me):
-            continue
-        study._storage.set_trial_user_attr(t._trial_id, "outcome", "abandoned")
-        study.tell(t.number, state=TrialState.FAIL)
-        n += 1
-    return n
 
 
 def _fail_mine(study, trials, reason: str) -> None:
@@ -315,11 +249,13 @@ class _Search:
     """One worker's view of a baseline run directory."""
 
     def __init__(self, cfg: TrainConfig, search: SearchConfig, out: pathlib.Path, *,
-                 quiet: bool):
+                 quiet: bool, storage: search_storage.Storage, study_name: str = "",
+                 run: Optional[dict] = None):
         self.cfg, self.search, self.out, self.quiet = cfg, search, out, quiet
         self.trainer = Trainer(cfg)
         self.env, self.space = self.trainer.env, self.trainer.space
-        self.me = _Worker.me()
+        self.storage = storage
+        self.me = storage.me
         self.keys = seed_keys(search.base_seed, search.seeds)
         self.dists = {n: FloatDistribution(float(lo), float(hi)) for n, lo, hi in
                       zip(self.space.names, self.space.lower, self.space.upper)}
@@ -330,11 +266,24 @@ class _Search:
         self.batches = 0
         self.extra_summary: dict = {}
         self.extra_env_steps = np.zeros(search.seeds, np.int64)
-        storage = _storage(out)
         self.studies = []
         for k in range(search.seeds):
-            study = optuna.create_study(storage=storage, study_name=f"seed{k}",
-                                        direction="maximize", load_if_exists=True)
+            try:
+                study = optuna.create_study(storage=storage.optuna,
+                                            study_name=_study_name(study_name, k),
+                                            direction="maximize", load_if_exists=True)
+            except Exception as e:
+                raise ValueError(f"storage {storage.label}: "
+                                 f"{storage.hide(search_storage._first_line(e))}") from None
+            if run is not None:  # another run's study under this name is not joined
+                mine = checkpoint.run_settings(run)
+                theirs = study.user_attrs.get("run")
+                if theirs is None:
+                    study.set_user_attr("run", mine)
+                elif theirs != mine:
+                    raise ValueError(f"storage {storage.label} already holds a study "
+                                     f"{study.study_name!r} of another run; choose another "
+                                     "--study-name or the same settings as that run")
             n_before = len(study.get_trials(deepcopy=False))
             seed = int(np.random.SeedSequence([search.base_seed, k, n_before,
                                                BASELINES.index(search.method)])
@@ -381,20 +330,25 @@ class _Search:
         """Ask up to ``population`` trials of every study; returns per-study trial lists."""
         P = self.search.population
         asked = []
-        with _locked(self.out):
+        with self.storage.lock():
             for k, study in enumerate(self.studies):
-                _reclaim(study, self.me)
+                self.storage.reclaim(study)
                 done, running = _counts(study)
                 n = max(0, min(P, self.search.trials_per_study - done - running))
                 trials = []
                 for _ in range(n):
                     with warnings.catch_warnings():  # cmaes' constants for tiny populations
                         warnings.simplefilter("ignore", RuntimeWarning)
+                        # Optuna's heartbeat is meant for optimize(); ask/tell beats itself
+                        warnings.filterwarnings("ignore", "Heartbeat of storage")
                         t = study.ask(fixed_distributions=self.dists)
                     t.set_user_attr("worker", self.me.attr())
                     t.set_user_attr("generation", done // P)
                     t.set_user_attr("batch", f"{self.me.token}:{self.batches}")
+                    if "outcome" in t.user_attrs:  # a retry: not its original's outcome
+                        t.set_user_attr("outcome", None)
                     trials.append(t)
+                self.storage.asked(trials)
                 asked.append(trials)
         return asked
 
@@ -431,13 +385,14 @@ class _Search:
         slots, owners = [], []
         for k, trials in enumerate(asked):
             for t in trials:
-                slots.append((k, t.number, self._design_of(t)))
+                slots.append((k, search_storage.key_number(t), self._design_of(t)))
                 owners.append((k, t))
         if not slots:
             return False
         told = set()
         try:
-            res, wall = self._train_slots(slots)
+            with self.storage.beating([t for _, t in owners]):
+                res, wall = self._train_slots(slots)
             U = self.cfg.num_updates
             for i, (k, t) in enumerate(owners):
                 score = float(res.eval_return[i])
@@ -487,8 +442,12 @@ class _Search:
     def trial_records(self, k: int) -> list[dict]:
         rows = []
         for t in self.studies[k].get_trials(deepcopy=False):
+            outcome = t.user_attrs.get("outcome")
+            if outcome is None and t.state == TrialState.FAIL:  # failed by Optuna's heartbeat
+                outcome = search_storage.ABANDONED
             rows.append(dict(
-                trial=t.number, state=t.state.name, outcome=t.user_attrs.get("outcome"),
+                trial=t.number, state=t.state.name, outcome=outcome,
+                retry_of=t.system_attrs.get("failed_trial"),
                 generation=t.user_attrs.get("generation"),
                 cma_generation=t.system_attrs.get("cma:generation"),
                 design=dict(zip(self.space.names, t.user_attrs.get(
@@ -532,7 +491,7 @@ class _Search:
                     search=dict(dataclasses.asdict(s), trials_per_study=s.trials_per_study,
                                 inner_steps=self.steps_per_trial,
                                 sampler=type(self.studies[0].sampler).__name__,
-                                storage=STORAGE_FILE))
+                                storage=self.storage.label))
 
     def _times(self) -> tuple[float, float]:
         sessions = self._sessions()
@@ -560,9 +519,9 @@ class _Search:
 
     def try_finalize(self) -> Optional[int]:
         """Write the final files if the budget is spent and no other worker is running."""
-        with _locked(self.out):
+        with self.storage.lock():
             for study in self.studies:
-                _reclaim(study, self.me)
+                self.storage.reclaim(study)
             counts = [_counts(s) for s in self.studies]
             if any(r > 0 for _, r in counts):
                 self.log("other workers are still running trials; the last one to finish "
@@ -576,7 +535,7 @@ class _Search:
                 self.log(f"the studies in {self.out} are complete; nothing to do")
                 return 0
             holder = attrs.get("finalizer")
-            if holder and holder.get("token") != self.me.token and _alive(holder, self.me) \
+            if holder and holder.get("token") != self.me.token and self.me.alive(holder) \
                     and not attrs.get("finalized"):
                 self.log("another worker is writing the final files")
                 return 0
@@ -598,7 +557,8 @@ class _Search:
             self.log(f"re-training the best candidate of {len(missing)} stud"
                      f"{'y' if len(missing) == 1 else 'ies'} (trained by another worker or "
                      "session) from its key")
-            res, _ = self._train_slots([(k, t.number, self._design_of(t)) for k, t in missing])
+            res, _ = self._train_slots([(k, search_storage.key_number(t), self._design_of(t))
+                                        for k, t in missing])
             for i, (k, t) in enumerate(missing):
                 recovered[k] = float(res.eval_return[i])
                 self.best[k] = (t.number, recovered[k], jax.tree.map(lambda x: x[i], res.params))
@@ -763,7 +723,9 @@ def _print_table(summary: dict, space) -> None:
 def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = False,
                quiet: bool = False, argv=(), max_batches: Optional[int] = None,
                extra_config: Optional[dict] = None,
-               extra_summary: Optional[dict] = None) -> int:
+               extra_summary: Optional[dict] = None, storage: Optional[str] = None,
+               study_name: Optional[str] = None,
+               heartbeat_s: int = search_storage.HEARTBEAT_S) -> int:
     """Run (or continue, or join) a CMA-ES / random design search and write its files.
 
     Args:
@@ -779,6 +741,12 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
         budget for ``resume`` (None: run to the end).
       extra_config: more entries for config.json.
       extra_summary: more entries for the final summary.json.
+      storage: an Optuna database URL shared by the workers (None: the journal file in
+        ``out``). With a database, a worker whose study already exists there joins it
+        (when its settings are the same).
+      study_name: prefix of the study names (study k: ``<prefix>seed<k>``); default "" for
+        the journal, ``<out's name>/`` for a database.
+      heartbeat_s: seconds between heartbeats of running trials (database storage only).
 
     Returns:
       the exit code: 0 when this worker finished (or another worker will write the final
@@ -786,19 +754,25 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
     """
     out = pathlib.Path(out)
     cfg = dataclasses.replace(cfg, method="fixed")
-    if (out / STORAGE_FILE).exists() and not resume:
+    if storage is None and (out / STORAGE_FILE).exists() and not resume:
         raise ValueError(f"{out} already holds a study; pass --resume {out} to continue it "
                          "(or to add a worker), or choose another --out")
-    if resume and not (out / STORAGE_FILE).exists():
+    if storage is None and resume and not (out / STORAGE_FILE).exists():
         raise ValueError(f"--resume {out}: no study there ({out / STORAGE_FILE} is missing)")
+    if study_name is None:
+        study_name = "" if storage is None else f"{out.resolve().name}/"
     out.mkdir(parents=True, exist_ok=True)
-    if not resume:
+    store = search_storage.Storage(out, storage, heartbeat_s)
+    run = dict(dataclasses.asdict(cfg), method=search.method, search=dataclasses.asdict(search))
+    if not (resume and (out / "config.json").exists()):
         io.atomic_write_json(out / "config.json", dict(
             dataclasses.asdict(cfg), method=search.method, inner_method=cfg.method,
             search=dataclasses.asdict(search),
             seeds=search.seeds, base_seed=search.base_seed, num_updates=cfg.num_updates,
-            steps_per_update=cfg.steps_per_update, argv=list(argv), **(extra_config or {})))
-    s = _Search(cfg, search, out, quiet=quiet)
+            steps_per_update=cfg.steps_per_update, storage=store.label,
+            study_name=study_name, heartbeat_s=heartbeat_s,
+            argv=search_storage.redact_argv(argv), **(extra_config or {})))
+    s = _Search(cfg, search, out, quiet=quiet, storage=store, study_name=study_name, run=run)
     s.extra_summary = dict(extra_summary or {})
     s.log(f"[{cfg.env}/{cfg.controller}/{search.method}] {search.seeds} stud"
           f"{'y' if search.seeds == 1 else 'ies'} x {search.trials_per_study} trials "
@@ -814,26 +788,22 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
             if code is None:
                 done = [_counts(st) for st in s.studies]
                 if any(r > 0 for _, r in done):
-                    return 0
+                    wait = store.wait_for_others()
+                    if wait is None:  # journal: the last worker to finish writes the files
+                        return 0
+                    time.sleep(wait)  # database: a lost worker's trials go stale, retried
                 continue
             return code
 
 
 def config_from_saved(out) -> tuple[TrainConfig, SearchConfig, dict]:
     """The inner TrainConfig and SearchConfig stored in ``out/config.json``."""
-    path = pathlib.Path(out) / "config.json"
-    try:
-        saved = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(f"--resume {out}: cannot read {path} ({e})") from None
+    saved = checkpoint.read_config(out)
     if "search" not in saved:
         raise ValueError(f"--resume {out}: not a cmaes/random run directory (its config.json "
-                         "has no search settings); --resume continues baseline studies only")
-    fields = {f.name for f in dataclasses.fields(TrainConfig)}
-    tc = {k: v for k, v in saved.items() if k in fields}
-    tc["method"] = saved.get("inner_method", "fixed")
-    tc["pid_init_gains"] = tuple(tc.get("pid_init_gains", (0.0, 0.0, 0.0)))
-    return TrainConfig(**tc), SearchConfig(**saved["search"]), saved
+                         "has no search settings)")
+    inner = checkpoint.train_config(dict(saved, method=saved.get("inner_method", "fixed")))
+    return inner, SearchConfig(**saved["search"]), saved
 
 
 def run_cli(args, cfg: TrainConfig, out) -> int:
@@ -844,12 +814,22 @@ def run_cli(args, cfg: TrainConfig, out) -> int:
     """
     argv = sys.argv[1:] if hasattr(sys, "argv") else []
     resume = getattr(args, "resume", None)
+    url = getattr(args, "storage", None)
     if resume:
         out = pathlib.Path(resume)
-        cfg, search, _ = config_from_saved(out)
+        cfg, search, saved = config_from_saved(out)
+        label = saved.get("storage", STORAGE_FILE)
+        if url is None and label != STORAGE_FILE:
+            if "***" in label:
+                raise ValueError(f"--resume {out}: its studies live in {label}, whose password "
+                                 "is not stored; pass --storage URL again")
+            url = label
         print(f"resuming the {search.method} studies in {out} with the settings of its "
               "config.json (other run flags are ignored)", flush=True)
-        return run_search(cfg, search, out, resume=True, quiet=args.quiet, argv=argv)
+        return run_search(cfg, search, out, resume=True, quiet=args.quiet, argv=argv,
+                          storage=url, study_name=saved.get("study_name"),
+                          heartbeat_s=int(saved.get("heartbeat_s",
+                                                    search_storage.HEARTBEAT_S)))
     if args.method not in BASELINES:
         raise ValueError(f"--method {args.method} is not a search baseline")
     if args.design_init:
@@ -867,4 +847,6 @@ def run_cli(args, cfg: TrainConfig, out) -> int:
     search = SearchConfig(method=args.method, population=args.population,
                           generations=args.generations, seeds=args.seeds,
                           base_seed=args.seed, refit_steps=refit)
-    return run_search(cfg, search, out, quiet=args.quiet, argv=argv)
+    return run_search(cfg, search, out, quiet=args.quiet, argv=argv, storage=url,
+                      study_name=getattr(args, "study_name", None),
+                      heartbeat_s=getattr(args, "heartbeat", search_storage.HEARTBEAT_S))

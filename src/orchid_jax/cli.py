@@ -2,7 +2,9 @@
 
 Files in ``--out`` (each written atomically): ``config.json``, ``metrics.csv`` (one row per
 update and seed), ``summary.json``, ``design_seed<k>.xml`` (the final design of seed k as
-MJCF) and ``checkpoint.msgpack`` (final parameters and optimizer state of every seed).
+MJCF) and ``checkpoint.msgpack`` (the whole training state of every seed, rewritten at every
+progress line, from which ``--resume DIR`` continues a killed run; see
+:mod:`orchid_jax.checkpoint`).
 """
 
 from __future__ import annotations
@@ -85,10 +87,24 @@ def build_parser() -> argparse.ArgumentParser:
                         "the system's tuned budget when --steps is not given). For the "
                         "baselines --steps is the budget of each candidate (default: the "
                         "system's tuned budget / 8)")
-    b.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the cmaes/random studies in DIR with the settings of its "
-                        "config.json, keeping finished trials; also adds a worker to a "
-                        "study that another process is running")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR with the settings of its config.json (other "
+                        "run flags are ignored): orchid/fixed from its last checkpoint, "
+                        "cmaes/random keeping finished trials (this also adds a worker to a "
+                        "study that another process is running)")
+    b.add_argument("--storage", default=None, metavar="URL",
+                   help="an Optuna database URL (e.g. postgresql://user@host:5432/db) for "
+                        "the studies, shared by workers on one or many machines; a worker "
+                        "joins a study of the same settings already there (default: the "
+                        "journal file <out>/study.journal, one machine). A password in the "
+                        "URL is never written to the run files; PGPASSWORD works too")
+    b.add_argument("--study-name", default=None, metavar="PREFIX",
+                   help="prefix of the study names in --storage (default: the --out "
+                        "directory's name and '/')")
+    b.add_argument("--heartbeat", type=_positive_int, default=10, metavar="S",
+                   help="with --storage: seconds between heartbeats of running trials; a "
+                        "trial without one for 3 x S (its worker died) is re-run by another "
+                        "worker (default: 10)")
     return p
 
 
@@ -166,14 +182,22 @@ def main(argv=None) -> int:
 
 
 def _run(args) -> int:
+    if args.resume:
+        from orchid_jax import checkpoint
+
+        setup_compilation_cache()
+        return checkpoint.resume_cli(args)
     cfg = config_from_args(args)
     from orchid_jax.envs import make
+    from orchid_jax.io import check_run_dir
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
-    out = pathlib.Path(args.out or f"runs/{cfg.env}-{cfg.controller}-{args.method}")
+    out = check_run_dir(args.out or f"runs/{cfg.env}-{cfg.controller}-{args.method}")
     setup_compilation_cache()
-    if args.method in ("cmaes", "random") or args.resume:
+    if args.storage and args.method not in ("cmaes", "random"):
+        raise ValueError("--storage applies to --method cmaes|random only")
+    if args.method in ("cmaes", "random"):
         from orchid_jax import baselines
 
         return baselines.run_cli(args, cfg, out)
