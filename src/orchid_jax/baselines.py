@@ -69,7 +69,7 @@ import optuna
 from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
-from orchid_jax import checkpoint, io, search_storage
+from orchid_jax import checkpoint, distributed, io, search_storage
 from orchid_jax.search_storage import STORAGE_FILE
 from orchid_jax.runner import first_solved, print_rows, seed_keys
 from orchid_jax.train import TrainConfig, Trainer
@@ -130,12 +130,13 @@ class SearchConfig:
 
 
 @functools.lru_cache(maxsize=16)
-def batched_train(cfg: TrainConfig):
+def batched_train(cfg: TrainConfig, sharding=None):
     """``jax.jit(jax.vmap(Trainer(cfg).train))``, one per configuration (cached).
 
     Call it as ``fn(keys, designs)`` with keys of shape (B, 2) and designs (B, n).
+    ``sharding`` (:func:`orchid_jax.distributed.batch_sharding`) splits B over devices.
     """
-    return jax.jit(jax.vmap(Trainer(cfg).train))
+    return distributed.jit(jax.vmap(Trainer(cfg).train), sharding)
 
 
 _EXECUTABLES: dict = {}
@@ -147,26 +148,28 @@ def compile_seconds() -> float:
     return _COMPILE_S[0]
 
 
-def _executable(cfg: TrainConfig, batch: int, n: int):
+def _executable(cfg: TrainConfig, batch: int, n: int, sharding=None):
     """The compiled batch program of ``cfg`` for ``batch`` candidates (ahead of time, so its
     compile time is measured exactly and never mixed into training time)."""
-    key = (cfg, batch, n)
+    key = (cfg, batch, n, sharding)
     if key not in _EXECUTABLES:
         t = time.perf_counter()
-        _EXECUTABLES[key] = batched_train(cfg).lower(
-            jax.ShapeDtypeStruct((batch, 2), jnp.uint32),
-            jax.ShapeDtypeStruct((batch, n), jnp.float32)).compile()
+        _EXECUTABLES[key] = batched_train(cfg, sharding).lower(
+            jax.ShapeDtypeStruct((batch, 2), jnp.uint32, sharding=sharding),
+            jax.ShapeDtypeStruct((batch, n), jnp.float32, sharding=sharding)).compile()
         _COMPILE_S[0] += time.perf_counter() - t
     return _EXECUTABLES[key]
 
 
-def train_candidates(cfg: TrainConfig, keys, designs):
+def train_candidates(cfg: TrainConfig, keys, designs, sharding=None):
     """Train one controller per design from scratch, all in one vmapped program.
 
     Args:
       cfg: the inner training configuration (``method="fixed"``: the design stays put).
       keys: PRNG keys, shape (B, 2).
       designs: candidate designs in SI units, shape (B, n).
+      sharding: split the B candidates over devices
+        (:func:`orchid_jax.distributed.batch_sharding`; None: one device).
 
     Returns:
       the batched :class:`~orchid_jax.train.TrainResult` (leading axis B).
@@ -176,9 +179,9 @@ def train_candidates(cfg: TrainConfig, keys, designs):
       >>> res = train_candidates(cfg, jax.random.split(key, 6), designs)  # designs: (6, 2)
       >>> res.eval_return  # one score per candidate
     """
-    keys = jnp.asarray(keys, jnp.uint32)
-    designs = jnp.asarray(designs, jnp.float32)
-    return _executable(cfg, *designs.shape)(keys, designs)
+    keys, designs = distributed.put((np.asarray(keys, np.uint32),
+                                     np.asarray(designs, np.float32)), sharding)
+    return _executable(cfg, *designs.shape, sharding)(keys, designs)
 
 
 def candidate_key(study_key, trial_number: int):
@@ -250,12 +253,17 @@ class _Search:
 
     def __init__(self, cfg: TrainConfig, search: SearchConfig, out: pathlib.Path, *,
                  quiet: bool, storage: search_storage.Storage, study_name: str = "",
-                 run: Optional[dict] = None):
+                 run: Optional[dict] = None, devices: Optional[int] = None):
         self.cfg, self.search, self.out, self.quiet = cfg, search, out, quiet
         self.trainer = Trainer(cfg)
         self.env, self.space = self.trainer.env, self.trainer.space
         self.storage = storage
         self.me = storage.me
+        # the batch: seeds x population slots, padded up to a multiple of --devices
+        self.batch = search.seeds * search.population
+        if devices:
+            self.batch = -(-self.batch // devices) * devices
+        self.sharding = distributed.batch_sharding(self.batch, devices)
         self.keys = seed_keys(search.base_seed, search.seeds)
         self.dists = {n: FloatDistribution(float(lo), float(hi)) for n, lo, hi in
                       zip(self.space.names, self.space.lower, self.space.upper)}
@@ -358,7 +366,7 @@ class _Search:
 
         Returns (TrainResult as numpy, wall seconds excluding compilation).
         """
-        size = self.search.seeds * self.search.population
+        size = self.batch
         if len(pairs) > size:
             raise ValueError(f"{len(pairs)} candidates for {size} batch slots")
         keys = np.broadcast_to(np.asarray(self.keys[0]), (size, 2)).copy()
@@ -368,7 +376,8 @@ class _Search:
             designs[i] = _inside(self.space, v)
         t, c = time.perf_counter(), compile_seconds()
         res = jax.tree.map(np.asarray, train_candidates(self.cfg, keys,
-                                                        designs.astype(np.float32)))
+                                                        designs.astype(np.float32),
+                                                        self.sharding))
         wall = (time.perf_counter() - t) - (compile_seconds() - c)
         return res, max(wall, 0.0)
 
@@ -491,7 +500,8 @@ class _Search:
                     search=dict(dataclasses.asdict(s), trials_per_study=s.trials_per_study,
                                 inner_steps=self.steps_per_trial,
                                 sampler=type(self.studies[0].sampler).__name__,
-                                storage=self.storage.label))
+                                storage=self.storage.label),
+                    devices=distributed.used(self.sharding))
 
     def _times(self) -> tuple[float, float]:
         sessions = self._sessions()
@@ -725,7 +735,8 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
                extra_config: Optional[dict] = None,
                extra_summary: Optional[dict] = None, storage: Optional[str] = None,
                study_name: Optional[str] = None,
-               heartbeat_s: int = search_storage.HEARTBEAT_S) -> int:
+               heartbeat_s: int = search_storage.HEARTBEAT_S,
+               devices: Optional[int] = None) -> int:
     """Run (or continue, or join) a CMA-ES / random design search and write its files.
 
     Args:
@@ -747,6 +758,7 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
       study_name: prefix of the study names (study k: ``<prefix>seed<k>``); default "" for
         the journal, ``<out's name>/`` for a database.
       heartbeat_s: seconds between heartbeats of running trials (database storage only).
+      devices: split each batch of candidates over this many devices (None: all JAX sees).
 
     Returns:
       the exit code: 0 when this worker finished (or another worker will write the final
@@ -772,7 +784,8 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
             steps_per_update=cfg.steps_per_update, storage=store.label,
             study_name=study_name, heartbeat_s=heartbeat_s,
             argv=search_storage.redact_argv(argv), **(extra_config or {})))
-    s = _Search(cfg, search, out, quiet=quiet, storage=store, study_name=study_name, run=run)
+    s = _Search(cfg, search, out, quiet=quiet, storage=store, study_name=study_name, run=run,
+                devices=devices)
     s.extra_summary = dict(extra_summary or {})
     s.log(f"[{cfg.env}/{cfg.controller}/{search.method}] {search.seeds} stud"
           f"{'y' if search.seeds == 1 else 'ies'} x {search.trials_per_study} trials "
@@ -829,7 +842,8 @@ def run_cli(args, cfg: TrainConfig, out) -> int:
         return run_search(cfg, search, out, resume=True, quiet=args.quiet, argv=argv,
                           storage=url, study_name=saved.get("study_name"),
                           heartbeat_s=int(saved.get("heartbeat_s",
-                                                    search_storage.HEARTBEAT_S)))
+                                                    search_storage.HEARTBEAT_S)),
+                          devices=getattr(args, "devices", None))
     if args.method not in BASELINES:
         raise ValueError(f"--method {args.method} is not a search baseline")
     if args.design_init:
@@ -849,4 +863,5 @@ def run_cli(args, cfg: TrainConfig, out) -> int:
                           base_seed=args.seed, refit_steps=refit)
     return run_search(cfg, search, out, quiet=args.quiet, argv=argv, storage=url,
                       study_name=getattr(args, "study_name", None),
-                      heartbeat_s=getattr(args, "heartbeat", search_storage.HEARTBEAT_S))
+                      heartbeat_s=getattr(args, "heartbeat", search_storage.HEARTBEAT_S),
+                      devices=getattr(args, "devices", None))

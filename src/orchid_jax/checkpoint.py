@@ -173,4 +173,5 @@ def resume_cli(args) -> int:
           "(other run flags are ignored)", flush=True)
     return run_training(cfg, out, seeds=seeds, base_seed=base_seed, design_init=design_init,
                         progress_every=int(saved.get("progress_every", 20)), quiet=args.quiet,
-                        argv=saved.get("argv", []), resume=True)
+                        argv=saved.get("argv", []), resume=True,
+                        devices=getattr(args, "devices", None))

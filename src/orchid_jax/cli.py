@@ -74,6 +74,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress-every", type=_positive_int, default=20,
                    help="progress lines per run (default: 20)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    d = p.add_argument_group("devices and hosts (see orchid_jax.distributed)")
+    d.add_argument("--devices", type=_positive_int, default=None,
+                   help="split the seeds (for cmaes/random: each batch of candidates) over N "
+                        "devices, one program (default: every device JAX sees, as many as "
+                        "divide the seeds)")
+    d.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="join a multi-process run (jax.distributed) whose process 0 serves "
+                        "at HOST:PORT; or set JAX_COORDINATOR_ADDRESS. Each process trains "
+                        "its share of the seeds and process 0 writes the run directory")
+    d.add_argument("--num-processes", type=_positive_int, default=None, metavar="P",
+                   help="processes of the multi-process run")
+    d.add_argument("--process-id", type=_nonnegative_int, default=None, metavar="I",
+                   help="this process's index, 0 .. P-1")
     b = p.add_argument_group("search baselines (--method cmaes|random; see orchid_jax.baselines)")
     b.add_argument("--population", type=_positive_int, default=6,
                    help="candidate designs per batch and study (one CMA-ES generation), "
@@ -182,6 +195,9 @@ def main(argv=None) -> int:
 
 
 def _run(args) -> int:
+    from orchid_jax import distributed
+
+    distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.resume:
         from orchid_jax import checkpoint
 
@@ -205,4 +221,5 @@ def _run(args) -> int:
 
     return run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
                         design_init=design_init, progress_every=args.progress_every,
-                        quiet=args.quiet, argv=sys.argv[1:] if hasattr(sys, "argv") else [])
+                        quiet=args.quiet, argv=sys.argv[1:] if hasattr(sys, "argv") else [],
+                        devices=args.devices)

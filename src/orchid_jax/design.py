@@ -507,7 +507,7 @@ class DesignableModel:
         key = bool(jax.config.jax_enable_x64)
         if key not in self._mx:
             with jax.ensure_compile_time_eval():  # first call may be inside a trace
-                self._mx[key] = mjx.put_model(self.mj_model)
+                self._mx[key] = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         return self._mx[key]
 
     def _body_values(self, plan: _BodyPlan, v, dtype):
@@ -758,7 +758,7 @@ def set_const(m: mjx.Model, mj_model: mujoco.MjModel) -> mjx.Model:
     sub = m.body_mass
     for i in range(nbody - 1, 0, -1):
         sub = sub.at[parent[i]].add(sub[i])
-    d = mjx.make_data(m)
+    d = mjx.make_data(m, device=jax.local_devices()[0])
     d = d.replace(qpos=m.qpos0)
     d = mjx.kinematics(m, d)
     d = mjx.com_pos(m, d)

@@ -11,12 +11,13 @@ import functools
 import pathlib
 import sys
 import time
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import checkpoint, io
+from orchid_jax import checkpoint, distributed, io
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -41,12 +42,14 @@ def chunk_length(num_updates: int, chunks: int) -> int:
 
 
 @functools.lru_cache(maxsize=8)
-def _programs(cfg: TrainConfig, clen: int):
-    """(trainer, init, chunk of ``clen`` updates, evaluate), jitted over seeds; a second run
-    of one configuration in a process (a resume, a test) reuses the traced programs."""
+def _programs(cfg: TrainConfig, clen: int, sharding=None):
+    """(trainer, init, chunk of ``clen`` updates, evaluate), jitted over seeds (sharded along
+    them by ``sharding``); a second run of one configuration in a process (a resume, a
+    test) reuses the traced programs."""
     trainer = Trainer(cfg)
-    return (trainer, jax.jit(jax.vmap(trainer.init)),
-            jax.jit(jax.vmap(lambda s: trainer.run(s, clen))), jax.jit(jax.vmap(trainer.evaluate)))
+    return (trainer, distributed.jit(jax.vmap(trainer.init), sharding),
+            distributed.jit(jax.vmap(lambda s: trainer.run(s, clen)), sharding),
+            distributed.jit(jax.vmap(trainer.evaluate), sharding))
 
 
 def first_solved(curve: np.ndarray, threshold: float):
@@ -57,12 +60,16 @@ def first_solved(curve: np.ndarray, threshold: float):
 
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                  design_init=None, progress_every: int = 20, quiet: bool = False,
-                 argv=(), extra_summary=None, resume: bool = False) -> int:
+                 argv=(), extra_summary=None, resume: bool = False,
+                 devices: Optional[int] = None) -> int:
     """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
 
     Args:
       resume: continue the run in ``out`` from its checkpoint (the other arguments must be
         those of its config.json; see :mod:`orchid_jax.checkpoint`).
+      devices: split the seeds over this many devices (None: all JAX sees, see
+        :func:`orchid_jax.distributed.device_count`); with several processes, process 0
+        writes the files.
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
@@ -72,14 +79,26 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     """
     t_start = time.perf_counter()
     out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    trainer, init_fn, run_fn, eval_fn = _programs(cfg, chunk_length(cfg.num_updates,
-                                                                     progress_every))
+    writer = distributed.is_writer()
+    quiet = quiet or not writer
+    if writer:
+        out.mkdir(parents=True, exist_ok=True)
+    sharding = distributed.batch_sharding(seeds, devices)
+    trainer, init_fn, run_fn, eval_fn = _programs(
+        cfg, chunk_length(cfg.num_updates, progress_every), sharding)
     env, space = trainer.env, trainer.space
     keys = seed_keys(base_seed, seeds)
     k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
     v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
                          (seeds, space.size)).astype(np.float32)
+    k_init, k_eval, v0_dev = distributed.put((np.asarray(k_init), np.asarray(k_eval), v0),
+                                             sharding)
+
+    def save(state):  # every process gathers, process 0 writes
+        state = distributed.to_host(state)
+        if writer:
+            checkpoint.save(out, state, run_config)
+
     run_config = dict(
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
@@ -92,20 +111,22 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         if done % clen or done > n_up:
             raise io.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
                                      f"end of a chunk of {clen} updates of this run")
-        ts = checkpoint.restore(stored, jax.eval_shape(init_fn, k_init, v0), out)
+        ts = distributed.put(checkpoint.restore(
+            stored, jax.eval_shape(init_fn, k_init, v0_dev), out), sharding)
         compile_s = 0.0
     else:
-        io.atomic_write_json(out / "config.json", run_config)
+        if writer:
+            io.atomic_write_json(out / "config.json", run_config)
         # Compile time = first call minus a repeat call (init, evaluate) or minus a later chunk.
         t = time.perf_counter()
-        ts = jax.block_until_ready(init_fn(k_init, v0))
+        ts = jax.block_until_ready(init_fn(k_init, v0_dev))
         t_first = time.perf_counter() - t
         t = time.perf_counter()
-        ts = jax.block_until_ready(init_fn(k_init, v0))
+        ts = jax.block_until_ready(init_fn(k_init, v0_dev))
         compile_s = max(0.0, t_first - (time.perf_counter() - t))
     if not quiet:
-        print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s), "
-              f"{n_up} updates of {cfg.steps_per_update} env steps each (first chunk "
+        print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s) on "
+              f"{distributed.used(sharding)} device(s), {n_up} updates of {cfg.steps_per_update} env steps each (first chunk "
               f"includes compilation)", flush=True)
 
     names = list(space.names)
@@ -124,7 +145,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     for c in range(done // clen, n_up // clen):
         t = time.perf_counter()
         ts, m = run_fn(ts)
-        m = jax.tree.map(np.asarray, m)  # leaves: (seeds, clen, ...)
+        m = distributed.to_host(m)  # leaves: (seeds, clen, ...)
         chunk_times.append(time.perf_counter() - t)
         elapsed = time.perf_counter() - t_run
         bad = ~m["finite"]
@@ -139,8 +160,10 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              float(m["episode_return"][s, i]), int(m["episodes"][s, i]),
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
-        io.atomic_write_csv(out / "metrics.csv", header, sorted(rows, key=lambda r: (r[1], r[0])))
-        checkpoint.save(out, ts if not bad.any() else good_ts, run_config)
+        if writer:
+            io.atomic_write_csv(out / "metrics.csv", header,
+                                sorted(rows, key=lambda r: (r[1], r[0])))
+        save(ts if not bad.any() else good_ts)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
             what = next((k for k in CHECK_ORDER
@@ -149,10 +172,11 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
                    f"up to update {update - 1} are in {out}. Lower the learning rates "
                    f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
-            io.atomic_write_json(out / "summary.json", dict(
-                _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
-                wall_time_s=time.perf_counter() - t_start,
-                compile_time_s=compile_s))
+            if writer:
+                io.atomic_write_json(out / "summary.json", dict(
+                    _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
+                    wall_time_s=time.perf_counter() - t_start,
+                    compile_time_s=compile_s))
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
@@ -166,20 +190,23 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                   f"  return {recent:9.2f}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
     run_s = time.perf_counter() - t_run
     t = time.perf_counter()
-    returns = np.asarray(eval_fn(ts.params, k_eval))
+    returns = distributed.to_host(eval_fn(ts.params, k_eval))
     t_first = time.perf_counter() - t
     t = time.perf_counter()
-    returns = np.asarray(eval_fn(ts.params, k_eval))
+    returns = distributed.to_host(eval_fn(ts.params, k_eval))
     # Chunk 0 includes the compile: count every chunk at the speed of the later ones.
     steady = min(chunk_times[1:]) if len(chunk_times) > 1 else (chunk_times or [0.0])[0]
     compile_s += ((chunk_times or [0.0])[0] - steady
                   + max(0.0, t_first - (time.perf_counter() - t)))
     chunk_end_wall = np.repeat(steady * np.arange(1, n_up // clen + 1), clen)
-    final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
+    final = np.asarray(jax.vmap(space.bound)(distributed.to_host(ts.params["design"])),
+                       np.float64)
     final = np.clip(final, space.lower, space.upper)
+    save(ts)
+    if not writer:
+        return 0
     for s in range(seeds):
         io.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
-    checkpoint.save(out, ts, run_config)
     solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
     wall = time.perf_counter() - t_start
     summary = dict(
@@ -194,7 +221,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
                              for i in solved_idx],
         wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s,
-        resumed_at_update=done if resume else None)
+        resumed_at_update=done if resume else None,
+        devices=distributed.used(sharding), processes=jax.process_count())
     if extra_summary:
         summary.update(extra_summary)
     io.atomic_write_json(out / "summary.json", summary)

@@ -84,7 +84,7 @@ class Env:
     __hash__ = object.__hash__
 
     def _dummy_data(self):
-        return mjx.make_data(self.model.mj_model)
+        return mjx.make_data(self.model.mj_model, device=jax.local_devices()[0])
 
     # -- public API -----------------------------------------------------------------------
 
@@ -107,7 +107,8 @@ class Env:
             the observations read only those, so a second compiled forward pass is saved.
         """
         qpos, qvel = self._init_q(key, sys)
-        data = mjx.make_data(sys)
+        # this process's device: MJX's default, jax.devices()[0], is process 0's
+        data = mjx.make_data(sys, device=jax.local_devices()[0])
         data = data.replace(qpos=qpos.astype(data.qpos.dtype), qvel=qvel.astype(data.qvel.dtype))
         if forward:
             data = mjx.forward(sys, data)
