@@ -1,8 +1,8 @@
 """The CMA-ES / random design-search baselines: files, vmapped batches, resume, workers.
 
-Every test trains the same tiny inner configuration (cartpole, MLP, 8 envs, 2,048 steps,
-batches of 2 candidates), so the whole module compiles two training programs: the
-vmapped batch and, for the oracle test, the single-candidate run.
+Every test trains the same tiny inner configuration (the trivial ``fast`` system, MLP, 8
+envs, 2,048 steps, batches of 2 candidates), so the whole module compiles two training
+programs: the vmapped batch and, for the oracle test, the single-candidate run.
 """
 
 from __future__ import annotations
@@ -21,20 +21,21 @@ import mujoco
 import numpy as np
 import pytest
 
-import _cli
-from orchid_jax import baselines, io, search_storage
+from orchid_jax import baselines, cli, io, search_storage
 from orchid_jax.train import TrainConfig, Trainer
 
-TINY = ["--env", "cartpole", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
+TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
         "--eval-episodes", "2", "--population", "2", "--refit-steps", "2048", "--quiet"]
-CFG = TrainConfig.for_env("cartpole", "mlp", method="fixed", total_steps=2048, num_envs=8,
+CFG = TrainConfig.for_env("fast", "mlp", method="fixed", total_steps=2048, num_envs=8,
                           eval_episodes=2)
 FILES = ("config.json", "metrics.csv", "summary.json", "design_seed0.xml", "checkpoint.msgpack",
          baselines.STORAGE_FILE)
 
 
-
-
+def _cli(argv) -> int:
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv)
+    return info.value.code
 
 
 def _rows(out):
@@ -45,7 +46,7 @@ def _rows(out):
 @pytest.fixture(scope="module", params=baselines.BASELINES)
 def finished_run(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(request.param) / "run"
-    code = _cli.code([*TINY, "--method", request.param, "--generations", "2", "--out", str(out)])
+    code = _cli([*TINY, "--method", request.param, "--generations", "2", "--out", str(out)])
     return request.param, out, code
 
 
@@ -59,7 +60,7 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
                 "design_default", "env_steps", "env_steps_total", "wall_time_s",
                 "compile_time_s", "best_score", "trials"):
         assert key in s, key
-    assert (s["status"], s["method"], s["env"], s["seeds"]) == ("ok", method, "cartpole", 1)
+    assert (s["status"], s["method"], s["env"], s["seeds"]) == ("ok", method, "fast", 1)
     # 2 generations x 2 candidates x 2,048 steps, plus a 2,048-step refit of the best
     assert s["env_steps_total"] == 4 * 2048 + 2048
     assert len(s["trials"][0]) == 4 and all(t["state"] == "COMPLETE" for t in s["trials"][0])
@@ -70,9 +71,9 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
     assert np.all(v >= space.lower) and np.all(v <= space.upper)
     best = s["trials"][0][s["best_trial"][0]]
     assert np.allclose([best["design"][n] for n in space.names], v)
-    # the best design as MJCF compiles in MuJoCo with the chosen cart mass
+    # the best design as MJCF compiles in MuJoCo with the chosen mass
     model = mujoco.MjModel.from_xml_string((out / "design_seed0.xml").read_text())
-    assert model.body("cart").mass[0] == pytest.approx(v[0], rel=1e-5)
+    assert model.body("mass").mass[0] == pytest.approx(v[0], rel=1e-5)
     rows = _rows(out)
     assert [int(r["trial"]) for r in rows] == [0, 1, 2, 3]
     assert {r["generation"] for r in rows} == {"0", "1"}
@@ -84,7 +85,7 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
 def test_batch_of_candidates_matches_separate_runs():
     """One vmapped program over designs gives the scores of one run per design."""
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
-    designs = np.array([[1.0, 1.0], [2.5, 0.6]], np.float32)
+    designs = np.array([[1.0], [2.5]], np.float32)
     batch = baselines.train_candidates(CFG, keys, designs)
     single = jax.jit(Trainer(CFG).train)
     for i in range(2):
@@ -107,7 +108,7 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     ghost = study.ask()  # a worker that asked and was killed before telling
     ghost.set_user_attr("worker", dict(host=search_storage.socket.gethostname(), pid=os.getpid(),
                                        start="not-this-process", token="dead"))
-    assert _cli.code(["--resume", str(out), "--quiet"]) == 0
+    assert _cli(["--resume", str(out), "--quiet"]) == 0
     trials = baselines.load_studies(out, 1)[0].get_trials()
     complete = [t for t in trials if t.state.name == "COMPLETE"]
     assert len(complete) == 6
@@ -123,7 +124,7 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     assert sorted(int(r["trial"]) for r in rows) == list(range(len(trials)))
     assert [r["state"] for r in rows].count("COMPLETE") == 6
     # resuming a finished study changes nothing
-    assert _cli.code(["--resume", str(out), "--quiet"]) == 0
+    assert _cli(["--resume", str(out), "--quiet"]) == 0
     assert len(baselines.load_studies(out, 1)[0].get_trials()) == len(trials)
 
 
@@ -164,23 +165,23 @@ def test_two_workers_share_one_study(tmp_path, monkeypatch):
 
 
 def test_baseline_flag_errors(tmp_path):
-    assert _cli.code(["--method", "cmaes", "--resume", str(tmp_path / "none")]) == 2
-    assert _cli.code([*TINY, "--method", "random", "--design-init", "1,1",
+    assert _cli(["--method", "cmaes", "--resume", str(tmp_path / "none")]) == 2
+    assert _cli([*TINY, "--method", "random", "--design-init", "1,1",
                  "--out", str(tmp_path / "x")]) == 2
     (tmp_path / "busy").mkdir()
     (tmp_path / "busy" / baselines.STORAGE_FILE).write_text("")
-    assert _cli.code([*TINY, "--method", "random", "--out", str(tmp_path / "busy")]) == 2
+    assert _cli([*TINY, "--method", "random", "--out", str(tmp_path / "busy")]) == 2
     (tmp_path / "orchid").mkdir()
     (tmp_path / "orchid" / "config.json").write_text(json.dumps({"env": "cartpole"}))
     (tmp_path / "orchid" / baselines.STORAGE_FILE).write_text("")
-    assert _cli.code(["--resume", str(tmp_path / "orchid")]) == 2
+    assert _cli(["--resume", str(tmp_path / "orchid")]) == 2
 
 
 @pytest.mark.slow
 def test_resume_after_sigkill(tmp_path):
     """A real worker process killed mid-study; --resume finishes it, each trial once."""
     out = tmp_path / "run"
-    env = dict(os.environ, ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir)
+    env = dict(os.environ)  # conftest set ORCHID_JAX_CACHE
     cmd = [sys.executable, "-m", "orchid_jax.train", *TINY, "--method", "cmaes",
            "--generations", "30", "--refit-steps", "0", "--out", str(out)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

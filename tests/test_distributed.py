@@ -19,24 +19,23 @@ import socket
 import subprocess
 import sys
 
-import jax
 import numpy as np
 import pytest
 
 import _cli
 from orchid_jax import baselines, distributed
 
-TINY = ["--env", "cartpole", "--steps", "64", "--num-envs", "8", "--window", "4",
+TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
-SEARCH = ["--env", "cartpole", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
+SEARCH = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
           "--eval-episodes", "2", "--population", "2", "--generations", "2",
           "--refit-steps", "0", "--method", "random", "--seeds", "2"]
 RTOL, ATOL = 1e-5, 1e-6  # float32 rounding, see the module docstring
 
 
 def _run(args, devices=4, extra_env=None):
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}",
-               ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir, **(extra_env or {}))
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}"
+    env = dict(os.environ, XLA_FLAGS=flags.strip(), **(extra_env or {}))
     return subprocess.Popen([sys.executable, "-m", "orchid_jax.train", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -49,7 +48,7 @@ def _finish(proc, timeout=600):
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("one_device")
-    assert _cli.code([*TINY, "--quiet", "--out", str(out)]) == 0
+    assert _cli.run_cli([*TINY, "--quiet", "--out", str(out)])[0] == 0
     return out
 
 
@@ -81,14 +80,17 @@ def test_seeds_sharded_over_two_devices_match_one_device(reference, tmp_path):
     assert json.loads((reference / "summary.json").read_text())["devices"] == 1
 
 
-def test_device_count_errors_are_one_line(tmp_path, capsys):
+@pytest.mark.parametrize("flags, needle", [
+    (["--devices", "2"], "JAX sees 1 device"),
+    (["--coordinator", "127.0.0.1:1"], "go together"),
+    (["--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "2"],
+     "--process-id must be in 0..1"),
+])
+def test_device_and_host_flag_errors_are_one_line(flags, needle, tmp_path):
     assert distributed.device_count(6) == 1  # this process sees one CPU device
-    assert _cli.code([*TINY, "--devices", "2", "--out", str(tmp_path / "x")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "JAX sees 1 device" in err[0], err
-    assert _cli.code([*TINY, "--coordinator", "127.0.0.1:1", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "go together" in err[0], err
+    code, _, err = _cli.run_cli([*TINY, *flags, "--out", str(tmp_path)])
+    err = err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0], err
 
 
 @pytest.mark.slow
@@ -109,7 +111,7 @@ def test_two_processes_train_their_share_and_process_0_writes(reference, tmp_pat
 @pytest.mark.slow
 def test_search_candidates_sharded_match_one_device(tmp_path):
     ref, out = tmp_path / "one", tmp_path / "four"
-    assert _cli.code([*SEARCH, "--quiet", "--out", str(ref)]) == 0
+    assert _cli.run_cli([*SEARCH, "--quiet", "--out", str(ref)])[0] == 0
     _finish(_run([*SEARCH, "--devices", "4", "--quiet", "--out", str(out)]))
     a, b = (json.loads((d / "summary.json").read_text()) for d in (out, ref))
     assert (a["devices"], b["devices"]) == (4, 1)

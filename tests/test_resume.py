@@ -14,16 +14,15 @@ import signal
 import subprocess
 import sys
 
-import jax
 import numpy as np
 import pytest
 
 import _cli
 from orchid_jax import checkpoint, io
 
-TINY = ["--env", "cartpole", "--steps", "64", "--num-envs", "8", "--window", "4",
+TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]  # 2 chunks of 1
-RUN = ["--env", "cartpole", "--steps", "12800", "--num-envs", "8", "--window", "4",
+RUN = ["--env", "fast", "--steps", "12800", "--num-envs", "8", "--window", "4",
        "--eval-episodes", "2", "--seeds", "2", "--progress-every", "100"]  # 100 chunks of 4
 
 
@@ -40,7 +39,7 @@ def reference(tmp_path_factory):
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(checkpoint, "save", save_and_copy)
-        assert _cli.code([*TINY, "--quiet", "--out", str(out)]) == 0
+        assert _cli.run_cli([*TINY, "--quiet", "--out", str(out)])[0] == 0
     return out, snap
 
 
@@ -73,7 +72,7 @@ def test_resumed_run_ends_as_the_uninterrupted_one(reference):
     _, meta = _state(snap)
     assert meta["update"] == 1 and not (snap / "summary.json").exists()
     assert len((snap / "metrics.csv").read_text().splitlines()) == 1 + 2  # update 1, 2 seeds
-    assert _cli.code(["--resume", str(snap), "--quiet"]) == 0
+    assert _cli.run_cli(["--resume", str(snap), "--quiet"])[0] == 0
     _same_run(snap, ref, resumed_at=1)
 
 
@@ -81,8 +80,8 @@ def test_resumed_run_ends_as_the_uninterrupted_one(reference):
 def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     """kill -9 of a real process after its second progress line, then --resume."""
     ref, out = tmp_path / "ref", tmp_path / "killed"
-    assert _cli.code([*RUN, "--quiet", "--out", str(ref)]) == 0
-    env = dict(os.environ, ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir)
+    assert _cli.run_cli([*RUN, "--quiet", "--out", str(ref)])[0] == 0
+    env = dict(os.environ)
     err = open(tmp_path / "stderr.log", "w+")  # a file: XLA's warnings must not fill a pipe
     proc = subprocess.Popen([sys.executable, "-m", "orchid_jax.train", *RUN, "--out", str(out)],
                             env=env, stdout=subprocess.PIPE, stderr=err, text=True)
@@ -101,35 +100,36 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     _, meta = _state(out)
     assert 0 < meta["update"] < 400  # killed mid-run, with a checkpoint behind it
     assert not (out / "summary.json").exists()
-    assert _cli.code(["--resume", str(out), "--quiet"]) == 0
+    assert _cli.run_cli(["--resume", str(out), "--quiet"])[0] == 0
     _same_run(out, ref, resumed_at=meta["update"])
 
 
-def _one_line_error(capsys, argv, needle):
-    assert _cli.code(argv) == 2
-    err = [l for l in capsys.readouterr().err.splitlines() if l.strip()]
+def _one_line_error(argv, needle):
+    code, _, err = _cli.run_cli(argv)
+    assert code == 2
+    err = [l for l in err.splitlines() if l.strip()]
     assert len(err) == 1 and needle in err[0], err
     return err[0]
 
 
-def test_foreign_or_corrupt_checkpoint_is_refused(reference, tmp_path, capsys):
+def test_foreign_or_corrupt_checkpoint_is_refused(reference, tmp_path):
     reference = reference[0]
     other = tmp_path / "other"
     shutil.copytree(reference, other)
     saved = json.loads((other / "config.json").read_text())
     io.atomic_write_json(other / "config.json", dict(saved, lr_actor=0.5))
-    line = _one_line_error(capsys, ["--resume", str(other)], "another configuration")
+    line = _one_line_error(["--resume", str(other)], "another configuration")
     assert "lr_actor" in line
     corrupt = tmp_path / "corrupt"
     shutil.copytree(reference, corrupt)
     data = (corrupt / checkpoint.FILE).read_bytes()
     (corrupt / checkpoint.FILE).write_bytes(data[: len(data) // 3])
-    _one_line_error(capsys, ["--resume", str(corrupt)], "corrupt or truncated")
-    _one_line_error(capsys, ["--resume", str(tmp_path / "nothing")], "cannot read")
+    _one_line_error(["--resume", str(corrupt)], "corrupt or truncated")
+    _one_line_error(["--resume", str(tmp_path / "nothing")], "cannot read")
 
 
-def test_out_that_is_a_file_or_unwritable_is_one_line(tmp_path, capsys):
+def test_out_that_is_a_file_or_unwritable_is_one_line(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")
-    _one_line_error(capsys, [*RUN, "--out", str(f)], "is a file")
-    _one_line_error(capsys, [*RUN, "--out", str(f / "sub")], "cannot be written")
+    _one_line_error([*RUN, "--out", str(f)], "is a file")
+    _one_line_error([*RUN, "--out", str(f / "sub")], "cannot be written")

@@ -16,7 +16,6 @@ import subprocess
 import sys
 import time
 
-import jax
 import optuna
 import pytest
 
@@ -24,7 +23,7 @@ import _cli
 import _postgres
 from orchid_jax import baselines
 
-TINY = ["--env", "cartpole", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
+TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
         "--eval-episodes", "2", "--population", "2", "--generations", "2",
         "--refit-steps", "0", "--method", "random", "--heartbeat", "1",
         "--study-name", "shared/"]
@@ -48,9 +47,9 @@ def _trials(url):
     return study.get_trials(deepcopy=False)
 
 
-def test_killed_worker_trials_are_rerun_once(postgres, tmp_path, capsys):
+def test_killed_worker_trials_are_rerun_once(postgres, tmp_path):
     url, password = postgres
-    env = dict(os.environ, ORCHID_JAX_CACHE=jax.config.jax_compilation_cache_dir)
+    env = dict(os.environ)
     log = open(tmp_path / "worker1.log", "w+")
     first = subprocess.Popen([sys.executable, "-m", "orchid_jax.train", *TINY, "--storage", url,
                               "--out", str(tmp_path / "w1")], env=env, stdout=log,
@@ -74,7 +73,8 @@ def test_killed_worker_trials_are_rerun_once(postgres, tmp_path, capsys):
     lost = [t for t in _trials(url) if t.state.name == "RUNNING"]
     assert lost  # killed mid-candidate
     # a second worker joins the study and finishes it
-    assert _cli.code([*TINY, "--storage", url, "--quiet", "--out", str(tmp_path / "w2")]) == 0
+    code, out2, err2 = _cli.run_cli([*TINY, "--storage", url, "--out", str(tmp_path / "w2")])
+    assert code == 0, err2
     trials = _trials(url)
     states = [t.state.name for t in trials]
     assert states.count("COMPLETE") == 4  # population x generations, as uninterrupted
@@ -91,7 +91,7 @@ def test_killed_worker_trials_are_rerun_once(postgres, tmp_path, capsys):
         sorted(t.number for t in lost)
     assert {r["outcome"] for r in s["trials"][0] if r["state"] == "FAIL"} == {"abandoned"}
     # the password is in no file and no output
-    seen = [log.read(), *capsys.readouterr()]
+    seen = [log.read(), out2, err2]
     for d in ("w1", "w2"):
         seen += [p.read_text() for p in (tmp_path / d).iterdir() if p.suffix in
                  (".json", ".csv", ".xml")]
@@ -102,11 +102,12 @@ def test_killed_worker_trials_are_rerun_once(postgres, tmp_path, capsys):
         tmp_path / "w2", 1, url, "shared/")[0].user_attrs)
 
 
-def test_bad_storage_url_is_one_line_without_the_password(postgres, tmp_path, capsys):
+def test_bad_storage_url_is_one_line_without_the_password(postgres, tmp_path):
     url, password = postgres
     wrong = url.replace(password, "not-the-" + password)
-    assert _cli.code([*TINY, "--storage", wrong, "--out", str(tmp_path / "x")]) == 2
-    err = [l for l in capsys.readouterr().err.splitlines() if l.strip()]
+    code, _, err = _cli.run_cli([*TINY, "--storage", wrong, "--out", str(tmp_path / "x")])
+    assert code == 2
+    err = [l for l in err.splitlines() if l.strip()]
     assert len(err) == 1 and "cannot open the database" in err[0], err
     assert "not-the-" not in err[0] and password not in err[0]
     assert "***" in err[0]

@@ -350,13 +350,13 @@ class _Search:
                         # Optuna's heartbeat is meant for optimize(); ask/tell beats itself
                         warnings.filterwarnings("ignore", "Heartbeat of storage")
                         t = study.ask(fixed_distributions=self.dists)
+                    self.storage.asked([t])  # its first heartbeat, at once
                     t.set_user_attr("worker", self.me.attr())
                     t.set_user_attr("generation", done // P)
                     t.set_user_attr("batch", f"{self.me.token}:{self.batches}")
                     if "outcome" in t.user_attrs:  # a retry: not its original's outcome
                         t.set_user_attr("outcome", None)
                     trials.append(t)
-                self.storage.asked(trials)
                 asked.append(trials)
         return asked
 

@@ -7,7 +7,6 @@ with the same key schedule, so a CLI run and ``jax.vmap(make_train(cfg))`` agree
 from __future__ import annotations
 
 import dataclasses
-import functools
 import pathlib
 import sys
 import time
@@ -17,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import checkpoint, distributed, io
+from orchid_jax import checkpoint, distributed, io, programs
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -41,17 +40,6 @@ def chunk_length(num_updates: int, chunks: int) -> int:
     return 1
 
 
-@functools.lru_cache(maxsize=8)
-def _programs(cfg: TrainConfig, clen: int, sharding=None):
-    """(trainer, init, chunk of ``clen`` updates, evaluate), jitted over seeds (sharded along
-    them by ``sharding``); a second run of one configuration in a process (a resume, a
-    test) reuses the traced programs."""
-    trainer = Trainer(cfg)
-    return (trainer, distributed.jit(jax.vmap(trainer.init), sharding),
-            distributed.jit(jax.vmap(lambda s: trainer.run(s, clen)), sharding),
-            distributed.jit(jax.vmap(trainer.evaluate), sharding))
-
-
 def first_solved(curve: np.ndarray, threshold: float):
     """Index of the first update whose finished-episode mean return reaches threshold."""
     hit = np.nonzero(np.nan_to_num(curve, nan=-np.inf) >= threshold)[0]
@@ -68,8 +56,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
       resume: continue the run in ``out`` from its checkpoint (the other arguments must be
         those of its config.json; see :mod:`orchid_jax.checkpoint`).
       devices: split the seeds over this many devices (None: all JAX sees, see
-        :func:`orchid_jax.distributed.device_count`); with several processes, process 0
-        writes the files.
+        :func:`orchid_jax.distributed.device_count`); with several processes, each trains
+        its share and process 0 writes the files.
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
@@ -84,21 +72,12 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if writer:
         out.mkdir(parents=True, exist_ok=True)
     sharding = distributed.batch_sharding(seeds, devices)
-    trainer, init_fn, run_fn, eval_fn = _programs(
-        cfg, chunk_length(cfg.num_updates, progress_every), sharding)
+    trainer = Trainer(cfg)
     env, space = trainer.env, trainer.space
     keys = seed_keys(base_seed, seeds)
     k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
     v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
                          (seeds, space.size)).astype(np.float32)
-    k_init, k_eval, v0_dev = distributed.put((np.asarray(k_init), np.asarray(k_eval), v0),
-                                             sharding)
-
-    def save(state):  # every process gathers, process 0 writes
-        state = distributed.to_host(state)
-        if writer:
-            checkpoint.save(out, state, run_config)
-
     run_config = dict(
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
@@ -111,23 +90,40 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         if done % clen or done > n_up:
             raise io.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
                                      f"end of a chunk of {clen} updates of this run")
-        ts = distributed.put(checkpoint.restore(
-            stored, jax.eval_shape(init_fn, k_init, v0_dev), out), sharding)
-        compile_s = 0.0
-    else:
+    elif writer:
+        io.atomic_write_json(out / "config.json", run_config)
+
+    def save(state):  # every process gathers, process 0 writes
+        state = distributed.to_host(state)
         if writer:
-            io.atomic_write_json(out / "config.json", run_config)
-        # Compile time = first call minus a repeat call (init, evaluate) or minus a later chunk.
-        t = time.perf_counter()
-        ts = jax.block_until_ready(init_fn(k_init, v0_dev))
-        t_first = time.perf_counter() - t
-        t = time.perf_counter()
-        ts = jax.block_until_ready(init_fn(k_init, v0_dev))
-        compile_s = max(0.0, t_first - (time.perf_counter() - t))
+            checkpoint.save(out, state, run_config)
+        return state
+
     if not quiet:
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s) on "
-              f"{distributed.used(sharding)} device(s), {n_up} updates of {cfg.steps_per_update} env steps each (first chunk "
-              f"includes compilation)", flush=True)
+              f"{distributed.used(sharding)} device(s), {n_up} updates of "
+              f"{cfg.steps_per_update} env steps each", flush=True)
+    # Initialisation and evaluation run seed by seed: their programs serve any seed count.
+    with programs.Compiler(quiet=quiet) as comp:
+        init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]))
+        ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
+                               init_fn.out_shapes)
+        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
+                          (ts_spec,), sharding)
+        eval_fn = comp.add("evaluation", trainer.evaluate,
+                           (init_fn.out_shapes.params, k_eval[0]))
+        if resume:
+            ts = checkpoint.restore(stored, ts_spec, out)
+        else:
+            ts = jax.tree.map(lambda *xs: jnp.stack(xs),
+                              *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
+        if sharding is not None:
+            ts = distributed.put(jax.tree.map(np.asarray, ts), sharding)
+    compile_s = comp.wall_s
+
+    def evaluate(params):
+        return np.stack([np.asarray(eval_fn(jax.tree.map(lambda x: x[s], params), k_eval[s]))
+                         for s in range(seeds)])
 
     names = list(space.names)
     header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
@@ -140,7 +136,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if resume and not quiet:
         print(f"resuming {out} at update {done} of {n_up}", flush=True)
     t_run = time.perf_counter()
-    chunk_times = []
+    chunk_times = [np.nan] * (done // clen)  # wall times before a resume are not known
     good_ts = ts
     for c in range(done // clen, n_up // clen):
         t = time.perf_counter()
@@ -163,7 +159,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         if writer:
             io.atomic_write_csv(out / "metrics.csv", header,
                                 sorted(rows, key=lambda r: (r[1], r[0])))
-        save(ts if not bad.any() else good_ts)
+        save(good_ts if bad.any() else ts)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
             what = next((k for k in CHECK_ORDER
@@ -181,30 +177,22 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             return 1
         good_ts = ts
         if not quiet:
-            recent = np.nanmean(m["episode_return"]) if np.isfinite(m["episode_return"]).any() \
-                else float("nan")
+            # "-" until an episode has finished: there is no return to report yet
+            recent = (f"{np.nanmean(m['episode_return']):9.2f}"
+                      if np.isfinite(m["episode_return"]).any() else f"{'–':>9}")
             dmean = m["design"][:, -1].mean(axis=0)
             design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
                                    zip(names, dmean, space.units))
             print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
-                  f"  return {recent:9.2f}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
+                  f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
     run_s = time.perf_counter() - t_run
-    t = time.perf_counter()
-    returns = distributed.to_host(eval_fn(ts.params, k_eval))
-    t_first = time.perf_counter() - t
-    t = time.perf_counter()
-    returns = distributed.to_host(eval_fn(ts.params, k_eval))
-    # Chunk 0 includes the compile: count every chunk at the speed of the later ones.
-    steady = min(chunk_times[1:]) if len(chunk_times) > 1 else (chunk_times or [0.0])[0]
-    compile_s += ((chunk_times or [0.0])[0] - steady
-                  + max(0.0, t_first - (time.perf_counter() - t)))
-    chunk_end_wall = np.repeat(steady * np.arange(1, n_up // clen + 1), clen)
-    final = np.asarray(jax.vmap(space.bound)(distributed.to_host(ts.params["design"])),
-                       np.float64)
-    final = np.clip(final, space.lower, space.upper)
-    save(ts)
+    ts = save(ts)  # on the host from here on
     if not writer:
         return 0
+    returns = evaluate(ts.params)
+    chunk_end_wall = np.repeat(np.cumsum(chunk_times), clen)
+    final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
+    final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         io.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
     solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]

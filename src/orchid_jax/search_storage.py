@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import datetime
 import fcntl
 import hashlib
 import os
@@ -216,6 +217,7 @@ class Storage:
     def reclaim(self, study) -> None:
         """Fail the running trials of dead workers and queue them again (lock held)."""
         if self.is_database:
+            self._adopt_silent(study)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 optuna.storages.fail_stale_trials(study)
@@ -227,6 +229,27 @@ class Storage:
             study._storage.set_trial_user_attr(t._trial_id, "outcome", ABANDONED)
             study.tell(t.number, state=TrialState.FAIL)
             retry(study, study._storage.get_trial(t._trial_id))
+
+    def _adopt_silent(self, study) -> None:
+        """Give a first heartbeat to running trials that never had one and started a grace
+        period ago: their worker died between Optuna's ask and its first heartbeat, and
+        Optuna never fails a trial without one. After another grace period they are stale."""
+        from optuna.storages._rdb import models
+
+        grace = datetime.timedelta(seconds=GRACE_FACTOR * self.heartbeat_s)
+        old = [t._trial_id for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+               if t.datetime_start is not None and datetime.datetime.now() - t.datetime_start
+               > grace]
+        if not old:
+            return
+        session = self.optuna.scoped_session()
+        try:
+            beating = {h.trial_id for h in session.query(models.TrialHeartbeatModel).filter(
+                models.TrialHeartbeatModel.trial_id.in_(old))}
+        finally:
+            session.close()
+        for trial_id in set(old) - beating:
+            self.optuna.record_heartbeat(trial_id)
 
     def asked(self, trials) -> None:
         """Record the first heartbeat of freshly asked trials (lock still held)."""

@@ -19,6 +19,7 @@ from mujoco import mjx
 
 from orchid_jax import _assets
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
+from orchid_jax.envs.step_flags import exact_disable_flags, with_flags
 
 __all__ = ["Env", "State"]
 
@@ -80,6 +81,12 @@ class Env:
     def __repr__(self):
         return f"orchid_jax.make({self.name!r})"
 
+    @functools.cached_property
+    def step_flags(self) -> int:
+        """MuJoCo disable bits that cannot change this model's step, added by :meth:`step`
+        (``envs/step_flags.py``); assign 0 to step the model exactly as compiled."""
+        return exact_disable_flags(self.model.mj_model)
+
     # Env objects are static configuration: hash by identity so they can be jit-static.
     __hash__ = object.__hash__
 
@@ -136,7 +143,7 @@ class Env:
                              f"got {action.shape}")
         data = state.data.replace(ctrl=action.astype(state.data.ctrl.dtype))
         data = self._apply_forces(sys, data)
-        data = mjx.step(sys, data)
+        data = mjx.step(with_flags(sys, self.step_flags), data)
         data = self._post_step(sys, data)
         obs = self._obs(data)
         terminated = self._terminated(obs)
