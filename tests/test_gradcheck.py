@@ -2,7 +2,9 @@
 
 The oracle system is a point mass on a frictionless slider (MJCF made here, the mass
 designable), pushed by ``u = a`` (the test env undoes the trainer's tanh, so the plant is
-exactly linear), with a linear Gaussian policy ``a = -k s + sigma eps`` and the quadratic
+exactly linear), stepped by the hand-written update of the ``fast`` system (MuJoCo's Euler
+step of a slider, which test_mujoco_oracle.py checks against ``mj_step``; the check's
+machinery, not MJX, is under test here, and MJX programs would cost minutes of compiling), with a linear Gaussian policy ``a = -k s + sigma eps`` and the quadratic
 reward ``r_t = -(s_{t+1}^T Q s_{t+1} + rho a_t^2)``. MuJoCo's Euler step is
 ``xdot' = xdot + dt a / m``, ``x' = x + dt xdot'``, i.e. ``s' = A s + B(m) a`` with
 ``A = [[1, dt], [0, 1]]``, ``B = (dt^2/m, dt/m)``, and the closed loop is ``s' = M s + B sigma eps``,
@@ -11,7 +13,7 @@ reward ``r_t = -(s_{t+1}^T Q s_{t+1} + rho a_t^2)``. MuJoCo's Euler step is
 - the second moment ``S_{t+1} = M S_t M^T + sigma^2 B B^T`` gives
   ``J(m) = -sum_t [tr(Q S_{t+1}) + rho (k S_t k^T + sigma^2)]``, and dJ/dm by central
   differences of this deterministic function;
-- the ORCHID estimator's expectation (DESIGN.md section 2, Stein's lemma)
+- the ORCHID estimator's expectation (docs/design.md section 2, Stein's lemma)
   ``E[G] = sum_t E[dQ_t/da * dmu/ds * ds_t/dm]``: with the value-to-go ``V_t(s) = -s^T W_t s - c``,
   ``W_t = M^T (Q + W_{t+1}) M + rho k^T k``, one has ``dQ_t/da = -2 (g_t s_t + c_t eps_t)`` with
   ``g_t = B^T (Q + W_{t+1}) M - rho k``, and ``dmu/ds ds_t/dm = -k D_t`` where
@@ -34,8 +36,9 @@ import pytest
 
 import orchid_jax
 from orchid_jax import gradcheck
+from orchid_jax.cli import gradcheck_main
 from orchid_jax.design import DesignableModel, Mass
-from orchid_jax.envs.base import Env
+from orchid_jax.envs.fast import Fast
 from orchid_jax.gradcheck import DesignGradientCheck, ZeroCritic
 from orchid_jax.io import CheckpointError
 
@@ -59,7 +62,7 @@ QX, QV, RHO = 1.0, 0.1, 0.1
 X0 = 0.5                     # x, xdot uniform in [-X0, X0]
 
 
-class PointMass(Env):
+class PointMass(Fast):
     """A point mass on a slider, force = raw action (the trainer's tanh undone)."""
 
     name = "point_mass"
@@ -79,8 +82,11 @@ class PointMass(Env):
         s = jax.random.uniform(key, (2,), minval=-X0, maxval=X0)
         return s[:1], s[1:]
 
-    def _obs(self, data):
-        return jnp.stack([data.qpos[0], data.qvel[0]])
+    def _force(self, action):
+        return action
+
+    def _terminated(self, obs):
+        return jnp.zeros((), bool)
 
     def _reward(self, prev_obs, obs, action, terminated):
         s = obs if self.reward_on_next else prev_obs
@@ -307,6 +313,7 @@ def test_cartpole_check_is_deterministic():
 
 @pytest.mark.parametrize("argv, needle", [
     (["--env", "nosuch"], "unknown env"),
+    (["--env", "mountain_car", "--controller", "pid"], "mountain_car has no PID"),
     (["--env", "cartpole", "--estimators", "orchid,bogus"], "unknown estimator"),
     (["--env", "cartpole", "--windows", "0"], "K must be"),
     (["--env", "cartpole", "--windows", "4,x"], "comma-separated integers"),
@@ -314,7 +321,7 @@ def test_cartpole_check_is_deterministic():
 ])
 def test_cli_bad_input(argv, needle, capsys):
     with pytest.raises(SystemExit) as e:
-        gradcheck.main(argv)
+        gradcheck_main(argv)
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err and "Traceback" not in err
@@ -329,7 +336,7 @@ def test_cli_bad_run_directory(tmp_path, capsys):
         if setup == "corrupt":
             (run / "checkpoint.msgpack").write_bytes(b"\x00not a checkpoint")
         with pytest.raises(SystemExit) as e:
-            gradcheck.main(["--run", str(run)])
+            gradcheck_main(["--run", str(run)])
         assert e.value.code == 2
         err = capsys.readouterr().err.strip()
         assert "error:" in err and "\n" not in err, err
@@ -363,8 +370,8 @@ def test_load_run_picks_the_seed(tmp_path, capsys):
     assert got == cfg and raw["seeds"] == 2
     assert all(np.all(np.asarray(x) == 1) for x in jax.tree.leaves(params))
     with pytest.raises(SystemExit) as e:
-        gradcheck.main(["--run", str(tmp_path), "--seed-index", "2"])
+        gradcheck_main(["--run", str(tmp_path), "--seed-index", "2"])
     assert e.value.code == 2 and "out of range" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
-        gradcheck.main(["--env", "cartpole", "--untrained"])
+        gradcheck_main(["--env", "cartpole", "--untrained"])
     assert e.value.code == 2 and "needs --run" in capsys.readouterr().err

@@ -152,14 +152,14 @@ def read_config(out) -> dict:
         raise ValueError(f"--resume {out}: {path} is corrupt") from None
 
 
-def resume_cli(args) -> int:
+def resume_cli(args, argv=()) -> int:
     """``--resume DIR``: continue the run in DIR, of whichever method its config.json names."""
     out = pathlib.Path(args.resume)
     saved = read_config(out)
     if "search" in saved:
         from orchid_jax import baselines
 
-        return baselines.run_cli(args, None, out)
+        return baselines.run_cli(args, None, out, argv)
     from orchid_jax.runner import run_training
 
     try:

@@ -37,8 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m orchid_jax.train",
                 description="Co-design a robot's hardware and controller with ORCHID "
                             "(or a baseline) and write the run files into --out.")
-    p.add_argument("--env", default="cartpole", choices=list_envs(),
-                   help="system to co-design (default: cartpole)")
+    p.add_argument("--env", default="cartpole",
+                   help=f"system to co-design: {', '.join(list_envs())}, or module:Class of "
+                        "your own orchid_jax.Env subclass (default: cartpole)")
     p.add_argument("--controller", default="mlp", choices=("mlp", "pid"),
                    help="controller: 3x64 MLP Gaussian policy or PID (eq. 5) (default: mlp)")
     p.add_argument("--method", default="orchid", choices=METHODS_ALL,
@@ -76,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress-every", type=_positive_int, default=20,
                    help="progress lines per run (default: 20)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--render", action="store_true",
+                   help="at the end, write pictures of the designs and videos of the final "
+                        "policies into <out>/render/ (as python -m orchid_jax.render)")
     d = p.add_argument_group("devices and hosts (see orchid_jax.distributed)")
     d.add_argument("--devices", type=_positive_int, default=None,
                    help="split the seeds (for cmaes/random: each batch of candidates) over N "
@@ -172,13 +176,24 @@ def parse_design(text, space):
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    """``python -m orchid_jax.train`` and the ``orchid-train`` script.
+
+    Args:
+      argv: the arguments (default ``sys.argv[1:]``); recorded in the run's config.json.
+    """
+    _main(build_parser(), _run, argv, "interrupted; the files in the run directory are "
+          "complete up to the last progress line")
+
+
+def _main(parser, run, argv, interrupted: str):
+    """Parse ``argv`` (default ``sys.argv[1:]``), ``run(args, argv)``, exit with its code;
+    bad values (ValueError, CheckpointError, RenderError) exit 2 with one line."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     try:
-        code = _run(args)
+        code = run(args, argv)
     except KeyboardInterrupt:
-        print("interrupted; the files in the run directory are complete up to the last "
-              "progress line", file=sys.stderr)
+        print(interrupted, file=sys.stderr)
         code = 130
     except ValueError as e:  # bad values that argparse could not see
         print(f"{parser.prog}: error: {e}", file=sys.stderr)
@@ -186,7 +201,7 @@ def main(argv=None) -> int:
     sys.exit(code)
 
 
-def _run(args) -> int:
+def _run(args, argv) -> int:
     from orchid_jax import distributed
 
     distributed.initialize(args.coordinator, args.num_processes, args.process_id)
@@ -194,24 +209,39 @@ def _run(args) -> int:
         from orchid_jax import checkpoint
 
         setup_compilation_cache()
-        return checkpoint.resume_cli(args)
+        code = checkpoint.resume_cli(args, argv)
+        if code == 0 and args.render:
+            from orchid_jax.render import render_run
+
+            render_run(args.resume, quiet=args.quiet)
+        return code
     cfg = config_from_args(args)
     from orchid_jax.envs import make
     from orchid_jax.io import check_run_dir
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
-    out = check_run_dir(args.out or f"runs/{cfg.env}-{cfg.controller}-{args.method}")
+    out = check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
+                                    f"{cfg.controller}-{args.method}")
     setup_compilation_cache()
     if args.storage and args.method not in ("cmaes", "random"):
         raise ValueError("--storage applies to --method cmaes|random only")
+    if args.render:
+        from orchid_jax.render import gl_backend
+
+        gl_backend()  # no OpenGL: say so before training, not after
     if args.method in ("cmaes", "random"):
         from orchid_jax import baselines
 
-        return baselines.run_cli(args, cfg, out)
-    from orchid_jax.runner import run_training
+        code = baselines.run_cli(args, cfg, out, argv)
+    else:
+        from orchid_jax.runner import run_training
 
-    return run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
-                        design_init=design_init, progress_every=args.progress_every,
-                        quiet=args.quiet, argv=sys.argv[1:] if hasattr(sys, "argv") else [],
-                        devices=args.devices)
+        code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
+                            design_init=design_init, progress_every=args.progress_every,
+                            quiet=args.quiet, argv=argv, devices=args.devices)
+    if code == 0 and args.render:
+        from orchid_jax.render import render_run
+
+        render_run(out, quiet=args.quiet)
+    return code
