@@ -8,6 +8,7 @@ it is the code most likely to need attention on an MJX upgrade; the oracle tests
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
