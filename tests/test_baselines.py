@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from orchid_jax import baselines, cli, io
+from orchid_jax import baselines, cli, io, search_storage
 from orchid_jax.train import TrainConfig, Trainer
 
 TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
@@ -106,7 +106,7 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     before = {t.number: (t.value, t.datetime_complete) for t in study.get_trials()}
     assert len(before) == 2
     ghost = study.ask()  # a worker that asked and was killed before telling
-    ghost.set_user_attr("worker", dict(host=baselines.socket.gethostname(), pid=os.getpid(),
+    ghost.set_user_attr("worker", dict(host=search_storage.socket.gethostname(), pid=os.getpid(),
                                        start="not-this-process", token="dead"))
     assert _cli(["--resume", str(out), "--quiet"]) == 0
     trials = baselines.load_studies(out, 1)[0].get_trials()

@@ -2,7 +2,9 @@
 
 Files in ``--out`` (each written atomically): ``config.json``, ``metrics.csv`` (one row per
 update and seed), ``summary.json``, ``design_seed<k>.xml`` (the final design of seed k as
-MJCF) and ``checkpoint.msgpack`` (final parameters and optimizer state of every seed).
+MJCF) and ``checkpoint.msgpack`` (the whole training state of every seed, rewritten at every
+progress line, from which ``--resume DIR`` continues a killed run; see
+:mod:`orchid_jax.checkpoint`).
 """
 
 from __future__ import annotations
@@ -78,6 +80,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--render", action="store_true",
                    help="at the end, write pictures of the designs and videos of the final "
                         "policies into <out>/render/ (as python -m orchid_jax.render)")
+    d = p.add_argument_group("devices and hosts (see orchid_jax.distributed)")
+    d.add_argument("--devices", type=_positive_int, default=None,
+                   help="split the seeds (for cmaes/random: each batch of candidates) over N "
+                        "devices, one program (default: every device JAX sees, as many as "
+                        "divide the seeds)")
+    d.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="join a multi-process run (jax.distributed) whose process 0 serves "
+                        "at HOST:PORT; or set JAX_COORDINATOR_ADDRESS. Each process trains "
+                        "its share of the seeds and process 0 writes the run directory")
+    d.add_argument("--num-processes", type=_positive_int, default=None, metavar="P",
+                   help="processes of the multi-process run")
+    d.add_argument("--process-id", type=_nonnegative_int, default=None, metavar="I",
+                   help="this process's index, 0 .. P-1")
     b = p.add_argument_group("search baselines (--method cmaes|random; see orchid_jax.baselines)")
     b.add_argument("--population", type=_positive_int, default=6,
                    help="candidate designs per batch and study (one CMA-ES generation), "
@@ -91,10 +106,24 @@ def build_parser() -> argparse.ArgumentParser:
                         "the system's tuned budget when --steps is not given). For the "
                         "baselines --steps is the budget of each candidate (default: the "
                         "system's tuned budget / 8)")
-    b.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the cmaes/random studies in DIR with the settings of its "
-                        "config.json, keeping finished trials; also adds a worker to a "
-                        "study that another process is running")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR with the settings of its config.json (other "
+                        "run flags are ignored): orchid/fixed from its last checkpoint, "
+                        "cmaes/random keeping finished trials (this also adds a worker to a "
+                        "study that another process is running)")
+    b.add_argument("--storage", default=None, metavar="URL",
+                   help="an Optuna database URL (e.g. postgresql://user@host:5432/db) for "
+                        "the studies, shared by workers on one or many machines; a worker "
+                        "joins a study of the same settings already there (default: the "
+                        "journal file <out>/study.journal, one machine). A password in the "
+                        "URL is never written to the run files; PGPASSWORD works too")
+    b.add_argument("--study-name", default=None, metavar="PREFIX",
+                   help="prefix of the study names in --storage (default: the --out "
+                        "directory's name and '/')")
+    b.add_argument("--heartbeat", type=_positive_int, default=10, metavar="S",
+                   help="with --storage: seconds between heartbeats of running trials; a "
+                        "trial without one for 3 x S (its worker died) is re-run by another "
+                        "worker (default: 10)")
     return p
 
 
@@ -173,19 +202,35 @@ def _main(parser, run, argv, interrupted: str):
 
 
 def _run(args, argv) -> int:
+    from orchid_jax import distributed
+
+    distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    if args.resume:
+        from orchid_jax import checkpoint
+
+        setup_compilation_cache()
+        code = checkpoint.resume_cli(args, argv)
+        if code == 0 and args.render:
+            from orchid_jax.render import render_run
+
+            render_run(args.resume, quiet=args.quiet)
+        return code
     cfg = config_from_args(args)
     from orchid_jax.envs import make
+    from orchid_jax.io import check_run_dir
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
-    out = pathlib.Path(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
-                                   f"{cfg.controller}-{args.method}")
+    out = check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
+                                    f"{cfg.controller}-{args.method}")
     setup_compilation_cache()
+    if args.storage and args.method not in ("cmaes", "random"):
+        raise ValueError("--storage applies to --method cmaes|random only")
     if args.render:
         from orchid_jax.render import gl_backend
 
         gl_backend()  # no OpenGL: say so before training, not after
-    if args.method in ("cmaes", "random") or args.resume:
+    if args.method in ("cmaes", "random"):
         from orchid_jax import baselines
 
         code = baselines.run_cli(args, cfg, out, argv)
@@ -194,11 +239,11 @@ def _run(args, argv) -> int:
 
         code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
                             design_init=design_init, progress_every=args.progress_every,
-                            quiet=args.quiet, argv=argv)
+                            quiet=args.quiet, argv=argv, devices=args.devices)
     if code == 0 and args.render:
         from orchid_jax.render import render_run
 
-        render_run(args.resume or out, quiet=args.quiet)
+        render_run(out, quiet=args.quiet)
     return code
 
 

@@ -22,11 +22,13 @@ from typing import Any, Callable, Sequence
 
 import jax
 
+from orchid_jax import distributed
+
 __all__ = ["Compiler", "Program"]
 
 
-def _spec(x):
-    return jax.ShapeDtypeStruct(x.shape, x.dtype)
+def _spec(x, sharding=None):
+    return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
 
 
 @dataclasses.dataclass
@@ -104,21 +106,23 @@ class Compiler:
         with self._lock:
             self._busy = (what, time.perf_counter()) if what else None
 
-    def add(self, name: str, fn: Callable, args: Sequence[Any]) -> Program:
+    def add(self, name: str, fn: Callable, args: Sequence[Any], sharding=None) -> Program:
         """Trace, lower and compile ``fn`` for ``args`` (arrays or ``ShapeDtypeStruct``s).
 
         Args:
           name: for the progress lines.
           fn: a pure function of ``args``.
           args: example arguments; only shapes, dtypes and tree structure matter.
+          sharding: every input and output split along its first axis by this
+            (:func:`orchid_jax.distributed.batch_sharding`); None: one device.
 
         Returns:
           the compiled :class:`Program`.
         """
-        specs = jax.tree.map(_spec, tuple(args))
+        specs = jax.tree.map(lambda x: _spec(x, sharding), tuple(args))
         t = time.perf_counter()
         self._phase(f"tracing the {name}")
-        lowered = jax.jit(fn).lower(*specs)
+        lowered = distributed.jit(fn, sharding).lower(*specs)
         t1 = time.perf_counter()
         self._phase(f"compiling the {name}")
         try:

@@ -10,12 +10,13 @@ import dataclasses
 import pathlib
 import sys
 import time
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import io, plots, programs
+from orchid_jax import checkpoint, distributed, io, plots, programs
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -47,41 +48,77 @@ def first_solved(curve: np.ndarray, threshold: float):
 
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                  design_init=None, progress_every: int = 20, quiet: bool = False,
-                 argv=(), extra_summary=None) -> int:
+                 argv=(), extra_summary=None, resume: bool = False,
+                 devices: Optional[int] = None) -> int:
     """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
+
+    Args:
+      resume: continue the run in ``out`` from its checkpoint (the other arguments must be
+        those of its config.json; see :mod:`orchid_jax.checkpoint`).
+      devices: split the seeds over this many devices (None: all JAX sees, see
+        :func:`orchid_jax.distributed.device_count`); with several processes, each trains
+        its share and process 0 writes the files.
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
+
+    Raises:
+      orchid_jax.io.CheckpointError: ``resume`` with a missing, corrupt or foreign checkpoint.
     """
     t_start = time.perf_counter()
     out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    writer = distributed.is_writer()
+    quiet = quiet or not writer
+    if writer:
+        out.mkdir(parents=True, exist_ok=True)
+    sharding = distributed.batch_sharding(seeds, devices)
     trainer = Trainer(cfg)
     env, space = trainer.env, trainer.space
     keys = seed_keys(base_seed, seeds)
     k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
     v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
                          (seeds, space.size)).astype(np.float32)
-    io.atomic_write_json(out / "config.json", dict(
+    run_config = dict(
         dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
-        num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update, argv=list(argv)))
-
+        num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
+        progress_every=progress_every, argv=list(argv))
     n_up = cfg.num_updates
     clen = chunk_length(n_up, progress_every)
+    done = 0
+    if resume:
+        stored, done = checkpoint.read(out, run_config)
+        if done % clen or done > n_up:
+            raise io.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
+                                     f"end of a chunk of {clen} updates of this run")
+    elif writer:
+        io.atomic_write_json(out / "config.json", run_config)
+
+    def save(state):  # every process gathers, process 0 writes
+        state = distributed.to_host(state)
+        if writer:
+            checkpoint.save(out, state, run_config)
+        return state
+
     if not quiet:
-        print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s), "
-              f"{n_up} updates of {cfg.steps_per_update} env steps each", flush=True)
+        print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s) on "
+              f"{distributed.used(sharding)} device(s), {n_up} updates of "
+              f"{cfg.steps_per_update} env steps each", flush=True)
     # Initialisation and evaluation run seed by seed: their programs serve any seed count.
     with programs.Compiler(quiet=quiet) as comp:
         init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]))
         ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
                                init_fn.out_shapes)
         run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
-                          (ts_spec,))
+                          (ts_spec,), sharding)
         eval_fn = comp.add("evaluation", trainer.evaluate,
                            (init_fn.out_shapes.params, k_eval[0]))
-        ts = jax.tree.map(lambda *xs: jnp.stack(xs),
-                          *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
+        if resume:
+            ts = checkpoint.restore(stored, ts_spec, out)
+        else:
+            ts = jax.tree.map(lambda *xs: jnp.stack(xs),
+                              *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
+        if sharding is not None:
+            ts = distributed.put(jax.tree.map(np.asarray, ts), sharding)
     compile_s = comp.wall_s
 
     def evaluate(params):
@@ -91,15 +128,20 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     names = list(space.names)
     header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
               *LOSS_COLUMNS]
-    rows: list[list] = []
+    rows: list[list] = checkpoint.metrics_rows(out / "metrics.csv", header, done) \
+        if resume else []
     curves = np.full((seeds, n_up), np.nan)
+    for r in rows:
+        curves[r[0], r[1] - 1] = float(r[3] or "nan")
+    if resume and not quiet:
+        print(f"resuming {out} at update {done} of {n_up}", flush=True)
     t_run = time.perf_counter()
-    chunk_times = []
+    chunk_times = [np.nan] * (done // clen)  # wall times before a resume are not known
     good_ts = ts
-    for c in range(n_up // clen):
+    for c in range(done // clen, n_up // clen):
         t = time.perf_counter()
         ts, m = run_fn(ts)
-        m = jax.tree.map(np.asarray, m)  # leaves: (seeds, clen, ...)
+        m = distributed.to_host(m)  # leaves: (seeds, clen, ...)
         chunk_times.append(time.perf_counter() - t)
         elapsed = time.perf_counter() - t_run
         bad = ~m["finite"]
@@ -114,7 +156,10 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              float(m["episode_return"][s, i]), int(m["episodes"][s, i]),
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
-        io.atomic_write_csv(out / "metrics.csv", header, sorted(rows, key=lambda r: (r[1], r[0])))
+        if writer:
+            io.atomic_write_csv(out / "metrics.csv", header,
+                                sorted(rows, key=lambda r: (r[1], r[0])))
+        save(good_ts if bad.any() else ts)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
             what = next((k for k in CHECK_ORDER
@@ -123,12 +168,12 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
                    f"up to update {update - 1} are in {out}. Lower the learning rates "
                    f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
-            _save_checkpoint(out, good_ts, cfg, seeds, base_seed)
-            io.atomic_write_json(out / "summary.json", dict(
-                _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
-                wall_time_s=time.perf_counter() - t_start,
-                compile_time_s=compile_s))
-            plots.write_curves(out)
+            if writer:
+                io.atomic_write_json(out / "summary.json", dict(
+                    _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
+                    wall_time_s=time.perf_counter() - t_start,
+                    compile_time_s=compile_s))
+                plots.write_curves(out)
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
@@ -142,13 +187,15 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
                   f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
     run_s = time.perf_counter() - t_run
+    ts = save(ts)  # on the host from here on
+    if not writer:
+        return 0
     returns = evaluate(ts.params)
     chunk_end_wall = np.repeat(np.cumsum(chunk_times), clen)
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         io.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
-    _save_checkpoint(out, ts, cfg, seeds, base_seed)
     solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
     wall = time.perf_counter() - t_start
     summary = dict(
@@ -162,7 +209,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                                 for i in solved_idx],
         first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
                              for i in solved_idx],
-        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s)
+        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s,
+        resumed_at_update=done if resume else None,
+        devices=distributed.used(sharding), processes=jax.process_count())
     if extra_summary:
         summary.update(extra_summary)
     io.atomic_write_json(out / "summary.json", summary)
@@ -180,12 +229,6 @@ def _summary_base(cfg, trainer, seeds):
                 design_default=space.as_dict(space.default),
                 design_units=dict(zip(space.names, space.units)),
                 solved_threshold=trainer.env.solved_threshold)
-
-
-def _save_checkpoint(out, ts, cfg, seeds, base_seed):
-    tree = {"params": ts.params, "opt_state": ts.opt_state, "key": ts.key, "update": ts.update}
-    io.save_checkpoint(out / "checkpoint.msgpack", tree,
-                       dict(config=dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed))
 
 
 def print_rows(head: list[str], rows: list[list[str]]) -> None:

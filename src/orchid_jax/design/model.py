@@ -72,7 +72,7 @@ class DesignableModel:
         key = bool(jax.config.jax_enable_x64)
         if key not in self._mx:
             with jax.ensure_compile_time_eval():  # first call may be inside a trace
-                self._mx[key] = mjx.put_model(self.mj_model)
+                self._mx[key] = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         return self._mx[key]
 
     def system(self, v) -> mjx.Model:

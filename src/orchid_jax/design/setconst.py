@@ -8,6 +8,7 @@ it is the code most likely to need attention on an MJX upgrade; the oracle tests
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
@@ -31,7 +32,7 @@ def set_const(m: mjx.Model, mj_model: mujoco.MjModel) -> mjx.Model:
     sub = m.body_mass
     for i in range(nbody - 1, 0, -1):
         sub = sub.at[parent[i]].add(sub[i])
-    d = mjx.make_data(m)
+    d = mjx.make_data(m, device=jax.local_devices()[0])
     d = d.replace(qpos=m.qpos0)
     d = mjx.kinematics(m, d)
     d = mjx.com_pos(m, d)
