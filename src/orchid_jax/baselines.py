@@ -775,16 +775,18 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
     if study_name is None:
         study_name = "" if storage is None else f"{out.resolve().name}/"
     out.mkdir(parents=True, exist_ok=True)
-    store = search_storage.Storage(out, storage, heartbeat_s)
     run = dict(dataclasses.asdict(cfg), method=search.method, search=dataclasses.asdict(search))
+    # config.json before the study file: a worker that joins once the study exists finds it
     if not (resume and (out / "config.json").exists()):
         io.atomic_write_json(out / "config.json", dict(
             dataclasses.asdict(cfg), method=search.method, inner_method=cfg.method,
             search=dataclasses.asdict(search),
             seeds=search.seeds, base_seed=search.base_seed, num_updates=cfg.num_updates,
-            steps_per_update=cfg.steps_per_update, storage=store.label,
+            steps_per_update=cfg.steps_per_update,
+            storage=STORAGE_FILE if storage is None else search_storage.redact(storage),
             study_name=study_name, heartbeat_s=heartbeat_s,
             argv=search_storage.redact_argv(argv), **(extra_config or {})))
+    store = search_storage.Storage(out, storage, heartbeat_s)
     s = _Search(cfg, search, out, quiet=quiet, storage=store, study_name=study_name, run=run,
                 devices=devices)
     s.extra_summary = dict(extra_summary or {})
