@@ -4,8 +4,9 @@ modules that ask for it.
 
 Compiling dominates the suite. ``--xla_backend_optimization_level=0`` roughly halves XLA's
 compile time of the training programs here, and makes their (short) runs slower
-(benchmarks/RESULTS.md); it does not change what the programs compute: the oracle tests pass
-at the same tolerances with it. Set ``ORCHID_TEST_XLA_OPT=1`` to test with the optimisations.
+(benchmarks/RESULTS.md); LLVM's optimisations do not change the arithmetic XLA asks for, and
+the oracle tests hold at the same tolerances with it. Set ``ORCHID_TEST_XLA_OPT=1`` to test
+with the optimisations.
 """
 
 import os
