@@ -112,14 +112,14 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                           (ts_spec,), sharding)
         eval_fn = comp.add("evaluation", trainer.evaluate,
                            (init_fn.out_shapes.params, k_eval[0]))
-        if resume:
-            ts = checkpoint.restore(stored, ts_spec, out)
-        else:
-            ts = jax.tree.map(lambda *xs: jnp.stack(xs),
-                              *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
-        if sharding is not None:
-            ts = distributed.put(jax.tree.map(np.asarray, ts), sharding)
     compile_s = comp.wall_s
+    if resume:
+        ts = checkpoint.restore(stored, ts_spec, out)
+    else:
+        ts = jax.tree.map(lambda *xs: jnp.stack(xs),
+                          *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
+    if sharding is not None:
+        ts = distributed.put(jax.tree.map(np.asarray, ts), sharding)
 
     def evaluate(params):
         return np.stack([np.asarray(eval_fn(jax.tree.map(lambda x: x[s], params), k_eval[s]))
