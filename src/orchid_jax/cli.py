@@ -10,11 +10,8 @@ progress line, from which ``--resume DIR`` continues a killed run; see
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import os
 import pathlib
 import sys
-import time
 
 import numpy as np
 
