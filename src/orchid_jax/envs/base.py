@@ -147,11 +147,7 @@ class Env:
             the observations read only those, so a second compiled forward pass is saved.
         """
         qpos, qvel = self._init_q(key, sys)
-        # this process's device: MJX's default, jax.devices()[0], is process 0's
-        data = mjx.make_data(sys, device=jax.local_devices()[0])
-        data = data.replace(qpos=qpos.astype(data.qpos.dtype), qvel=qvel.astype(data.qvel.dtype))
-        if forward:
-            data = mjx.forward(sys, data)
+        data = self._initial_data(sys, qpos, qvel, forward)
         obs = self._obs(data)
         zero = jnp.zeros((), data.qpos.dtype)
         false = jnp.zeros((), bool)
@@ -174,10 +170,7 @@ class Env:
         if action.shape != (self.action_size,):
             raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
                              f"got {action.shape}")
-        data = state.data.replace(ctrl=action.astype(state.data.ctrl.dtype))
-        data = self._apply_forces(sys, data)
-        data = mjx.step(with_flags(sys, self.step_flags), data)
-        data = self._post_step(sys, data)
+        data = self._advance(sys, state.data, action)
         obs = self._obs(data)
         terminated = self._terminated(obs)
         reward = self._reward(state.obs, obs, action, terminated).astype(obs.dtype)
@@ -186,6 +179,22 @@ class Env:
         info = dict(state.info, t=t, prev_obs=state.obs)
         return State(data=data, obs=obs, reward=reward, terminated=terminated,
                      truncated=truncated, info=info)
+
+    # -- the physics (a system not stepped by MJX overrides these two) ------------------
+
+    def _initial_data(self, sys, qpos, qvel, forward: bool):
+        """The data of a fresh episode at ``(qpos, qvel)`` (see :meth:`reset`)."""
+        # this process's device: MJX's default, jax.devices()[0], is process 0's
+        data = mjx.make_data(sys, device=jax.local_devices()[0])
+        data = data.replace(qpos=qpos.astype(data.qpos.dtype), qvel=qvel.astype(data.qvel.dtype))
+        return mjx.forward(sys, data) if forward else data
+
+    def _advance(self, sys, data, action):
+        """The data one control step after ``data`` under ``action`` (see :meth:`step`)."""
+        data = data.replace(ctrl=action.astype(data.ctrl.dtype))
+        data = self._apply_forces(sys, data)
+        data = mjx.step(with_flags(sys, self.step_flags), data)
+        return self._post_step(sys, data)
 
     # -- per-system hooks ----------------------------------------------------------------
 

@@ -3,7 +3,8 @@
 The trainer, the command line, the run files and the search baselines do not need MJX's
 physics to be tested, but every MJX program costs tens of seconds to compile on a small
 CPU. This system has the full :class:`~orchid_jax.envs.base.Env` contract (design space,
-``system``/``reset``/``step``, MJCF export, PID wiring) with a step written by hand.
+``system``/``reset``/``step``, MJCF export, PID wiring); only its model (the mass) and its
+step (``Env._initial_data``/``_advance``) are written by hand instead of MJX's.
 
 State: position x [m] and velocity x_dot [m/s] of a point mass on a rail. Observation:
 ``[x, x_dot]``. Action: one value in [-1, 1], a force of 2 N per unit.
@@ -25,7 +26,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from orchid_jax.design import Mass
-from orchid_jax.envs.base import Env, State
+from orchid_jax.envs.base import Env
 
 FORCE = 2.0
 RAIL = 2.0
@@ -79,33 +80,16 @@ class Fast(Env):
         """The force on the mass [N] for an action."""
         return FORCE * jnp.clip(action, -1.0, 1.0)
 
-    def reset(self, sys: FastModel, key, forward: bool = True) -> State:
-        qpos, qvel = self._init_q(key, sys)
+    def _initial_data(self, sys: FastModel, qpos, qvel, forward: bool) -> FastData:
         dtype = jnp.result_type(float)
-        data = FastData(qpos=qpos.astype(dtype), qvel=qvel.astype(dtype),
+        return FastData(qpos=qpos.astype(dtype), qvel=qvel.astype(dtype),
                         ctrl=jnp.zeros((1,), dtype))
-        obs = self._obs(data)
-        zero, false = jnp.zeros((), dtype), jnp.zeros((), bool)
-        return State(data=data, obs=obs, reward=zero, terminated=false, truncated=false,
-                     info={"t": jnp.zeros((), jnp.int32), "prev_obs": obs})
 
-    def step(self, sys: FastModel, state: State, action) -> State:
-        action = jnp.asarray(action)
-        if action.shape != (self.action_size,):
-            raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
-                             f"got {action.shape}")
-        d = state.data
+    def _advance(self, sys: FastModel, d: FastData, action) -> FastData:
         force = self._force(action).astype(d.qvel.dtype)
         qvel = d.qvel + self.dt * force / sys.mass.astype(d.qvel.dtype)
-        data = FastData(qpos=d.qpos + self.dt * qvel, qvel=qvel, ctrl=action.astype(d.qvel.dtype))
-        obs = self._obs(data)
-        terminated = self._terminated(obs)
-        t = state.info["t"] + 1
-        truncated = jnp.logical_and(t >= self.episode_length, jnp.logical_not(terminated))
-        return State(data=data, obs=obs, reward=self._reward(state.obs, obs, action,
-                                                             terminated),
-                     terminated=terminated, truncated=truncated,
-                     info=dict(state.info, t=t, prev_obs=state.obs))
+        return FastData(qpos=d.qpos + self.dt * qvel, qvel=qvel,
+                        ctrl=action.astype(d.qvel.dtype))
 
     def _obs(self, data):
         return jnp.concatenate([data.qpos, data.qvel])
