@@ -4,8 +4,9 @@ A *cell* is one (system, controller, method[, variant]) trained for all seeds by
 library's own command line (``python -m orchid_jax.train ...``, run in-process), into
 ``results/raw/<mode>/<cell>/`` (the run files: config.json, metrics.csv, summary.json,
 design_seed<k>.xml, checkpoint.msgpack). That directory is the cache: a cell whose
-summary.json says ``status: ok`` and records the same budget and training configuration
-(``TrainConfig`` as the library builds it today) is not run again; a
+summary.json says ``status: ok`` and records the same budget, training configuration
+(``TrainConfig`` as the library builds it today) and design space (bounds and default) is not
+run again; a
 cmaes/random cell interrupted half-way is continued with ``--resume``. Quick and full
 results live apart (``raw/quick`` and ``raw/full``), so a full run never reuses a quick cell,
 and every table and plot says which mode it shows.
@@ -38,9 +39,13 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 RESULTS = REPO / "results"
 
 ENVS = ("cartpole", "pendulum", "mountain_car", "balancer")
-METHODS = ("fixed", "cmaes", "random", "orchid")
+METHODS = ("fixed", "cmaes", "random", "orchid", "recommended")
 METHOD_LABEL = {"fixed": "fixed (A2C/PID)", "cmaes": "CMA-ES", "random": "random search",
-                "orchid": "ORCHID"}
+                "orchid": "ORCHID", "recommended": "recommended"}
+#: "recommended": the library's defaults exactly as a user gets them (``python -m
+#: orchid_jax.train --env E --controller C``: no method or estimator flag), same budget B and
+#: seeds as fixed and orchid.
+RECOMMENDED = "recommended"
 #: the estimator of "orchid" cells: the paper's (the claims are about the paper's method)
 PAPER_ESTIMATOR = "orchid"
 SEEDS = {"full": 10, "quick": 3}
@@ -106,25 +111,39 @@ def train_config(mode: str, cell: Cell) -> dict:
     from orchid_jax.train import TrainConfig
 
     b = budget(mode, cell)
-    estimator, conditioned = VARIANTS[cell.variant]
-    over = dict(total_steps=b["steps"], estimator=estimator, critic_conditioning=conditioned)
+    over = dict(total_steps=b["steps"])
+    if cell.method != RECOMMENDED:
+        estimator, conditioned = VARIANTS[cell.variant]
+        over.update(estimator=estimator, critic_conditioning=conditioned)
     for flag, field in (("num-envs", "num_envs"), ("eval-episodes", "eval_episodes")):
         if flag in b:
             over[field] = b[flag]
-    method = "fixed" if cell.method in ("cmaes", "random") else cell.method
-    cfg = TrainConfig.for_env(cell.env, cell.controller, method=method, **over)
+    if cell.method != RECOMMENDED:
+        over["method"] = "fixed" if cell.method in ("cmaes", "random") else cell.method
+    cfg = TrainConfig.for_env(cell.env, cell.controller, **over)
     d = dataclasses.asdict(cfg)
     d["pid_init_gains"] = list(d["pid_init_gains"])
     return d
 
 
+def design_space(env: str) -> dict:
+    """The system's design space as a cell records it: a cell trained with other bounds (or
+    another default) is stale and trained again."""
+    from orchid_jax.envs import make
+
+    sp = make(env).design_space
+    return dict(names=list(sp.names), default=[float(x) for x in sp.default],
+                lower=[float(x) for x in sp.lower], upper=[float(x) for x in sp.upper])
+
+
 def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool) -> list[str]:
     b = budget(mode, cell)
-    argv = ["--env", cell.env, "--controller", cell.controller, "--method", cell.method]
-    estimator, conditioned = VARIANTS[cell.variant]
-    argv += ["--estimator", estimator]
-    if not conditioned:
-        argv.append("--no-critic-design")
+    argv = ["--env", cell.env, "--controller", cell.controller]
+    if cell.method != RECOMMENDED:
+        estimator, conditioned = VARIANTS[cell.variant]
+        argv += ["--method", cell.method, "--estimator", estimator]
+        if not conditioned:
+            argv.append("--no-critic-design")
     for k, v in b.items():
         argv += [f"--{k}", str(v)]
     argv += ["--out", _rel(out), "--progress-every", "10"]
@@ -153,7 +172,8 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
         return None
     exp = s.get("experiment") or {}
     if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
-            or exp.get("train_config") != train_config(mode, cell)):
+            or exp.get("train_config") != train_config(mode, cell)
+            or exp.get("design_space") != design_space(cell.env)):
         return None
     return s
 
@@ -163,7 +183,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     cached = load_cell(results, mode, cell)
     if cached is not None:
         return cached
-    from orchid_jax import baselines, cli
+    from orchid_jax import baselines, cli, io
 
     out = cell_dir(results, mode, cell)
     resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell)
@@ -172,6 +192,8 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     else:
         if out.exists():
             shutil.rmtree(out)
+        out.mkdir(parents=True)
+        io.atomic_write_json(out / "design_space.json", design_space(cell.env))
         argv = argv_for(mode, cell, out, quiet)
     cmd = "python -m orchid_jax.train " + " ".join(shlex.quote(a) for a in argv)
     print(f"[{mode}] {cell.name}: {cmd}", flush=True)
@@ -192,11 +214,10 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     s = json.loads((out / "summary.json").read_text())
     s["experiment"] = dict(mode=mode, cell=dataclasses.asdict(cell), budget=budget(mode, cell),
                            train_config=train_config(mode, cell),
+                           design_space=design_space(cell.env),
                            command="python -m orchid_jax.train " + " ".join(
                                shlex.quote(a) for a in argv_for(mode, cell, out, quiet)),
                            script_wall_s=time.perf_counter() - t)
-    from orchid_jax import io
-
     io.atomic_write_json(out / "summary.json", s)
     return s
 
@@ -207,6 +228,11 @@ def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell) -> bool:
     except (OSError, ValueError):
         return False
     if not (out / "study.journal").exists():
+        return False
+    try:
+        if json.loads((out / "design_space.json").read_text()) != design_space(cell.env):
+            return False    # searched other bounds: start again
+    except (OSError, ValueError):
         return False
     b = budget(mode, cell)
     s = cfg.get("search", {})

@@ -262,3 +262,57 @@ def test_step_rejects_wrong_action_shape(name):
         assert f"({n},)" in msg and str(shape) in msg, msg
     with pytest.raises(ValueError, match=re.escape(f"({n},)")):
         jax.eval_shape(jax.jit(env.step), sys, state, jnp.zeros((n + 2,)))
+
+
+def _balancer_compiled(v):
+    import mujoco
+
+    from orchid_jax.envs import make
+
+    return mujoco.MjModel.from_xml_string(make("balancer").to_mjcf(np.asarray(v, np.float64)))
+
+
+def test_balancer_chassis_bound_is_the_drives_torque_budget():
+    """The chassis upper bound is what the motors' continuous torque (half the model's peak)
+    can accelerate at g tan(pitch limit), with the wheels and the longest upright on board;
+    every quantity is read from MuJoCo's compile of the model, not from the docstring."""
+    import mujoco
+
+    from orchid_jax.envs import balancer, make
+
+    space = make("balancer").design_space
+    i_len, i_mass = space.names.index("upright_length"), space.names.index("chassis_mass")
+    m = _balancer_compiled(np.where(np.arange(2) == i_len, space.upper, space.lower))
+    peak = float(m.actuator_gear[0, 0]) * float(m.actuator_ctrlrange[0, 1])
+    radius = 1.0 / float(m.wrap_prm[m.tendon_adr[0]])
+    g = -float(m.opt.gravity[2])
+    budget = 0.5 * peak / (radius * g * np.tan(balancer.PITCH_LIMIT))
+    body = lambda name: m.body_mass[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)]
+    on_board = body("axle") + body("upright")
+    assert space.upper[i_mass] <= budget - on_board + 1e-9
+    assert space.upper[i_mass] > budget - on_board - 0.01    # the budget, not a looser bound
+
+
+def test_balancer_short_upright_heavy_chassis_falls_slowest():
+    """The docstring's reason why the upright's lower bound is a specification: the unforced
+    model's linearised growth rate is lowest at the short-upright, heavy-chassis corner."""
+    import mujoco
+
+    from orchid_jax.envs import make
+
+    space = make("balancer").design_space
+
+    def growth(v):
+        m = _balancer_compiled(v)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        a = np.zeros((2 * m.nv, 2 * m.nv))
+        mujoco.mjd_transitionFD(m, d, 1e-6, True, a, None, None, None)
+        return np.log(np.max(np.abs(np.linalg.eigvals(a)))) / m.opt.timestep
+
+    corner = growth([space.lower[0], space.upper[1]])
+    others = [growth(v) for v in ([space.default[0], space.default[1]],
+                                  [space.upper[0], space.upper[1]],
+                                  [space.lower[0], space.lower[1]],
+                                  [0.12, space.lower[1]])]
+    assert corner > 0 and corner < min(others)

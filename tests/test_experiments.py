@@ -3,6 +3,7 @@ script's --quick end to end (slow)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pathlib
@@ -41,7 +42,8 @@ def fake_summary(mode, cell, returns, design=None, solved_at=None, wall=100.0):
              first_solved_env_steps=[None if solved_at is None else 500] * n,
              first_solved_wall_s=[solved_at] * n, wall_time_s=wall, compile_time_s=10.0,
              experiment=dict(mode=mode, cell=vars(cell), budget=common.budget(mode, cell),
-                             train_config=common.train_config(mode, cell)))
+                             train_config=common.train_config(mode, cell),
+                             design_space=common.design_space(cell.env)))
     if cell.method in ("cmaes", "random"):
         s.update(search_wall_s=wall * 3, refit=dict(wall_s=wall), env_steps_per_seed=[4000] * n,
                  wall_time_s=wall * 4)
@@ -88,6 +90,28 @@ def test_cache_keys_on_mode_and_budget(tmp_path):
     s["experiment"]["train_config"]["lr_actor"] *= 2
     put(tmp_path, "quick", cell, s)
     assert common.load_cell(tmp_path, "quick", cell) is None  # retuned defaults: rerun
+    s = fake_summary("quick", cell, [1.0])
+    s["experiment"]["design_space"]["upper"][0] *= 2
+    put(tmp_path, "quick", cell, s)
+    assert common.load_cell(tmp_path, "quick", cell) is None  # other bounds: rerun
+
+
+def test_recommended_cell_runs_the_library_defaults():
+    """The recommended method is the user's command: no method or estimator flag, the
+    system's tuned configuration with the cell's budget."""
+    from orchid_jax.train import TrainConfig
+
+    for env in common.ENVS:
+        for ctrl in common.controllers(env):
+            cell = Cell(env, ctrl, "recommended")
+            argv = common.argv_for("full", cell, tmp := pathlib.Path("x"), True)
+            assert "--method" not in argv and "--estimator" not in argv
+            assert "--no-critic-design" not in argv
+            want = dataclasses.asdict(TrainConfig.for_env(env, ctrl))
+            got = common.train_config("full", cell)
+            assert got["estimator"] == want["estimator"] and got["method"] == want["method"]
+            assert got["total_steps"] == want["total_steps"] == common.base_budget(env, ctrl)
+            assert str(tmp) in argv
 
 
 def test_budgets_are_fair_by_construction():

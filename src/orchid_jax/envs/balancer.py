@@ -15,12 +15,29 @@ Termination: |pitch| > 0.4 rad (the robot is falling) or |x| > 2 m (off the test
 Truncation: 1000 steps (20 s), so returns reach about 1000 as in the paper.
 Solved: an evaluation return >= 900 (90 % of the alive steps).
 
-Design (SI units; motor and wheel fixed, as in the paper):
+Design (SI units; motor and wheel fixed, as in the paper). The bounds are what a build of
+the paper's robot allows, not what keeps the optimiser inside the box:
+
+- ``chassis_mass`` in [0.10, 0.54] kg, default 0.226 (the real robot).
+  Lower: the printed frame, the two gearmotors and the driver/IMU board, powered through a
+  tether (no battery on board), weigh about 0.1 kg. Upper: the drive's torque budget. To
+  recover from the termination pitch the wheels must accelerate the whole robot at
+  g tan(0.4 rad) = 4.15 m/s^2 (the acceleration that keeps the centre of mass over the axle
+  at that pitch), from the motors' continuous torque, which for small brushed gearmotors is
+  about half of the 0.2 N m stall torque the model uses as its peak: total mass
+  <= 0.1 N m / (0.035 m * 4.15 m/s^2) = 0.689 kg. Less the wheels (0.06 kg) and the longest
+  upright (0.086 kg) that leaves 0.543 kg for chassis and battery, rounded down to 0.54.
+  (0.6 kg, the bound before, was the stall torque with no margin for the upright.)
 - ``upright_length`` in [0.08, 0.40] m, default 0.28 (the real robot); its mass follows at
-  the default density (0.06 kg at 0.28 m). Below 8 cm there is no room for the electronics;
-  40 cm is the printer's build height.
-- ``chassis_mass`` in [0.10, 0.60] kg, default 0.226 (the real robot): the bare frame with
-  motors weighs about 0.1 kg; above 0.6 kg the 0.2 N m motors stall under load.
+  the default density (0.06 kg at 0.28 m). Upper: 40 cm is the printer's build height (the
+  upright is printed in one piece). Lower: the specification, not the physics: the robot is
+  built to balance an upright, and 8 cm is the shortest printed one that still carries its
+  mounting boss. Nothing in the model penalises a shorter one: with the chassis centred on
+  the axle a short upright and a heavy chassis fall most slowly (the unforced model's
+  linearised growth rate is 4.7 /s at 8 cm and 0.54 kg, 7.0 /s at the default, 8.7 /s at
+  12 cm and 0.1 kg; ``mujoco.mjd_transitionFD`` at the upright state), so a design that ends
+  at 8 cm has met the specification, and the motor's speed does not bound it either: the
+  slower the fall, the slower the wheels need to turn to catch it.
 """
 
 from __future__ import annotations
@@ -42,9 +59,12 @@ class Balancer(Env):
     episode_length = 1000
     design_params = (
         Length("upright_length", "upright", 0.08, 0.40, mass="density",
-               reason="below 8 cm no room for the electronics; 40 cm is the build height"),
-        Mass("chassis_mass", "chassis", 0.10, 0.60,
-             reason="the bare frame with motors is ~0.1 kg; above 0.6 kg the motors stall"),
+               reason="the specification: the shortest printed upright with its mounting boss is "
+                      "8 cm; 40 cm is the printer's build height"),
+        Mass("chassis_mass", "chassis", 0.10, 0.54,
+             reason="frame, gearmotors and board ~0.1 kg; above 0.54 kg (with the wheels and "
+                    "the longest upright) the motors' continuous torque cannot accelerate the "
+                    "robot at g tan(0.4 rad)"),
     )
     pid_obs_index = (2,)
     pid_reference = (0.0,)
