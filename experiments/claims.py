@@ -14,6 +14,12 @@ every cell can already fail), otherwise quick mode, labelled as such:
 4. ORCHID moves the balancer's design toward a shorter upright and a heavier chassis
    (median final design vs the default, for each controller).
 
+Beside the paper's claims, for the library's own defaults (``recommended``, the command a
+user runs): its median final return against fixed, CMA-ES and random search per group (with
+the per-seed spread), and its time to solved (wall s and env steps) against the two searches,
+with the goals the library aims at (highest median everywhere, solved everywhere, at most a
+third of a search's env steps).
+
 Where a claim fails the section gives the numbers and a diagnosis computed from them
 (saturation at the solved threshold, how far ORCHID's design moved, convergence counts).
 
@@ -305,8 +311,11 @@ def _balancer_other_estimators(results, mode, space, truth_longer: bool) -> list
     not the paper's method, so not part of the verdict."""
     rows, paper_way = [], []
     m_hi = dict(zip(space.names, space.upper))["chassis_mass"]
-    for variant in ("analytic", "complete", "hybrid"):
-        s = common.load_cell(results, mode, Cell("balancer", "mlp", "orchid", variant))
+    others = [(v, Cell("balancer", "mlp", "orchid", v)) for v in ("analytic", "complete",
+                                                                  "hybrid")]
+    others += [(f"recommended ({c})", Cell("balancer", c, "recommended")) for c in ("mlp", "pid")]
+    for variant, cell in others:
+        s = common.load_cell(results, mode, cell)
         if s is None:
             continue
         d_len, d_mass, cols = _balancer_move(s, space)
@@ -318,8 +327,9 @@ def _balancer_other_estimators(results, mode, space, truth_longer: bool) -> list
     if not rows:
         return []
     out = ["With the ablation's other design estimators (MLP controller, "
-           "`results/ablation.md`; not the paper's method, so not part of the verdict):", "",
-           "| estimator | upright length | chassis mass | chassis at its upper bound "
+           "`results/ablation.md`) and the library's defaults (`recommended`, both controllers); "
+           "not the paper's method, so not part of the verdict:", "",
+           "| estimator / method | upright length | chassis mass | chassis at its upper bound "
            f"({1000 * m_hi:.0f} g) | median final return |", "|---|---|---|---|---|", *rows, ""]
     if paper_way:
         local = (", although the true gradient at the default design favours a longer upright "
@@ -382,6 +392,103 @@ def estimators(results):
     return out + [""]
 
 
+BASELINES = ("fixed", "cmaes", "random")
+#: the goal for the library's defaults: at most this fraction of a search baseline's env steps
+STEP_FRACTION = 1 / 3
+
+
+def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
+    """The library's defaults (``recommended``) against fixed, CMA-ES and random search: median
+    final return with the per-seed spread, and time to solved (wall s and env steps) against
+    the two searches, with the three goals (highest median, solved, <= 1/3 of the steps)."""
+    groups = [(e, c) for e in common.ENVS for c in common.controllers(e)]
+    methods = ("recommended", *BASELINES, "orchid")
+    cells = [Cell(e, c, m) for e, c in groups for m in methods]
+    mode, got = pick(results, cells)
+    ret_rows, time_rows, notes = [], [], []
+    best = solved = fewer = done = 0
+    for e, c in groups:
+        cs = {m: got[Cell(e, c, m)] for m in methods}
+        if any(cs[m] is None for m in ("recommended", *BASELINES)):
+            ret_rows.append(f"| {e} | {c} | pending |" + " |" * 5)
+            time_rows.append(f"| {e} | {c} | pending | | | | |")
+            continue
+        done += 1
+        r = {m: returns(s) for m, s in cs.items() if s is not None}
+        med = {m: float(np.median(x)) for m, x in r.items()}
+        thr = cs["recommended"]["solved_threshold"]
+
+        def spread(m):
+            if m not in r:
+                return "pending"
+            q = np.percentile(r[m], [0, 25, 75, 100])
+            return (f"{med[m]:.1f} [{q[1]:.1f}–{q[2]:.1f}; {q[0]:.1f}–{q[3]:.1f}] "
+                    f"({int((r[m] >= thr).sum())}/{r[m].size})")
+
+        rivals = [m for m in BASELINES]
+        top = all(med["recommended"] > med[m] for m in rivals)
+        ok_solved = med["recommended"] >= thr
+        best += top
+        solved += ok_solved
+        ret_rows.append(f"| {e} | {c} | " + " | ".join(spread(m) for m in methods) +
+                        f" | {'yes' if top else 'no'} |")
+        conv = {m: convergence(cs[m]) for m in ("recommended", "cmaes", "random")}
+        rc = conv["recommended"]
+        frac = {m: rc["steps"] / conv[m]["steps"] for m in ("cmaes", "random")}
+        converged = 2 * rc["reached"] >= rc["n"]
+        ok_steps = converged and all(f <= STEP_FRACTION for f in frac.values())
+        fewer += ok_steps
+        fmt_c = lambda x: (f"{x['wall']:.1f} s, {x['steps']:.3g} steps "
+                           f"({x['reached']}/{x['n']})")
+        time_rows.append(f"| {e} | {c} | {fmt_c(rc)} | {fmt_c(conv['cmaes'])} | "
+                         f"{fmt_c(conv['random'])} | {frac['cmaes']:.2f} / {frac['random']:.2f}"
+                         f" | {'yes' if ok_steps else 'no'} |")
+        why = []
+        if not top:
+            beat = [m for m in rivals if med[m] >= med["recommended"]]
+            why.append("median " + f"{med['recommended']:.1f} not above " + ", ".join(
+                f"{m} {med[m]:.1f}" for m in beat))
+        if not ok_solved:
+            why.append(f"median final return {med['recommended']:.1f} below the solved "
+                       f"threshold {thr:g}")
+        if not converged:
+            why.append(f"reached the threshold in training in {rc['reached']}/{rc['n']} seeds, "
+                       "so its time to solved is mostly the end of its budget")
+        elif not ok_steps:
+            why.append("needed " + " and ".join(f"{frac[m]:.2f}x {m}'s env steps"
+                                                for m in ("cmaes", "random")))
+        if why:
+            shift, names = design_shift(cs["recommended"])
+            why.append("its design moved a median " + ", ".join(
+                f"{x:.0f} % of the {n} range" for x, n in zip(shift, names)))
+            notes.append(f"{e}/{c}: " + "; ".join(why))
+    n = len(groups)
+    goal = lambda k: "met" if k == n else (f"{k} of {done}" + (f" ({n - done} pending)"
+                                                                if done < n else ""))
+    out = ["### 5. The library's recommended defaults against fixed, CMA-ES and random search: "
+           f"{label(mode, 'all three goals met' if best == solved == fewer == n else 'goals not all met')}",
+           "", "`recommended` is `python -m orchid_jax.train --env E --controller C` with no "
+           "method or estimator flag (the library's tuned defaults), the same budget B and seeds "
+           "as fixed and ORCHID, i.e. a quarter of a search baseline's env steps. Goals: the "
+           "highest median final return in every group (strictly above fixed, CMA-ES and random "
+           f"search): **{goal(best)}**; a median final return at the solved threshold: "
+           f"**{goal(solved)}**; solved in training (at least half of the seeds) with at most "
+           f"a third of CMA-ES's and random search's env steps: **{goal(fewer)}**.", "",
+           "Final return: median [q25–q75; min–max] over seeds (seeds at or above the solved "
+           "threshold).", "",
+           "| system | controller | " + " | ".join(methods) + " | highest median |",
+           "|---" * (len(methods) + 3) + "|", *ret_rows, "",
+           "Time to solved (Table I's definition: mean over seeds of the wall seconds and env "
+           "steps to the solved threshold in training, the end of the budget for seeds that "
+           "never reach it; reached/seeds in brackets):", "",
+           "| system | controller | recommended | CMA-ES | random | recommended's env steps / "
+           "CMA-ES's / random's | <= 1/3 and solved |", "|---|---|---|---|---|---|---|",
+           *time_rows, ""]
+    if notes:
+        out += ["Where it falls short, from the numbers:", ""] + [f"- {x}." for x in notes] + [""]
+    return out
+
+
 def _balancer_truth(results) -> dict:
     """The finite-difference design gradient of the balancer at its default design, per
     policy, from the design-gradient check's cache (empty when it has not been run)."""
@@ -406,7 +513,7 @@ def build(results: pathlib.Path) -> str:
              "full mode (the rest are pending), else the quick-mode ones (labelled). Do not edit "
              "this section by hand; "
              "rerun `python experiments/claims.py`.", ""]
-    for fn in (claim1, claim2, claim3, claim4, estimators):
+    for fn in (claim1, claim2, claim3, claim4, recommended, estimators):
         parts += fn(results)
     parts.append(END)
     return "\n".join(parts)

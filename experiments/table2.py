@@ -15,10 +15,9 @@ within 0.4 rad and axle within 2 m). The same random push times, signs and initi
 are used for every design (common random numbers). The paper's prototype success rates
 (7 % vs 83 %) were measured on the real robot, so they are beside, not comparable.
 
-With the MLP controller the table also has ORCHID trained with the library's default
-balancer estimator ("analytic", the ablation's cell ``balancer-mlp-orchid-analytic``), which
-moves the design the paper's way (shorter upright, heavier chassis) where the paper's
-estimator does not.
+Each controller also has a ``recommended`` row: the library's defaults as a user runs them
+(``python -m orchid_jax.train --env balancer --controller C``; the "analytic" design
+estimator, see ``orchid_jax.train.RECOMMENDED_ESTIMATOR``), fig3's ``recommended`` cells.
 
     python experiments/table2.py [--quick]     # quick: the PID cells only
 """
@@ -43,19 +42,13 @@ PUSHES, PUSH_STEPS = 3, 5
 EPISODES = {"full": 32, "quick": 4}
 PAPER = dict(fixed=dict(chassis_mass=226, upright_length=28, reward=102, success=7),
              orchid=dict(chassis_mass=404, upright_length=17, reward=967, success=83))
-LABELS = {"fixed": "default (fixed)", "orchid": "ORCHID",
-          "orchid-analytic": "ORCHID, analytic estimator"}
+LABELS = {"fixed": "default (fixed)", "orchid": "ORCHID (paper's estimator)",
+          "recommended": "recommended (library defaults)"}
 
 
 def cells_for(ctrls):
-    """The table's rows: default and ORCHID per controller, and ORCHID with the library's
-    balancer estimator for the MLP."""
-    out = []
-    for c in ctrls:
-        out += [Cell(ENV, c, "fixed"), Cell(ENV, c, "orchid")]
-        if c == "mlp":
-            out.append(Cell(ENV, c, "orchid", "analytic"))
-    return out
+    """The table's rows: default, ORCHID and recommended per controller."""
+    return [Cell(ENV, c, m) for c in ctrls for m in ("fixed", "orchid", "recommended")]
 
 
 def row_name(cell: Cell) -> str:
@@ -145,7 +138,7 @@ def report(args, ctrls, wall_s, surv):
               "paper: mass / length / reward |", "|---|---|---|---|---|---|"]
     for cell, s in loaded.items():
         c, label = cell.controller, LABELS[row_name(cell)]
-        p = PAPER[cell.method]
+        p = PAPER["fixed" if cell.method == "fixed" else "orchid"]
         paper = f"{p['chassis_mass']} g / {p['upright_length']} cm / {p['reward']}"
         if s is None:
             lines.append(f"| {c} | {label} | pending | | | {paper} |")
@@ -161,7 +154,7 @@ def report(args, ctrls, wall_s, surv):
               f"{PUSH_STEPS} steps (0.1 s), random instants in [2 s, 18 s] and signs; "
               f"{EPISODES[args.mode]} episodes per seed and impulse. Survival: % of episodes "
               "that never terminate (all seeds pooled). Paper: % of successful runs of the "
-              "real prototype (7 % default, 83 % ORCHID).", "",
+              "real prototype (7 % default, 83 % ORCHID's design).", "",
               "| controller | design | " + " | ".join(f"{i:g} N s" for i in IMPULSES) + " |",
               "|---|---|" + "---|" * len(IMPULSES)]
     for cell in loaded:

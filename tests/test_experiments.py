@@ -183,18 +183,20 @@ def test_reports_write_plots_and_tables_from_cells(tmp_path):
     assert "| balancer | pid | orchid | 3 | 120.0 |" in md
 
 
-def test_table2_rows_include_the_analytic_orchid_cell(tmp_path):
+def test_table2_rows_include_the_recommended_cell(tmp_path):
     populate(tmp_path, "full")
-    cell = Cell("balancer", "mlp", "orchid", "analytic")
+    cell = Cell("balancer", "mlp", "recommended")
     put(tmp_path, "full", cell, fake_summary("full", cell, [900.0] * 3, np.array([0.2, 0.5])))
     alive = np.zeros((len(table2.IMPULSES), 3, 4))
     alive[0, :, :3] = 1.0  # 75 % survive without a push, none with one
     args = types.SimpleNamespace(results=tmp_path, mode="full", argv=[])
     table2.report(args, ("pid", "mlp"), 1.0, {cell: (alive, None)})
     md = (tmp_path / "table2.md").read_text()
-    assert "| mlp | ORCHID, analytic estimator | 500 [500–500] | 20.0 [20.0–20.0] | 900.0" in md
-    assert "| mlp | ORCHID, analytic estimator | 75 % | 0 % |" in md
-    assert "| pid | ORCHID | pending |" in md  # no survival computed for it here
+    assert ("| mlp | recommended (library defaults) | 500 [500–500] | 20.0 [20.0–20.0] | 900.0"
+            in md)
+    assert "| mlp | recommended (library defaults) | 75 % | 0 % |" in md
+    assert "| pid | ORCHID (paper's estimator) | pending |" in md  # no survival computed here
+    assert "| pid | recommended (library defaults) | pending |" in md  # no cell yet
 
 
 def test_one_system_at_a_time_keeps_the_other_rows(tmp_path):
@@ -238,3 +240,29 @@ def test_claim2_does_not_count_unconverged_runs_as_evidence(tmp_path):
             path.write_text(json.dumps(s))
     c2 = claims.build(tmp_path).split("### 2.")[1].split("### 3.")[0]
     assert "**not shown" in c2 and "budget only" in c2
+
+
+def test_recommended_claim_judges_each_goal_from_the_files(tmp_path):
+    """Claim 5: the goals are computed per group from the cells: a recommended cell above
+    every baseline, solved, in a tenth of the search's steps meets all three; one below CMA-ES
+    and never solved in training fails the goals it misses (and says why), not the others."""
+    populate(tmp_path, "full")
+    for env in common.ENVS:
+        for ctrl in common.controllers(env):
+            cell = Cell(env, ctrl, "recommended")
+            thr = make(env).solved_threshold
+            good = env != "pendulum"
+            top = max(thr, 100.0) + 10 if good else 100.0   # populate: baseline medians 100
+            s = fake_summary("full", cell, [top - 1, top, top + 1],
+                             solved_at=5.0 if good else None)
+            s["first_solved_env_steps"] = [100 if good else None] * 3
+            put(tmp_path, "full", cell, s)
+    text = claims.build(tmp_path)
+    c5 = text.split("### 5.")[1].split("## Beside")[0]
+    assert "goals not all met" in c5
+    assert "in every group (strictly above fixed, CMA-ES and random search): **5 of 7**" in c5
+    assert "at the solved threshold: **met**" in c5     # pendulum's threshold is -200
+    assert "random search's env steps: **5 of 7**" in c5
+    assert "| cartpole | mlp | 460.0 [459.5–460.5; 459.0–461.0] (3/3) |" in c5
+    assert "- pendulum/pid: median 100.0 not above fixed 100.0, cmaes 100.0" in c5
+    assert "0/3 seeds" in c5
