@@ -126,6 +126,23 @@ def train_config(mode: str, cell: Cell) -> dict:
     return d
 
 
+def same_config(recorded, want: dict, skip=()) -> bool:
+    """Whether a recorded TrainConfig dict trains what ``want`` trains. A field the record
+    lacks counts as its default: it was added later, and its default is what ran before."""
+    from orchid_jax.train import TrainConfig
+
+    if not isinstance(recorded, dict):
+        return False
+    norm = lambda x: list(x) if isinstance(x, tuple) else x
+    defaults = {f.name: norm(f.default) for f in dataclasses.fields(TrainConfig)}
+    missing = object()
+    for k in (set(recorded) | set(want)) - set(skip):
+        r = recorded.get(k, defaults.get(k, missing))
+        if norm(r) != norm(want.get(k, defaults.get(k, missing))):
+            return False
+    return True
+
+
 def design_space(env: str) -> dict:
     """The system's design space as a cell records it: a cell trained with other bounds (or
     another default) is stale and trained again."""
@@ -172,7 +189,7 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
         return None
     exp = s.get("experiment") or {}
     if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
-            or exp.get("train_config") != train_config(mode, cell)
+            or not same_config(exp.get("train_config"), train_config(mode, cell))
             or exp.get("design_space") != design_space(cell.env)):
         return None
     return s
@@ -237,7 +254,7 @@ def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell) -> bool:
     b = budget(mode, cell)
     s = cfg.get("search", {})
     want = train_config(mode, cell)
-    if any(cfg.get(k) != v for k, v in want.items() if k != "method"):
+    if not same_config({k: v for k, v in cfg.items() if k in want}, want, skip=("method",)):
         return False
     return (cfg.get("total_steps") == b["steps"] and s.get("refit_steps") == b["refit-steps"]
             and s.get("population") == b["population"]

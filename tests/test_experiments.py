@@ -266,3 +266,14 @@ def test_recommended_claim_judges_each_goal_from_the_files(tmp_path):
     assert "| cartpole | mlp | 460.0 [459.5–460.5; 459.0–461.0] (3/3) |" in c5
     assert "- pendulum/pid: median 100.0 not above fixed 100.0, cmaes 100.0" in c5
     assert "0/3 seeds" in c5
+
+
+def test_a_field_added_later_matches_its_default_only():
+    """A cell recorded before a TrainConfig field existed is still cached when the field has
+    its default now, and stale when a system's defaults set it otherwise."""
+    cell = Cell("cartpole", "mlp", "fixed")
+    want = common.train_config("quick", cell)
+    old = {k: v for k, v in want.items() if k != "lr_schedule"}
+    assert common.same_config(old, want)
+    assert not common.same_config(old, dict(want, lr_schedule="linear"))
+    assert not common.same_config(dict(old, lr_actor=want["lr_actor"] * 2), want)

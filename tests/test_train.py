@@ -185,6 +185,31 @@ def test_fixed_method_freezes_design_and_optimizer_groups():
         assert np.all(np.asarray(m["finite"]))
 
 
+def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction():
+    """With lr_schedule="linear" update u of every group is (1 - u / num_updates) times the
+    constant schedule's update from the same optimiser state (the last one 1 / num_updates
+    of it)."""
+    import dataclasses
+
+    from orchid_jax.train import make_optimizer
+
+    cfg = TrainConfig.for_env("fast", "mlp", **TINY)
+    n = cfg.num_updates
+    params = {"actor": jnp.ones(3), "critic": jnp.ones(2), "design": jnp.ones(1)}
+    grads = jax.tree.map(lambda x: 0.3 * x, params)
+    const = make_optimizer(cfg)
+    lin = make_optimizer(dataclasses.replace(cfg, lr_schedule="linear"))
+    sc, sl = const.init(params), lin.init(params)
+    for u in range(n):
+        uc, sc = const.update(grads, sc, params)
+        ul, sl = lin.update(grads, sl, params)
+        for g in params:
+            np.testing.assert_allclose(ul[g], (1 - u / n) * uc[g], rtol=1e-6, atol=1e-12)
+    assert float(jnp.abs(ul["actor"]).max()) == pytest.approx(abs(float(uc["actor"][0])) / n)
+    with pytest.raises(ValueError, match="lr_schedule must be one of constant, linear"):
+        TrainConfig.for_env("fast", "mlp", lr_schedule="cosine")
+
+
 def test_vmapped_seeds_equal_separate_runs():
     cfg = TrainConfig.for_env("fast", "mlp", **TINY)
     train = make_train(cfg)

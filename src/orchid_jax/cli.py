@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr-critic", type=_positive_float, default=None, help="critic learning rate")
     p.add_argument("--lr-design", type=_positive_float, default=None,
                    help="design learning rate (SI units per update, Adam)")
+    p.add_argument("--lr-schedule", choices=("constant", "linear"), default=None,
+                   help="learning rates of every group: constant, or annealed linearly to 0 "
+                        "at the last update")
     p.add_argument("--entropy-coef", type=float, default=None, help="entropy bonus weight")
     p.add_argument("--gamma", type=float, default=None, help="discount")
     p.add_argument("--no-critic-design", action="store_true",
@@ -150,6 +153,7 @@ def config_from_args(args):
     for flag, field in (("steps", "total_steps"), ("num_envs", "num_envs"),
                         ("window", "window"), ("lr_actor", "lr_actor"),
                         ("lr_critic", "lr_critic"), ("lr_design", "lr_design"),
+                        ("lr_schedule", "lr_schedule"),
                         ("entropy_coef", "entropy_coef"), ("gamma", "gamma"),
                         ("eval_episodes", "eval_episodes")):
         val = getattr(args, flag)

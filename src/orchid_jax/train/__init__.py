@@ -29,6 +29,7 @@ CONTROLLERS = ("mlp", "pid")
 #: measurement behind the choice).
 RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
+LR_SCHEDULES = ("constant", "linear")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +50,8 @@ class TrainConfig:
       entropy_coef: entropy bonus weight.
       value_coef: critic loss weight.
       lr_actor, lr_critic, lr_design: Adam learning rates (design in SI units per update).
+      lr_schedule: "constant", or "linear": every group's step is scaled by a factor that
+        falls linearly from 1 at the first update to 0 after the last (PPO's annealing).
       clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
       critic_conditioning: feed the design to the critic (False: ablation).
       normalize_advantages: standardise advantages per update (A2C practice).
@@ -70,6 +73,7 @@ class TrainConfig:
     lr_actor: float = 1e-3
     lr_critic: float = 1e-3
     lr_design: float = 3e-3
+    lr_schedule: str = "constant"
     clip_actor: float = 1.0
     clip_critic: float = 10.0
     clip_design: float = 1.0
@@ -83,7 +87,7 @@ class TrainConfig:
         from orchid_jax.envs import env_class
         system = env_class(self.env)  # ValueError naming the valid systems
         for field, allowed in (("controller", CONTROLLERS), ("method", METHODS),
-                               ("estimator", ESTIMATORS)):
+                               ("estimator", ESTIMATORS), ("lr_schedule", LR_SCHEDULES)):
             if getattr(self, field) not in allowed:
                 raise ValueError(f"{field} must be one of {', '.join(allowed)}; "
                                  f"got {getattr(self, field)!r}")
@@ -172,13 +176,22 @@ def _group(clip: float, lr: float) -> optax.GradientTransformation:
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     """One optax transformation for actor, critic and design, each with its own lr and clip.
 
-    Method "fixed" gives the design ``optax.set_to_zero()``: it never moves.
+    Method "fixed" gives the design ``optax.set_to_zero()``: it never moves. With
+    ``lr_schedule="linear"`` each group's update is scaled by ``1 - u / num_updates`` at update
+    u (the constant schedule adds nothing to the state, so its checkpoints stay as they were).
     """
-    design = optax.set_to_zero() if cfg.method == "fixed" else _group(cfg.clip_design,
-                                                                      cfg.lr_design)
+    def group(clip, lr):
+        g = _group(clip, lr)
+        if cfg.lr_schedule == "linear":
+            g = optax.chain(g, optax.scale_by_schedule(
+                optax.linear_schedule(1.0, 0.0, cfg.num_updates)))
+        return g
+
+    design = optax.set_to_zero() if cfg.method == "fixed" else group(cfg.clip_design,
+                                                                     cfg.lr_design)
     return optax.partition(
-        {"actor": _group(cfg.clip_actor, cfg.lr_actor),
-         "critic": _group(cfg.clip_critic, cfg.lr_critic),
+        {"actor": group(cfg.clip_actor, cfg.lr_actor),
+         "critic": group(cfg.clip_critic, cfg.lr_critic),
          "design": design},
         {"actor": "actor", "critic": "critic", "design": "design"})
 
