@@ -24,6 +24,7 @@ import fig3  # noqa: E402
 import fig4  # noqa: E402
 import table1  # noqa: E402
 import table2  # noqa: E402
+import tuning  # noqa: E402
 from common import Cell  # noqa: E402
 
 from orchid_jax.envs import make  # noqa: E402
@@ -277,3 +278,19 @@ def test_a_field_added_later_matches_its_default_only():
     assert common.same_config(old, want)
     assert not common.same_config(old, dict(want, lr_schedule="linear"))
     assert not common.same_config(dict(old, lr_actor=want["lr_actor"] * 2), want)
+
+
+def test_tuning_table_puts_each_candidate_beside_the_defaults(tmp_path):
+    ref = Cell("balancer", "mlp", "recommended")
+    put(tmp_path, "full", ref, fake_summary("full", ref, [900.0, 990.0, 995.0], solved_at=1.0))
+    run = tmp_path / "raw" / "tuning" / "bal-lr"
+    run.mkdir(parents=True)
+    s = fake_summary("full", ref, [10.0, 20.0, 30.0])
+    (run / "summary.json").write_text(json.dumps(s))
+    argv = ["--seeds", "10", "--quiet", "--progress-every", "10", "--out", "/x/bal-lr",
+            "--env", "balancer", "--controller", "mlp", "--lr-actor", "3e-3"]
+    (run / "config.json").write_text(json.dumps({"argv": argv}))
+    md = tuning.build(tmp_path)
+    assert "## balancer / mlp" in md
+    assert "| defaults (`recommended`) | 990.0 | 945.0–992.5 | 900.0–995.0 | 3/3 |" in md
+    assert "| `--lr-actor 3e-3` | 20.0 | 15.0–25.0 | 10.0–30.0 | 0/3 |" in md
