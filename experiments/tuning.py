@@ -1,8 +1,10 @@
 """What was tried to improve the library's defaults, beside the defaults themselves.
 
 Each candidate change is one 10-seed run of ``python -m orchid_jax.train`` with the system's
-tuned budget and one flag changed, kept under ``results/raw/tuning/<name>/`` (config.json with
-its exact argv, summary.json; no checkpoints). This script puts each beside the
+tuned budget and a setting changed, kept under ``results/raw/tuning/<name>/`` (config.json with
+its exact argv, summary.json; no checkpoints). Each row is labelled by what its config.json
+trains differently from *today's* defaults (so a candidate that became the default, and the
+old default it replaced, both read right). This script puts each beside the
 ``recommended`` fig3 cell of the same system and controller (the defaults), from the files:
 median final return with the spread, seeds that reached the solved threshold in training,
 mean env steps to it, the median final design. A default changes only when a candidate beats
@@ -16,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import shlex
 import sys
 
 import numpy as np
@@ -25,25 +26,21 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import common  # noqa: E402
 from common import Cell  # noqa: E402
 
-#: flags that only place or quiet the run (not part of what a candidate changes)
-_PLUMBING = {"--seeds": 1, "--quiet": 0, "--progress-every": 1, "--out": 1}
+def changes(env: str, controller: str, cfg: dict) -> str:
+    """What a run's config.json trains differently from today's defaults of its system and
+    controller (``TrainConfig.for_env``), e.g. ``window=16``; "" when nothing."""
+    import dataclasses
 
+    from orchid_jax.train import TrainConfig
 
-def changed_flags(argv) -> list[str]:
-    """A run's argv without the flags that only place or quiet it, and without --env and
-    --controller (the group says those)."""
-    out, i = [], 0
-    while i < len(argv):
-        a = argv[i]
-        if a in _PLUMBING:
-            i += 1 + _PLUMBING[a]
-            continue
-        if a in ("--env", "--controller"):
-            i += 2
-            continue
-        out.append(a)
-        i += 1
-    return out
+    now = dataclasses.asdict(TrainConfig.for_env(env, controller))
+    diff = []
+    for k, v in now.items():
+        got = cfg.get(k, v)
+        if (list(got) if isinstance(got, tuple) else got) != (list(v) if isinstance(v, tuple)
+                                                               else v):
+            diff.append(f"{k}={got}")
+    return ", ".join(diff)
 
 
 def row(label: str, s: dict) -> str:
@@ -65,9 +62,11 @@ def build(results: pathlib.Path) -> str:
         cfg = json.loads((d.parent / "config.json").read_text())
         runs.append((s["env"], s["controller"], d.parent.name, s, cfg))
     lines = ["# Tuning the recommended defaults: what was tried", "",
-             "Each row below the defaults is one 10-seed run with the system's tuned budget and "
-             "the flags shown changed (`python -m orchid_jax.train --env E --controller C --seeds "
-             "10 FLAGS`; run files in `results/raw/tuning/<name>/`). The first row of a group is "
+             "Each row below the defaults is one 10-seed run with the system's tuned budget, "
+             "labelled by the settings it trained with that differ from today's defaults "
+             "(`python -m orchid_jax.train --env E --controller C --seeds 10` plus the flags for "
+             "those; each run's exact argv is in `results/raw/tuning/<name>/config.json`). The "
+             "first row of a group is "
              "the `recommended` fig3 cell (the defaults, `results/raw/full/`). Final return: "
              "deterministic evaluation on the final design, median, interquartile range and "
              "range over seeds. Reached: seeds whose training episodes reached the solved "
@@ -83,8 +82,9 @@ def build(results: pathlib.Path) -> str:
                      "| defaults (`recommended`) | pending | | | | | |")
         for e, c, name, s, cfg in runs:
             if (e, c) == (env, ctrl):
-                flags = " ".join(shlex.quote(a) for a in changed_flags(cfg.get("argv", [])))
-                lines.append(row(f"`{flags}`", s))
+                diff = changes(e, c, cfg)
+                label = f"`{diff}`" if diff else "same settings as today's defaults"
+                lines.append(row(label, s))
         lines.append("")
     return "\n".join(lines)
 

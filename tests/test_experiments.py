@@ -289,8 +289,12 @@ def test_tuning_table_puts_each_candidate_beside_the_defaults(tmp_path):
     (run / "summary.json").write_text(json.dumps(s))
     argv = ["--seeds", "10", "--quiet", "--progress-every", "10", "--out", "/x/bal-lr",
             "--env", "balancer", "--controller", "mlp", "--lr-actor", "3e-3"]
-    (run / "config.json").write_text(json.dumps({"argv": argv}))
+    from orchid_jax.train import TrainConfig
+
+    cfg = dict(dataclasses.asdict(TrainConfig.for_env("balancer", "mlp")), argv=argv,
+               lr_actor=3e-3)
+    (run / "config.json").write_text(json.dumps(cfg))
     md = tuning.build(tmp_path)
     assert "## balancer / mlp" in md
     assert "| defaults (`recommended`) | 990.0 | 945.0–992.5 | 900.0–995.0 | 3/3 |" in md
-    assert "| `--lr-actor 3e-3` | 20.0 | 15.0–25.0 | 10.0–30.0 | 0/3 |" in md
+    assert "| `lr_actor=0.003` | 20.0 | 15.0–25.0 | 10.0–30.0 | 0/3 |" in md
