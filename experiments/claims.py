@@ -465,8 +465,9 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
     n = len(groups)
     goal = lambda k: "met" if k == n else (f"{k} of {done}" + (f" ({n - done} pending)"
                                                                 if done < n else ""))
+    verdict = "all three goals met" if best == solved == fewer == n else "goals not all met"
     out = ["### 5. The library's recommended defaults against fixed, CMA-ES and random search: "
-           f"{label(mode, 'all three goals met' if best == solved == fewer == n else 'goals not all met')}",
+           f"{label(mode, verdict)}",
            "", "`recommended` is `python -m orchid_jax.train --env E --controller C` with no "
            "method or estimator flag (the library's tuned defaults), the same budget B and seeds "
            "as fixed and ORCHID, i.e. a quarter of a search baseline's env steps. Goals: the "
