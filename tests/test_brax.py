@@ -3,13 +3,14 @@
 Oracles: our own ``env.reset``/``env.step`` (a Brax rollout must equal it, step for step,
 for every environment at its own design), MuJoCo's compiler (each randomised model's
 derived fields equal those of the MJCF that MuJoCo compiles for that design), and Brax's
-trainers (``ppo.train`` and ``apg.train`` run to the end; APG's policy gradient, which
-reaches the policy only through our physics, is finite and non-zero).
+trainers (``ppo.train`` improves the return; APG's policy gradient, which reaches the
+policy only through our physics, is finite and non-zero).
 
-Brax compiles are heavy here: measured on the 2-core machine while loaded (load average
-7-9), PPO with randomisation 128-190 s, APG 108 s, APG with randomisation 226 s, PPO at one
-design 85 s, nearly all compiling. So the default suite runs one of each (PPO with design
-randomisation, APG at one design) and marks the other two slow.
+The adapter does not depend on the system, and every MJX program Brax compiles costs tens
+of seconds here (on the 2-core machine, while loaded: PPO on cartpole 20-190 s, APG 33-226 s,
+nearly all compiling). So the default suite runs the rollout and Brax's trainers on the
+trivial ``fast`` system (seconds) and MuJoCo's compiler on cartpole; ``-m slow`` runs the
+rollout and both trainers on cartpole too, with and without design randomisation.
 """
 
 from __future__ import annotations
@@ -31,21 +32,29 @@ STEPS = 200
 NUM_ENVS = 3
 FIELDS = ("body_mass", "body_inertia", "body_pos", "body_ipos", "body_subtreemass",
           "geom_size", "dof_invweight0", "body_invweight0", "dof_M0", "actuator_acc0")
+# the designs each rollout draws from: the whole design space for cartpole; for the point
+# mass the light half, so that the constant push takes every design off the rail before
+# its 50-step time limit (from the worst start, x = -1 m moving at -0.5 m/s, within 41 steps)
+ROLLOUT_BOX = {"cartpole": (None, None), "fast": ([0.2], [1.0])}
+ROLLOUT_SYSTEMS = ["fast", pytest.param("cartpole", marks=pytest.mark.slow)]
+# MJX's step gives the same bits in both programs; the point mass's few hand-written ops
+# are fused differently by XLA in the two (float32 rounding, about 5e-7)
+ROLLOUT_TOL = {"cartpole": 0.0, "fast": 2e-6}
 
 
 @functools.lru_cache(maxsize=None)
-def _rollouts():
+def _rollouts(name):
     """One compile: Brax's training wrappers with design randomisation on BraxEnv, and our
     own env.step at each environment's own design, under the same keys and a constant push
-    (which drops every pole within the 200 steps, so Brax auto-resets)."""
-    env = orchid_jax.make("cartpole")
-    benv = BraxEnv("cartpole")
-    rand = design_randomization(benv)
+    (which ends every episode within the 200 steps, so Brax auto-resets)."""
+    env = orchid_jax.make(name)
+    benv = BraxEnv(name)
+    rand = design_randomization(benv, *ROLLOUT_BOX[name])
     keys = jax.random.split(jax.random.PRNGKey(3), NUM_ENVS)
     wrapped = brax_training.wrap(benv, episode_length=env.episode_length,
                                  randomization_fn=functools.partial(rand, rng=keys))
     designs = rand.designs(keys)
-    actions = jnp.ones((STEPS, NUM_ENVS, 1))
+    actions = jnp.ones((STEPS, NUM_ENVS, env.action_size))
 
     def run():
         def brax_body(s, a):
@@ -68,24 +77,28 @@ def _rollouts():
         our_traj = jax.vmap(ours, in_axes=(0, 0, 1), out_axes=1)(designs, reset_keys, actions)
         return s0.obs, brax_traj, our_traj
 
-    return jax.tree.map(np.asarray, (designs, *jax.jit(run)()))
+    return (rand.lower, rand.upper), jax.tree.map(np.asarray, (designs, *jax.jit(run)()))
 
 
-def test_brax_rollout_with_design_randomization_equals_ours():
-    designs, first, (b_obs, b_rew, b_done), (o_obs, o_rew, o_term) = _rollouts()
-    space = orchid_jax.make("cartpole").design_space
-    assert np.all(designs >= space.lower) and np.all(designs <= space.upper)
+@pytest.mark.parametrize("name", ROLLOUT_SYSTEMS)
+def test_brax_rollout_with_design_randomization_equals_ours(name):
+    (lower, upper), (designs, first, (b_obs, b_rew, b_done), (o_obs, o_rew, o_term)) = \
+        _rollouts(name)
+    assert np.all(designs >= lower) and np.all(designs <= upper)
     assert np.ptp(designs, axis=0).min() > 0.1  # the environments really differ
     assert np.abs(o_obs[5, 0] - o_obs[5, 1]).max() > 1e-6  # and so do their motions
+    episode_length = orchid_jax.make(name).episode_length
     for i in range(NUM_ENVS):
-        assert o_term[:, i].any(), "the push must drop the pole"
+        assert o_term[:, i].any(), "the push must end the episode"
         end = int(np.argmax(o_term[:, i]))  # our first termination
-        np.testing.assert_array_equal(b_obs[:end, i], o_obs[:end, i])
-        np.testing.assert_array_equal(b_rew[:end + 1, i], o_rew[:end + 1, i])
+        assert end + 1 < episode_length, "terminated, not truncated by Brax's time limit"
+        tol = dict(rtol=ROLLOUT_TOL[name], atol=ROLLOUT_TOL[name])
+        np.testing.assert_allclose(b_obs[:end, i], o_obs[:end, i], **tol)
+        np.testing.assert_allclose(b_rew[:end + 1, i], o_rew[:end + 1, i], **tol)
         np.testing.assert_array_equal(b_done[:end + 1, i], o_term[:end + 1, i])
         # Brax's auto-reset puts back our whole first state: the same start and the same
         # push end the next episode after as many steps again
-        np.testing.assert_array_equal(b_obs[end, i], first[i])
+        np.testing.assert_allclose(b_obs[end, i], first[i], **tol)
         assert b_done[end + 1:, i].argmax() == end, (i, end)
 
 
@@ -118,71 +131,74 @@ def test_bad_designs_say_what_to_do():
 # ------------------------------------------------------------------- Brax's own trainers
 
 # Brax's evaluator would compile a second program: PPO reports the episodes that ended
-# during training instead (log_training_metrics).
-PPO_BUDGET = dict(num_timesteps=512, num_envs=8, batch_size=8, num_minibatches=2,
-                  unroll_length=8, num_updates_per_batch=1, num_evals=1, run_evals=False,
+# during training instead (log_training_metrics), as the mean of the last 100 at each log.
+PPO_BUDGET = dict(num_envs=8, batch_size=8, num_minibatches=2, unroll_length=8,
+                  num_updates_per_batch=1, num_evals=1, run_evals=False,
+                  log_training_metrics=True, seed=0)
+# on the point mass: 8192 steps (164 episodes of 50 steps), logged every 1280 steps
+PPO_LEARNS = dict(num_timesteps=8192, num_envs=16, batch_size=16, num_minibatches=4,
+                  unroll_length=10, num_updates_per_batch=4, learning_rate=3e-3,
+                  training_metrics_steps=1280, num_evals=1, run_evals=False,
                   log_training_metrics=True, seed=0)
 
 
-def _ppo(randomize):
+def _ppo(name, randomize, **budget):
     from brax.training.agents.ppo import train as ppo
 
-    env = BraxEnv("cartpole")
+    env = BraxEnv(name)
     fn = design_randomization(env) if randomize else None
     logged = []
     _, params, _ = ppo.train(env, episode_length=env.episode_length, randomization_fn=fn,
-                             progress_fn=lambda step, m: logged.append(m), **PPO_BUDGET)
+                             progress_fn=lambda step, m: logged.append(m), **budget)
     episodes = [m for m in logged if "episode/length" in m]
     assert episodes, f"Brax logged no finished episodes: {logged}"
-    return env, params, episodes[-1]
+    assert all(np.isfinite(x).all() for x in jax.tree.leaves(params))
+    # the adapter's own model is put back after the randomised rollouts
+    chex.assert_trees_all_equal(env.sys, orchid_jax.make(name).system(
+        jnp.asarray(env.design, jnp.float32)))
+    return episodes
 
 
-def _check_ppo(env, params, metrics):
+def test_brax_ppo_with_design_randomization_improves_the_return():
+    # an untrained policy's noise pushes the point mass about: about -37 per episode, worse
+    # than holding still (-17); PPO learns to bring it back (about -14 by the last log)
+    episodes = _ppo("fast", randomize=True, **PPO_LEARNS)
+    first, last = (float(m["episode/sum_reward"]) for m in (episodes[0], episodes[-1]))
+    assert len(episodes) >= 4 and last > first + 10, [float(m["episode/sum_reward"])
+                                                      for m in episodes]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("randomize", [True, False])
+def test_brax_ppo_on_cartpole(randomize):
+    metrics = _ppo("cartpole", randomize, num_timesteps=512, **PPO_BUDGET)[-1]
     # 64 steps per environment: an untrained policy drops the pole within them (our own
     # rollout of a random policy falls in 10-60 steps), so episodes ended, each worth at
     # most one point per step alive
     length, reward = (float(metrics[f"episode/{k}"]) for k in ("length", "sum_reward"))
     assert 1.0 <= length <= 64 and reward <= length, metrics
-    assert all(np.isfinite(x).all() for x in jax.tree.leaves(params))
-    # the adapter's own model is put back after the randomised rollouts
-    np.testing.assert_array_equal(np.asarray(env.sys.body_mass),
-                                  np.asarray(orchid_jax.make("cartpole").system(
-                                      jnp.asarray(env.design, jnp.float32)).body_mass))
 
 
-def test_brax_ppo_with_design_randomization():
-    _check_ppo(*_ppo(randomize=True))
-
-
-@pytest.mark.slow
-def test_brax_ppo_at_one_design():
-    _check_ppo(*_ppo(randomize=False))
-
-
-def _apg(randomize):
+def _apg(name, randomize):
     from brax.training.agents.apg import train as apg
 
-    env = BraxEnv("cartpole")
+    env = BraxEnv(name)
     fn = design_randomization(env) if randomize else None
     _, params, metrics = apg.train(env, policy_updates=1, horizon_length=8,
                                    episode_length=env.episode_length, num_envs=2, num_evals=1,
                                    num_eval_envs=2, seed=0, randomization_fn=fn)
-    return metrics
-
-
-def _check_apg(metrics):
-    # APG differentiates the return through env.step: the cart's motion (the -10 |dx|
-    # reward) is the only path from the policy to the loss, so a zero or non-finite
-    # gradient means the physics was cut from the graph.
+    # APG differentiates the return through env.step: the state's motion (cartpole's
+    # -10 |dx| term, the point mass's -(x^2 + 0.1 x_dot^2)) is the only path from the policy
+    # to the loss, so a zero or non-finite gradient means the physics was cut from the graph.
     g = float(metrics["training/grad_norm"])
     assert np.isfinite(g) and g > 1e-6, metrics
     assert np.isfinite(float(metrics["eval/episode_reward"]))
 
 
-def test_brax_apg_gradient_reaches_physics():
-    _check_apg(_apg(randomize=False))
-
-
-@pytest.mark.slow
-def test_brax_apg_with_design_randomization():
-    _check_apg(_apg(randomize=True))
+@pytest.mark.parametrize("name, randomize", [
+    ("fast", False),
+    pytest.param("cartpole", False, marks=pytest.mark.slow),
+    pytest.param("cartpole", True, marks=pytest.mark.slow),
+])
+def test_brax_apg_gradient_reaches_physics(name, randomize):
+    _apg(name, randomize)
