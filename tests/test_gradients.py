@@ -97,7 +97,11 @@ def _designs(space):
     return [space.default, rng.uniform(inner_lo, inner_hi)]
 
 
-@pytest.mark.parametrize("name", systems())
+# mountain_car by default: the cheapest MJX gradient to compile, and the program it compiles
+# is the one test_vmap_gradients_over_designs_equal_one_at_a_time compares against (the
+# derivatives through Length and the recomputed constants are checked by default against
+# central differences on Gymnasium's reacher, test_user_models.py)
+@pytest.mark.parametrize("name", systems(default=("mountain_car",)))
 def test_grad_matches_central_differences(name):
     """|grad - fd| <= 1e-6 max|fd| + 1e-9. Central differences with h = 1e-6 (upper - lower):
     truncation ~ h^2 |L'''| (< 1e-10 relative here) and rounding ~ eps |L| / h (~1e-9
@@ -168,9 +172,10 @@ def test_vmap_rollouts_over_designs_equal_one_at_a_time(name):
 ])
 def test_vmap_gradients_over_designs_equal_one_at_a_time(name):
     """vmap(value_and_grad) over 64 designs equals value_and_grad of each: losses (so the
-    trajectories) and gradients. A trace and compile of 15-60 s per system on 2 cores, so only
+    trajectories) and gradients. A trace and compile of 7-60 s per system on 2 cores, so only
     mountain_car runs by default (the cheapest; its env hooks, the hill force and the wall
-    clamp, are batched too); -m slow runs the others."""
+    clamp, are batched too; its single-design program is the central-difference test's);
+    -m slow runs the others."""
     case = _case(name)
     space = case.env.design_space
     vs = _batch_of_designs(space, 4)
