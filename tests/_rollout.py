@@ -1,6 +1,7 @@
 """A jitted rollout of ``env.step`` shared by the oracle tests: one trace and compile per
 system and float mode serves test_mujoco_oracle.py (model fields and trajectories) and
-test_gym_oracle.py. Calls must keep the action sequence's length (``STEPS``) to reuse it."""
+test_gym_oracle.py. Calls must keep the action sequence's length (``STEPS``) to reuse it.
+``step_flags=False`` steps the model exactly as compiled (no derived disable bits)."""
 
 from __future__ import annotations
 
@@ -20,8 +21,10 @@ FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "g
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(name):
+def _compiled(name, step_flags):
     env = orchid_jax.make(name)
+    if not step_flags:
+        env.step_flags = 0
 
     def rollout(v, qpos, qvel, actions):
         sys = env.system(v)
@@ -41,9 +44,10 @@ def _compiled(name):
     return jax.jit(rollout)
 
 
-def env_rollout(name, v, qpos, qvel, actions):
+def env_rollout(name, v, qpos, qvel, actions, step_flags=True):
     """``env.step`` from (qpos, qvel) under ``actions`` (shape (STEPS, nu)) on
-    ``env.system(v)``, in the current float mode.
+    ``env.system(v)``, in the current float mode; with the system's derived
+    ``env.step_flags`` unless ``step_flags`` is False.
 
     Returns:
       (qpos, qvel, reward, terminated) per step, and {field: value} of system(v), as numpy.
@@ -53,5 +57,5 @@ def env_rollout(name, v, qpos, qvel, actions):
         raise ValueError(f"pad the actions to {STEPS} steps (got {actions.shape[0]}) so that "
                          "the compiled rollout is reused")
     dtype = jnp.result_type(float)
-    traj, fields = _compiled(name)(*(jnp.asarray(x, dtype) for x in (v, qpos, qvel, actions)))
+    traj, fields = _compiled(name, step_flags)(*(jnp.asarray(x, dtype) for x in (v, qpos, qvel, actions)))
     return [np.asarray(x) for x in traj], {k: np.asarray(x) for k, x in fields.items()}

@@ -141,9 +141,8 @@ def test_default_design_is_the_asset_as_mujoco_compiles_it(name):
     d = env.design_space.default
     _assert_same_model(mujoco.MjModel.from_xml_string(env.to_mjcf(d)), asset, f"{name} mjcf")
     _assert_same_model(env.model.to_spec(d).compile(), asset, f"{name} spec")
-    no_actions = np.zeros((STEPS, env.action_size))
-    _, sys = env_rollout(name, d, np.zeros(asset.nq), np.zeros(asset.nv), no_actions)
-    _assert_fields(sys, asset, f"{name} system(default)")
+    # system(v) alone: compiling a system's rollout just for its fields costs seconds
+    _assert_fields(_system(env.model, jnp.asarray(d)), asset, f"{name} system(default)")
 
 
 @pytest.mark.parametrize("name", ENVS)
@@ -353,32 +352,22 @@ def test_user_mjcf_limited_trajectory_matches_mj_step(arm):
         assert err_s > 1e3 * TRAJ_TOL, f"stale constants went unnoticed ({err_s:.3g})"
 
 
-@pytest.mark.parametrize("name", systems(default=("balancer",)))
+@pytest.mark.parametrize("name", systems())
 def test_step_flags_leave_the_step_unchanged(name):
     """The disable bits that ``env.step`` adds (``envs/step_flags.py``) change no state:
-    the flagged step equals ``mjx.step`` of the model as compiled, in float64."""
+    200 flagged steps (the rollout test_trajectories_match_mj_step compiles) equal those of
+    the model as compiled, in float64."""
     env = orchid_jax.make(name)
     assert env.step_flags, "no flag derived: the fast path is not exercised"
-    plain = type(env)()
-    plain.step_flags = 0
+    rng = np.random.default_rng(0)
     v = np.asarray(env.design_space.default) * 1.1
-    actions = np.random.default_rng(0).uniform(-1, 1, (60, env.action_size))
-
-    @jax.jit
-    def both(v, actions):
-        sys = env.system(v)
-        start = env.reset(sys, jax.random.PRNGKey(3))
-
-        def run(e):
-            def body(state, a):
-                state = e.step(sys, state, a)
-                return state, (state.data.qpos, state.data.qvel, state.data.qacc)
-            return jax.lax.scan(body, start, actions)[1]
-        return run(env), run(plain)
-
-    flagged, unflagged = both(jnp.asarray(v), jnp.asarray(actions))
-    for a, b in zip(flagged, unflagged):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
+    qpos, qvel = _initial_state(name, rng, env.model.mj_model)
+    actions = rng.uniform(-1, 1, (STEPS, env.action_size))
+    flagged, _ = env_rollout(name, v, qpos, qvel, actions)
+    unflagged, _ = env_rollout(name, v, qpos, qvel, actions, step_flags=False)
+    assert np.abs(flagged[0] - qpos).max() > 0.05  # the state moved
+    for a, b in zip(flagged[:2], unflagged[:2]):  # qpos, qvel
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
 
 
 def test_fast_system_steps_as_mujoco_compiles_it():
