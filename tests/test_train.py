@@ -8,6 +8,9 @@ run on the trivial ``fast`` system (seconds to compile), and on MJX's cartpole t
 test_gradients.py).
 """
 
+import functools
+
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -19,7 +22,11 @@ from orchid_jax.policies import Critic, MLPPolicy
 from orchid_jax.train import TrainConfig, Trainer, make_train
 
 
-def _objective(env, window, estimator="orchid"):
+@functools.lru_cache(maxsize=None)
+def _objective(name, window, estimator="orchid"):
+    """One objective per (system, window, estimator), so that the tests asking for the same
+    one share its compiled gradient (``_design_grad``)."""
+    env = orchid_jax.make(name)
     ds = env.design_space
     policy = MLPPolicy(env.observation_size, env.action_size, tuple(env.obs_scale),
                        hidden=(16, 16, 16), init_log_std=-0.5)
@@ -53,11 +60,15 @@ def _setup(obj, seed=0):
     return params, carries, k4
 
 
-def _design_grad(obj, params, carries, key):
+@functools.lru_cache(maxsize=None)
+def _jitted_grad(obj):
     # jitted: one compile instead of op-by-op dispatch of the differentiated physics
-    grad = jax.jit(lambda p, c, k: jax.grad(obj.loss, has_aux=True)(
+    return jax.jit(lambda p, c, k: jax.grad(obj.loss, has_aux=True)(
         p, c, k, obj.env.design_space.bound))
-    return grad(params, carries, key)
+
+
+def _design_grad(obj, params, carries, key):
+    return _jitted_grad(obj)(params, carries, key)
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +80,8 @@ def x64():
 @pytest.mark.parametrize("name", SYSTEMS)
 def test_eq8_by_hand(x64, name):
     """3-step window: the trainer's dJ/dw equals eq. (8) assembled from Jacobians."""
-    env = orchid_jax.make(name)
-    obj = _objective(env, window=3)
+    obj = _objective(name, window=3)
+    env = obj.env
     params, carries, key = _setup(obj)
     grads, aux = _design_grad(obj, params, carries, key)
     adv = np.asarray(aux["advantages"])[0]          # (3,)
@@ -119,9 +130,8 @@ def test_eq8_by_hand(x64, name):
 
 @pytest.mark.parametrize("name", SYSTEMS)
 def test_window_one_gives_no_design_gradient(x64, name):
-    env = orchid_jax.make(name)
     for window, zero in ((1, True), (2, False)):
-        obj = _objective(env, window=window)
+        obj = _objective(name, window=window)
         params, carries, key = _setup(obj)
         g, _ = _design_grad(obj, params, carries, key)
         norm = float(jnp.linalg.norm(g["design"]))
@@ -135,10 +145,9 @@ def test_window_one_gives_no_design_gradient(x64, name):
 def test_hybrid_takes_each_gradient_from_its_estimator(x64, name):
     """"hybrid": actor and critic gradients are exactly "orchid"'s, the design's exactly
     "analytic"'s (same window, same key)."""
-    env = orchid_jax.make(name)
     grads = {}
     for est in ("orchid", "analytic", "hybrid"):
-        obj = _objective(env, window=3, estimator=est)
+        obj = _objective(name, window=3, estimator=est)
         params, carries, key = _setup(obj)
         grads[est], _ = _design_grad(obj, params, carries, key)
     h = grads["hybrid"]
@@ -154,8 +163,8 @@ def test_hybrid_takes_each_gradient_from_its_estimator(x64, name):
 
 @pytest.mark.parametrize("name", SYSTEMS)
 def test_critic_loss_reaches_only_the_critic(x64, name):
-    env = orchid_jax.make(name)
-    obj = _objective(env, window=3)
+    obj = _objective(name, window=3)
+    env = obj.env
     params, carries, key = _setup(obj)
 
     def critic_loss(p):
@@ -170,13 +179,25 @@ def test_critic_loss_reaches_only_the_critic(x64, name):
 TINY = dict(num_envs=8, window=4, total_steps=8 * 4 * 3, eval_episodes=2, estimator="orchid")
 
 
+@functools.lru_cache(maxsize=None)
+def _tiny_chunk(method):
+    """The trainer of the TINY fast-system config and its jitted chunk of 2 updates, shared
+    by the tests (one compile per method); a second trace of the chunk fails the test."""
+    tr = Trainer(TrainConfig.for_env("fast", "mlp", **dict(TINY, method=method)))
+
+    def chunk(ts):
+        return tr.run(ts, 2)
+
+    chunk.__name__ = f"chunk_{method}"  # chex counts traces per definition site and name
+    return tr, jax.jit(chex.assert_max_traces(chunk, n=1))
+
+
 def test_fixed_method_freezes_design_and_optimizer_groups():
     for method in ("fixed", "orchid"):
-        cfg = TrainConfig.for_env("fast", "mlp", method=method, **TINY)
-        tr = Trainer(cfg)
+        tr, chunk = _tiny_chunk(method)
         ts = tr.init(jax.random.PRNGKey(1))
         w0 = np.asarray(ts.params["design"])
-        ts2, m = jax.jit(lambda s: tr.run(s, 3))(ts)
+        ts2, m = chunk(ts)
         w1 = np.asarray(ts2.params["design"])
         if method == "fixed":
             assert np.array_equal(w0, w1)
@@ -277,8 +298,8 @@ def test_design_moves_uphill_on_mountain_car():
 def test_one_rollout_hybrid_equals_differentiating_its_definition(x64, name):
     """``Objective.value_and_grad`` (one rollout, a batched adjoint pass) gives the loss and
     every gradient of ``jax.value_and_grad(Objective.loss)`` (two rollouts)."""
-    env = orchid_jax.make(name)
-    obj = _objective(env, window=3, estimator="hybrid")
+    obj = _objective(name, window=3, estimator="hybrid")
+    env = obj.env
     params, carries, key = _setup(obj)
     bound = env.design_space.bound
     (l_ref, _), g_ref = jax.jit(lambda p, c, k: jax.value_and_grad(obj.loss, has_aux=True)(
@@ -295,15 +316,7 @@ def test_one_rollout_hybrid_equals_differentiating_its_definition(x64, name):
 def test_training_chunk_feeds_itself_without_retracing():
     """The carry a chunk returns has the types it was given (no weak-type or dtype drift),
     so the runner's loop reuses one compiled program: a second trace fails the test."""
-    import chex
-
-    tr = Trainer(TrainConfig.for_env("fast", "mlp", **TINY))
-
-    @jax.jit
-    @chex.assert_max_traces(n=1)
-    def chunk(ts):
-        return tr.run(ts, 2)
-
+    tr, chunk = _tiny_chunk("orchid")
     ts = tr.init(jax.random.PRNGKey(0))
     for _ in range(3):
         ts, metrics = chunk(ts)
