@@ -257,9 +257,8 @@ class Objective:
 
         For "hybrid" the window is rolled out (and traced) once, with ``jax.vjp`` w.r.t.
         theta and w; its two losses are pulled back through that one linearisation, theta
-        taking the first's gradient and w the second's. The result equals differentiating
-        :meth:`loss` (tested). Two pull-backs compiled faster than one batched over both
-        cotangents (``jax.vmap`` of the vjp; benchmarks/RESULTS.md).
+        taking the first's gradient and w the second's (:func:`_pull_back`). The result
+        equals differentiating :meth:`loss` (tested).
 
         Args: as :meth:`loss`.
 
@@ -282,5 +281,20 @@ class Objective:
             controller_loss, argnums=(0, 1), has_aux=True)(diff, phi)
         design_term, ct_design = jax.value_and_grad(
             lambda d: analytic._terms("analytic", d, rest, phi)[0])(diff)
-        grads = dict(actor=vjp(ct_controller)[0], critic=g_critic, design=vjp(ct_design)[1])
+        g_actor, g_design = _pull_back(vjp, ct_controller, ct_design)
+        grads = dict(actor=g_actor, critic=g_critic, design=g_design)
         return (total + design_term, aux), grads
+
+
+def _pull_back(vjp, ct_controller, ct_design):
+    """theta's gradient from the first cotangent and w's from the second, through one
+    linearisation of the window.
+
+    One ``jax.lax.map`` over the two cotangents traces and compiles the pull-back (the
+    window's backward scan through the physics) once and runs it twice; two calls of
+    ``vjp`` would compile it twice, and ``jax.vmap`` over both compiled slower still
+    (benchmarks/RESULTS.md). Each pass also computes the gradient the caller drops.
+    """
+    stacked = jax.tree.map(lambda a, b: jnp.stack([a, b]), ct_controller, ct_design)
+    g_actor, g_design = jax.lax.map(lambda ct: vjp(ct), stacked)
+    return jax.tree.map(lambda g: g[0], g_actor), g_design[1]
