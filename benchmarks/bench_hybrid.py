@@ -1,56 +1,73 @@
 """How "hybrid"'s two losses are differentiated: trace, XLA and run time of one update.
 
-    python benchmarks/bench_hybrid.py [two_rollouts vmap_vjp two_vjp_calls]
+    python benchmarks/bench_hybrid.py [two_rollouts vmap_vjp two_vjp_calls lax_map_vjp]
 
-One ``value_and_grad`` of the cartpole defaults' window (64 envs, K = 16), three ways, in one
+One ``value_and_grad`` of the cartpole defaults' window (64 envs, K = 16), four ways, in one
 process: ``two_rollouts`` differentiates ``Objective.loss`` (the definition: the window rolled
-out twice), ``vmap_vjp`` rolls out once and pulls both losses' cotangents back in one
-``jax.vmap`` of the vjp, ``two_vjp_calls`` rolls out once and calls the vjp twice (what
-``Objective.value_and_grad`` does). Run time: best of 5 calls.
+out twice); the others roll out once (``Objective.value_and_grad``) and pull the two losses'
+cotangents back through the one ``jax.vjp`` differently: ``vmap_vjp`` in one ``jax.vmap`` of
+the vjp, ``two_vjp_calls`` by calling the vjp twice, ``lax_map_vjp`` in one ``jax.lax.map``
+over both (what ``objective._pull_back`` does). Run time: best of 5 calls.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import contextlib
 import sys
 import time
 
 import jax
 import jax.numpy as jnp
 
+from orchid_jax import objective
 from orchid_jax.train import TrainConfig, Trainer
 
 
-def _vmap_vjp(obj, params, carries, key, bound):
-    phi = params["critic"]
-    diff, vjp, rest = jax.vjp(lambda a, w: obj._window(a, w, carries, key, bound),
-                              params["actor"], params["design"], has_aux=True)
-    analytic = dataclasses.replace(obj, entropy_coef=0.0, value_coef=0.0)
-    (total, aux), (ct_c, g_critic) = jax.value_and_grad(
-        lambda d, p: obj._terms("orchid", d, rest, p), argnums=(0, 1), has_aux=True)(diff, phi)
-    design_term, ct_d = jax.value_and_grad(
-        lambda d: analytic._terms("analytic", d, rest, phi)[0])(diff)
-    g_actor, g_w = jax.vmap(vjp)(jax.tree.map(lambda a, b: jnp.stack([a, b]), ct_c, ct_d))
-    return (total + design_term, aux), dict(actor=jax.tree.map(lambda g: g[0], g_actor),
-                                            critic=g_critic, design=g_w[1])
+def _stacked(ct_controller, ct_design):
+    return jax.tree.map(lambda a, b: jnp.stack([a, b]), ct_controller, ct_design)
+
+
+def _vmapped(vjp, ct_controller, ct_design):
+    g_actor, g_w = jax.vmap(vjp)(_stacked(ct_controller, ct_design))
+    return jax.tree.map(lambda g: g[0], g_actor), g_w[1]
+
+
+def _two_calls(vjp, ct_controller, ct_design):
+    return vjp(ct_controller)[0], vjp(ct_design)[1]
+
+
+PULL_BACKS = {"vmap_vjp": _vmapped, "two_vjp_calls": _two_calls,
+              "lax_map_vjp": objective._pull_back}
+
+
+@contextlib.contextmanager
+def pull_back(name):
+    """Trace ``Objective.value_and_grad`` with the pull-back ``name`` of ``PULL_BACKS``."""
+    chosen, objective._pull_back = objective._pull_back, PULL_BACKS[name]
+    try:
+        yield
+    finally:
+        objective._pull_back = chosen
 
 
 def main(argv=None):
     names = (argv if argv is not None else sys.argv[1:]) or \
-        ["two_rollouts", "vmap_vjp", "two_vjp_calls"]
+        ["two_rollouts", *PULL_BACKS]
     tr = Trainer(TrainConfig.for_env("cartpole", "mlp"))
     obj, bound = tr.objective, tr.space.bound
     ts = tr.init(jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(1)
-    variants = {
-        "two_rollouts": lambda p, c, k: jax.value_and_grad(obj.loss, has_aux=True)(
-            p, c, k, bound),
-        "vmap_vjp": lambda p, c, k: _vmap_vjp(obj, p, c, k, bound),
-        "two_vjp_calls": lambda p, c, k: obj.value_and_grad(p, c, k, bound),
-    }
     for name in names:
+        two = name == "two_rollouts"
+
+        def f(p, c, k):  # a new function each time: no trace is reused across variants
+            if two:
+                return jax.value_and_grad(obj.loss, has_aux=True)(p, c, k, bound)
+            return obj.value_and_grad(p, c, k, bound)
+
         t = time.perf_counter()
-        lowered = jax.jit(variants[name]).lower(ts.params, ts.carries, key)
+        with contextlib.nullcontext() if two else pull_back(name):
+            lowered = jax.jit(f).lower(ts.params, ts.carries, key)
         t1 = time.perf_counter()
         compiled = lowered.compile()
         t2 = time.perf_counter()
