@@ -1,10 +1,11 @@
 """Compile and run time of one training chunk, A/B over levers, alternating in one process.
 
     python benchmarks/bench_chunk.py [--env cartpole] [--updates 10] [--rounds 2]
-        [--variants plain checkpointed opt0 opt1 two_vjp_calls vmap_vjp]
+        [--variants plain checkpointed opt0 opt1 two_vjp_calls vmap_vjp] [--seeds N]
 
 The chunk is ``jax.jit(lambda s: trainer.run(s, n))`` of ``--updates`` updates of the
-system's default configuration. Variants:
+system's default configuration; with ``--seeds N`` it is ``jax.vmap``-ped over N seeds, as
+the command line's runner builds it. Variants:
 
 - ``plain``: as the trainer builds it, with XLA's default optimisation level;
 - ``checkpointed``: every ``env.step`` of the differentiated window wrapped in
@@ -65,13 +66,14 @@ def trainer(env_name: str, variant: str) -> Trainer:
     return tr
 
 
-def time_chunk(tr: Trainer, ts, updates: int, variant: str):
+def time_chunk(tr: Trainer, ts, updates: int, variant: str, vmapped: bool):
     """(times in s, parameters after the chunk) of one variant."""
     options = ({"xla_backend_optimization_level": OPT_LEVEL[variant]}
                if variant in OPT_LEVEL else None)
     t0 = time.perf_counter()
     with pull_back(variant) if variant in PULL_BACKS else contextlib.nullcontext():
-        traced = jax.jit(lambda s: tr.run(s, updates)).trace(ts)
+        chunk = lambda s: tr.run(s, updates)  # noqa: E731 (a new function per call)
+        traced = jax.jit(jax.vmap(chunk) if vmapped else chunk).trace(ts)
     t1 = time.perf_counter()
     lowered = traced.lower()
     t2 = time.perf_counter()
@@ -100,16 +102,20 @@ def main(argv=None):
     ap.add_argument("--env", default="cartpole")
     ap.add_argument("--updates", type=int, default=10)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--seeds", type=int, default=0,
+                    help="vmap the chunk over this many seeds (0: no vmap)")
     ap.add_argument("--variants", nargs="+", default=["plain", "checkpointed"],
                     choices=VARIANTS)
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_compilation_cache", False)
     trainers = {v: trainer(args.env, v) for v in args.variants}
-    ts = trainers[args.variants[0]].init(jax.random.PRNGKey(0))
+    init = trainers[args.variants[0]].init
+    ts = (jax.vmap(init)(jax.random.split(jax.random.PRNGKey(0), args.seeds)) if args.seeds
+          else init(jax.random.PRNGKey(0)))
     rows, params = {v: [] for v in args.variants}, {}
     for r in range(args.rounds):
         for v in args.variants:
-            t, params[v] = time_chunk(trainers[v], ts, args.updates, v)
+            t, params[v] = time_chunk(trainers[v], ts, args.updates, v, args.seeds > 0)
             rows[v].append(t)
             print(f"round {r} {v:13s} trace {t['trace']:5.2f} s  lower {t['lower']:5.2f} s"
                   f"  XLA {t['xla']:5.2f} s  run {t['run'] * 1e3:7.1f} ms / {args.updates}"
