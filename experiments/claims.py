@@ -395,6 +395,9 @@ def estimators(results):
 BASELINES = ("fixed", "cmaes", "random")
 #: the goal for the library's defaults: at most this fraction of a search baseline's env steps
 STEP_FRACTION = 1 / 3
+#: below this probability that a recommended seed beats a seed of the best baseline, a
+#: highest median is reported as a close call
+CLOSE = 0.75
 
 
 def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
@@ -405,7 +408,7 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
     methods = ("recommended", *BASELINES, "orchid")
     cells = [Cell(e, c, m) for e, c in groups for m in methods]
     mode, got = pick(results, cells)
-    ret_rows, time_rows, notes = [], [], []
+    ret_rows, time_rows, notes, close = [], [], [], []
     best = solved = fewer = done = 0
     for e, c in groups:
         cs = {m: got[Cell(e, c, m)] for m in methods}
@@ -427,11 +430,18 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
 
         rivals = [m for m in BASELINES]
         top = all(med["recommended"] > med[m] for m in rivals)
+        rival = max(rivals, key=med.get)
+        margin = med["recommended"] - med[rival]
+        x, y = r["recommended"][:, None], r[rival][None, :]
+        p_beat = float(np.mean((x > y) + 0.5 * (x == y)))   # a seed beats a rival's seed
+        if top and p_beat < CLOSE:
+            close.append(f"{e}/{c} ({margin:+.1f} over {rival}, P = {p_beat:.2f})")
         ok_solved = med["recommended"] >= thr
         best += top
         solved += ok_solved
         ret_rows.append(f"| {e} | {c} | " + " | ".join(spread(m) for m in methods) +
-                        f" | {'yes' if top else 'no'} |")
+                        f" | {'yes' if top else 'no'} ({margin:+.1f} vs {rival}; "
+                        f"P = {p_beat:.2f}) |")
         conv = {m: convergence(cs[m]) for m in ("recommended", "cmaes", "random")}
         rc = conv["recommended"]
         frac = {m: rc["steps"] / conv[m]["steps"] for m in ("cmaes", "random")}
@@ -476,7 +486,9 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
            f"**{goal(solved)}**; solved in training (at least half of the seeds) with at most "
            f"a third of CMA-ES's and random search's env steps: **{goal(fewer)}**.", "",
            "Final return: median [q25–q75; min–max] over seeds (seeds at or above the solved "
-           "threshold).", "",
+           "threshold). Last column: the margin over the best baseline's median, and P, the "
+           "probability that a recommended seed's return beats one of that baseline's seeds "
+           "(all 10 x 10 pairs, ties half).", "",
            "| system | controller | " + " | ".join(methods) + " | highest median |",
            "|---" * (len(methods) + 3) + "|", *ret_rows, "",
            "Time to solved (Table I's definition: mean over seeds of the wall seconds and env "
@@ -485,6 +497,9 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
            "| system | controller | recommended | CMA-ES | random | recommended's env steps / "
            "CMA-ES's / random's | <= 1/3 and solved |", "|---|---|---|---|---|---|---|",
            *time_rows, ""]
+    if close:
+        out += [f"Close calls (P < {CLOSE:g}: another 10 seeds could reorder the medians): "
+                + "; ".join(close) + ".", ""]
     if notes:
         out += ["Where it falls short, from the numbers:", ""] + [f"- {x}." for x in notes] + [""]
     return out

@@ -298,3 +298,21 @@ def test_tuning_table_puts_each_candidate_beside_the_defaults(tmp_path):
     assert "## balancer / mlp" in md
     assert "| defaults (`recommended`) | 990.0 | 945.0–992.5 | 900.0–995.0 | 3/3 |" in md
     assert "| `lr_actor=0.003` | 20.0 | 15.0–25.0 | 10.0–30.0 | 0/3 |" in md
+
+
+def test_recommended_claim_flags_a_close_call():
+    """A highest median whose seeds beat the best baseline's seeds only about half the time
+    is listed as a close call, with the pairwise probability."""
+    import tempfile
+
+    results = pathlib.Path(tempfile.mkdtemp())
+    populate(results, "full")
+    for env in common.ENVS:
+        for ctrl in common.controllers(env):
+            cell = Cell(env, ctrl, "recommended")
+            vals = [101.0, 100.5, 99.0] if (env, ctrl) == ("cartpole", "pid") else [500.0] * 3
+            put(results, "full", cell, fake_summary("full", cell, vals, solved_at=5.0))
+    c5 = claims.build(results).split("### 5.")[1].split("## Beside")[0]
+    assert "Close calls (P < 0.75" in c5
+    assert "cartpole/pid (+0.5 over fixed, P = 0.56)" in c5    # 5 of 9 pairs
+    assert "cartpole/mlp (" not in c5.split("Close calls")[1]

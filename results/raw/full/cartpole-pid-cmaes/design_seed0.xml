@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.54982805252075195" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.33587265014648438" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.36801868677139282" mass="0.073603737354278567" diaginertia="0.003323076930689953 0.003323076930689953 7.3603737354352174e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.36801868677139282" size="0.02 0.36801868677139282" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45468860864639282" mass="0.090937721729278567" diaginertia="0.0062669526722695127 0.0062669526722695127 9.0937721729369509e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45468860864639282" size="0.02 0.45468860864639282" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

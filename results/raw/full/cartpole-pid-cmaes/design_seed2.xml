@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.31260871887207031" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.66810417175292969" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.43290489912033081" mass="0.086580979824066165" diaginertia="0.0054087255639379776 0.0054087255639379776 8.6580979824152753e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.43290489912033081" size="0.02 0.43290489912033081" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.27115797996520996" mass="0.054231595993041996" diaginertia="0.0013293472695885072 0.0013293472695885072 5.4231595993096233e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.27115797996520996" size="0.02 0.27115797996520996" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.26483821868896484" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.32393693923950195" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.31407439708709717" mass="0.062814879417419436" diaginertia="0.0020656004817712278 0.0020656004817712278 6.2814879417482256e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.31407439708709717" size="0.02 0.31407439708709717" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.30951768159866333" mass="0.061903536319732666" diaginertia="0.0019770018316635639 0.0019770018316635639 6.1903536319794575e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.30951768159866333" size="0.02 0.30951768159866333" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.37754201889038086" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.75214004516601562" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.71776163578033447" mass="0.14355232715606689" diaginertia="0.024651085780369186 0.024651085780369186 1.4355232715621043e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.71776163578033447" size="0.02 0.71776163578033447" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.73933136463165283" mass="0.14786627292633056" diaginertia="0.02694089335983775 0.02694089335983775 1.4786627292647843e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.73933136463165283" size="0.02 0.73933136463165283" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.51250457763671875" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.24441146850585938" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.92077863216400146" mass="0.18415572643280032" diaginertia="0.052042249882372674 0.052042249882372674 1.8415572643298449e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.92077863216400146" size="0.02 0.92077863216400146" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.80296707153320312" mass="0.16059341430664065" diaginertia="0.034513260888461531 0.034513260888461531 1.6059341430680125e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.80296707153320312" size="0.02 0.80296707153320312" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

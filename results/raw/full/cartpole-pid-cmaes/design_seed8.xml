@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.31320476531982422" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.38876914978027344" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.5050119161605835" mass="0.1010023832321167" diaginertia="0.008586439289727096 0.008586439289727096 1.0100238323221772e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.5050119161605835" size="0.02 0.5050119161605835" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46151450276374817" mass="0.092302900552749645" diaginertia="0.0065534399895333271 0.0065534399895333271 9.2302900552841956e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46151450276374817" size="0.02 0.46151450276374817" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.59122943878173828" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.49069023132324219" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.76377546787261963" mass="0.15275509357452394" diaginertia="0.029702360507748295 0.029702360507748295 1.5275509357467669e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.76377546787261963" size="0.02 0.76377546787261963" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.77040684223175049" mass="0.15408136844635012" diaginertia="0.030482743558547763 0.030482743558547763 1.5408136844650421e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.77040684223175049" size="0.02 0.77040684223175049" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

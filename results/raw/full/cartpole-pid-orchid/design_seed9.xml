@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.83139419555664062" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1481301784515381" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.37308269739151001" mass="0.074616539478302005" diaginertia="0.0034621414620914118 0.0034621414620914118 7.4616539478376624e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.37308269739151001" size="0.02 0.37308269739151001" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45771697163581848" mass="0.091543394327163699" diaginertia="0.0063930017784014732 0.0063930017784014732 9.1543394327255249e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45771697163581848" size="0.02 0.45771697163581848" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.65362930297851562" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.66450405120849609" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.52152001857757568" mass="0.10430400371551514" diaginertia="0.0094562639343755972 0.0094562639343755972 1.0430400371561944e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.52152001857757568" size="0.02 0.52152001857757568" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47890415787696838" mass="0.095780831575393688" diaginertia="0.0073224583497862351 0.0073224583497862351 9.5780831575489477e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47890415787696838" size="0.02 0.47890415787696838" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.47750091552734375" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.4229130744934082" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.65716516971588135" mass="0.13143303394317626" diaginertia="0.018920010789404994 0.018920010789404994 1.3143303394330768e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.65716516971588135" size="0.02 0.65716516971588135" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.62914538383483887" mass="0.12582907676696778" diaginertia="0.016601685575895298 0.016601685575895298 1.2582907676709362e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.62914538383483887" size="0.02 0.62914538383483887" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>
