@@ -27,7 +27,8 @@ the paper's robot allows, not what keeps the optimiser inside the box:
   about half of the 0.2 N m stall torque the model uses as its peak: total mass
   <= 0.1 N m / (0.035 m * 4.15 m/s^2) = 0.689 kg. Less the wheels (0.06 kg) and the longest
   upright (0.086 kg) that leaves 0.543 kg for chassis and battery, rounded down to 0.54.
-  (0.6 kg, the bound before, was the stall torque with no margin for the upright.)
+  (The bound before, 0.6 kg, came with no derivation; the stall torque alone would allow
+  1.38 kg in all.)
 - ``upright_length`` in [0.08, 0.40] m, default 0.28 (the real robot); its mass follows at
   the default density (0.06 kg at 0.28 m). Upper: 40 cm is the printer's build height (the
   upright is printed in one piece). Lower: the specification, not the physics: the robot is
