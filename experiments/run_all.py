@@ -7,7 +7,8 @@
 Each artefact skips the cells already in results/raw/<mode>/ (and resumes interrupted
 cmaes/random studies), so an interrupted full run continues where it stopped. The artefacts
 share cells: fig4, table1 and table2 reuse fig3's; the ablation reuses fig3's orchid and
-fixed cells, and table2 the ablation's balancer "analytic" cell (whichever runs first trains it).
+fixed cells. A system's MLP ``recommended`` cell trains what one ablation cell trains
+(cartpole's "hybrid", the others' "analytic"); both are kept, each with its own command.
 """
 
 from __future__ import annotations
