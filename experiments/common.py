@@ -6,8 +6,7 @@ library's own command line (``python -m orchid_jax.train ...``, run in-process),
 design_seed<k>.xml, checkpoint.msgpack). That directory is the cache: a cell whose
 summary.json says ``status: ok`` and records the same budget, training configuration
 (``TrainConfig`` as the library builds it today) and design space (bounds and default) is not
-run again; a
-cmaes/random cell interrupted half-way is continued with ``--resume``. Quick and full
+run again; a cmaes/random cell interrupted half-way is continued with ``--resume``. Quick and full
 results live apart (``raw/quick`` and ``raw/full``), so a full run never reuses a quick cell,
 and every table and plot says which mode it shows.
 
