@@ -428,9 +428,8 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
             return (f"{med[m]:.1f} [{q[1]:.1f}–{q[2]:.1f}; {q[0]:.1f}–{q[3]:.1f}] "
                     f"({int((r[m] >= thr).sum())}/{r[m].size})")
 
-        rivals = [m for m in BASELINES]
-        top = all(med["recommended"] > med[m] for m in rivals)
-        rival = max(rivals, key=med.get)
+        top = all(med["recommended"] > med[m] for m in BASELINES)
+        rival = max(BASELINES, key=med.get)
         margin = med["recommended"] - med[rival]
         x, y = r["recommended"][:, None], r[rival][None, :]
         p_beat = float(np.mean((x > y) + 0.5 * (x == y)))   # a seed beats a rival's seed
@@ -455,7 +454,7 @@ def recommended(results):  # noqa: C901 (two tables, one verdict per goal)
                          f" | {'yes' if ok_steps else 'no'} |")
         why = []
         if not top:
-            beat = [m for m in rivals if med[m] >= med["recommended"]]
+            beat = [m for m in BASELINES if med[m] >= med["recommended"]]
             why.append("median " + f"{med['recommended']:.1f} not above " + ", ".join(
                 f"{m} {med[m]:.1f}" for m in beat))
         if not ok_solved:

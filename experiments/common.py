@@ -125,21 +125,26 @@ def train_config(mode: str, cell: Cell) -> dict:
     return d
 
 
-def same_config(recorded, want: dict, skip=()) -> bool:
-    """Whether a recorded TrainConfig dict trains what ``want`` trains. A field the record
-    lacks counts as its default: it was added later, and its default is what ran before."""
+def config_diff(recorded: dict, want: dict, skip=()) -> dict:
+    """The entries of a recorded TrainConfig dict that train differently from ``want``, as
+    ``{field: recorded value}``. A field the record lacks counts as its default: it was added
+    later, and its default is what ran before."""
     from orchid_jax.train import TrainConfig
 
-    if not isinstance(recorded, dict):
-        return False
     norm = lambda x: list(x) if isinstance(x, tuple) else x
     defaults = {f.name: norm(f.default) for f in dataclasses.fields(TrainConfig)}
     missing = object()
-    for k in (set(recorded) | set(want)) - set(skip):
+    diff = {}
+    for k in sorted((set(recorded) | set(want)) - set(skip)):
         r = recorded.get(k, defaults.get(k, missing))
         if norm(r) != norm(want.get(k, defaults.get(k, missing))):
-            return False
-    return True
+            diff[k] = r
+    return diff
+
+
+def same_config(recorded, want: dict, skip=()) -> bool:
+    """Whether a recorded TrainConfig dict trains what ``want`` trains (:func:`config_diff`)."""
+    return isinstance(recorded, dict) and not config_diff(recorded, want, skip)
 
 
 def design_space(env: str) -> dict:

@@ -20,11 +20,11 @@ import json
 import pathlib
 import sys
 
-import numpy as np
-
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import common  # noqa: E402
 from common import Cell  # noqa: E402
+from fig3 import median_design, stats  # noqa: E402
+from table1 import convergence  # noqa: E402
 
 def changes(env: str, controller: str, cfg: dict) -> str:
     """What a run's config.json trains differently from today's defaults of its system and
@@ -34,25 +34,17 @@ def changes(env: str, controller: str, cfg: dict) -> str:
     from orchid_jax.train import TrainConfig
 
     now = dataclasses.asdict(TrainConfig.for_env(env, controller))
-    diff = []
-    for k, v in now.items():
-        got = cfg.get(k, v)
-        if (list(got) if isinstance(got, tuple) else got) != (list(v) if isinstance(v, tuple)
-                                                               else v):
-            diff.append(f"{k}={got}")
-    return ", ".join(diff)
+    diff = common.config_diff({k: v for k, v in cfg.items() if k in now}, now)
+    return ", ".join(f"{k}={v}" for k, v in sorted(diff.items(), key=lambda kv:
+                                                    list(now).index(kv[0])))
 
 
 def row(label: str, s: dict) -> str:
-    r = np.array([x for x in s["eval_return"] if x is not None], float)
-    q = np.percentile(r, [0, 25, 50, 75, 100])
-    fs = s["first_solved_env_steps"]
-    steps = np.mean([s["env_steps"] if x is None else x for x in fs])
-    reached = sum(x is not None for x in fs)
-    design = ", ".join(f"{k}={np.median([d[k] for d in s['design']]):.3g}"
-                       for k in s["design"][0])
-    return (f"| {label} | {q[2]:.1f} | {q[1]:.1f}–{q[3]:.1f} | {q[0]:.1f}–{q[4]:.1f} | "
-            f"{reached}/{len(fs)} | {steps:.3g} | {design} |")
+    st, conv = stats(s["eval_return"]), convergence(s)
+    design = ", ".join(f"{k}={v:.3g}" for k, v in median_design(s).items())
+    return (f"| {label} | {st['median']:.1f} | {st['q25']:.1f}–{st['q75']:.1f} | "
+            f"{st['min']:.1f}–{st['max']:.1f} | {conv['reached']}/{conv['n']} | "
+            f"{conv['steps']:.3g} | {design} |")
 
 
 def build(results: pathlib.Path) -> str:
