@@ -310,9 +310,9 @@ def test_recommended_claim_flags_a_close_call():
     for env in common.ENVS:
         for ctrl in common.controllers(env):
             cell = Cell(env, ctrl, "recommended")
-            vals = [101.0, 100.5, 99.0] if (env, ctrl) == ("cartpole", "pid") else [500.0] * 3
+            vals = [100.5, 100.5, 105.0] if (env, ctrl) == ("cartpole", "pid") else [500.0] * 3
             put(results, "full", cell, fake_summary("full", cell, vals, solved_at=5.0))
     c5 = claims.build(results).split("### 5.")[1].split("## Beside")[0]
     assert "Close calls (P < 0.75" in c5
-    assert "cartpole/pid (+0.5 over fixed, P = 0.56)" in c5    # 5 of 9 pairs
+    assert "cartpole/pid (+0.5 over fixed, P = 0.72)" in c5    # 6 of 9 pairs, one tie
     assert "cartpole/mlp (" not in c5.split("Close calls")[1]
