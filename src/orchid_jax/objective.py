@@ -160,7 +160,7 @@ class Objective:
           records no gradient passes through.
         """
         v = design_bound(w)
-        sys = self.env.system(v)
+        sys = self.env.step_system(v)
         n = jax.tree.leaves(carries)[0].shape[0]
         keys = jax.random.split(key, n)
         final, rec = jax.vmap(self._rollout, in_axes=(None, None, 0, 0))(

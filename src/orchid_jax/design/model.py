@@ -75,7 +75,7 @@ class DesignableModel:
                 self._mx[key] = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         return self._mx[key]
 
-    def system(self, v) -> mjx.Model:
+    def system(self, v, constants: bool = True) -> mjx.Model:
         """The MJX model of design v.
 
         Only the designable primitives are set from v; every dependent field (inertia,
@@ -86,6 +86,10 @@ class DesignableModel:
         Args:
           v: design vector, shape (n,), in the units of ``space.units``. Not checked (it may
             be a tracer); call ``space.check`` on concrete values.
+          constants: recompute the ``mj_setConst`` constants and subtree masses. False
+            leaves them at the compiled model's values: only for a stepper that never reads
+            them (the lean step of ``orchid_jax.envs.tree_step``), where it saves tracing
+            and compiling a kinematics and mass-matrix pass per design.
 
         Returns:
           An ``mjx.Model`` whose design-dependent fields and constants follow v.
@@ -94,7 +98,8 @@ class DesignableModel:
         dtype = base.body_mass.dtype
         v = jnp.asarray(v, dtype)
         fields = design_fields(self._plans, self._gears, self._mounts, base, v, dtype)
-        return set_const(base.replace(**fields), self.mj_model)
+        sys = base.replace(**fields)
+        return set_const(sys, self.mj_model) if constants else sys
 
     def to_spec(self, v) -> mujoco.MjSpec:
         """A ``mujoco.MjSpec`` of design v (v is checked first)."""

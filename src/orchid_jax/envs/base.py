@@ -19,6 +19,7 @@ from mujoco import mjx
 
 from orchid_jax import _assets
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
+from orchid_jax.envs import tree_step
 from orchid_jax.envs.step_flags import exact_disable_flags, with_flags
 
 __all__ = ["Env", "State"]
@@ -83,6 +84,10 @@ class Env:
     #: tuned :class:`orchid_jax.train.TrainConfig` fields: ``{"common": {...}, "mlp": {...},
     #: "pid": {...}}`` (controller entries override common ones; read, never written).
     train_defaults: Mapping[str, Mapping[str, Any]] = {}
+    #: how :meth:`step` advances the physics: "auto" takes the lean step of
+    #: ``envs/tree_step.py`` when the model allows it (``tree_step.unsupported``) and
+    #: ``mjx.step`` otherwise; "mjx" always ``mjx.step``; "lean" the lean step or an error.
+    physics: str = "auto"
 
     @classmethod
     def check_controller(cls, controller: str) -> None:
@@ -120,6 +125,21 @@ class Env:
         (``envs/step_flags.py``); assign 0 to step the model exactly as compiled."""
         return exact_disable_flags(self.model.mj_model)
 
+    @functools.cached_property
+    def lean_tree(self) -> "tree_step.Tree | None":
+        """The model's structure for the lean step, or None when :meth:`step` uses
+        ``mjx.step`` (see ``physics``)."""
+        if self.physics not in ("auto", "mjx", "lean"):
+            raise ValueError(f"{self.name}: physics must be 'auto', 'mjx' or 'lean', "
+                             f"got {self.physics!r}")
+        if self.physics == "mjx":
+            return None
+        why = tree_step.unsupported(self.model.mj_model)
+        if why and self.physics == "lean":
+            raise ValueError(f"{self.name}: the lean step cannot step this model ({why}); "
+                             f"use physics='auto' or 'mjx'")
+        return None if why else tree_step.Tree.of(self.model.mj_model)
+
     # Env objects are static configuration: hash by identity so they can be jit-static.
     __hash__ = object.__hash__
 
@@ -131,6 +151,13 @@ class Env:
     def system(self, v) -> mjx.Model:
         """The MJX model of design v (SI units); differentiable, jittable, vmappable in v."""
         return self.model.system(v)
+
+    def step_system(self, v) -> mjx.Model:
+        """The model of design v that :meth:`reset` and :meth:`step` need: :meth:`system`,
+        less the ``mj_setConst`` constants when the lean step advances the physics (it
+        never reads them; see ``DesignableModel.system``). The trainer's windows use it; a
+        system that overrides :meth:`system` overrides this too."""
+        return self.model.system(v, constants=self.lean_tree is None)
 
     def to_mjcf(self, v) -> str:
         """MJCF text of design v (checked first), ready for MuJoCo and for the workshop."""
@@ -193,7 +220,8 @@ class Env:
         """The data one control step after ``data`` under ``action`` (see :meth:`step`)."""
         data = data.replace(ctrl=action.astype(data.ctrl.dtype))
         data = self._apply_forces(sys, data)
-        data = mjx.step(with_flags(sys, self.step_flags), data)
+        flagged, tree = with_flags(sys, self.step_flags), self.lean_tree
+        data = mjx.step(flagged, data) if tree is None else tree_step.step(tree, flagged, data)
         return self._post_step(sys, data)
 
     # -- per-system hooks ----------------------------------------------------------------

@@ -70,6 +70,8 @@ class Fast(Env):
         """The design's model: just its mass (no MJX; see the module docstring)."""
         return FastModel(mass=jnp.asarray(v)[0])
 
+    step_system = system
+
     def _init_q(self, key, sys):
         k1, k2 = jax.random.split(key)
         dtype = jnp.result_type(float)

@@ -133,6 +133,9 @@ class SingleEpisode:
     def system(self, v):
         return self.env.system(v)
 
+    def step_system(self, v):
+        return self.env.step_system(v)
+
     def _with_alive(self, state, alive: bool):
         return state.replace(info=dict(state.info, alive=jnp.asarray(alive)))
 
@@ -464,7 +467,7 @@ def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
     n_win = -(-horizon // window)
 
     def start(w, key):
-        sys = env.system(bound(w))
+        sys = env.step_system(bound(w))
         # As Objective.init_carry: step() recomputes the derived fields from qpos and qvel.
         state = wrapped.start(sys, key, forward=False)
         carry = EnvCarry(state=state, policy_carry=policy.init_carry(state.obs.dtype),

@@ -243,7 +243,7 @@ class Trainer:
         v0 = jnp.asarray(self.space.default if design_init is None else design_init)
         params = {"actor": obj.policy.init(k_actor), "critic": obj.critic.init(k_critic),
                   "design": self.space.unbound(v0)}
-        sys = self.env.system(self.space.bound(params["design"]))
+        sys = self.env.step_system(self.space.bound(params["design"]))
         carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(
             sys, jax.random.split(k_env, self.cfg.num_envs))
         return TrainState(params=params, opt_state=self.tx.init(params), carries=carries,
@@ -288,7 +288,7 @@ class Trainer:
         env, policy = self.env, self.objective.policy
         n = episodes or self.cfg.eval_episodes
         v = self.space.bound(params["design"])
-        sys = env.system(v)
+        sys = env.step_system(v)
 
         def episode(k):
             c0 = self.objective.init_carry(sys, k)
