@@ -36,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Optional
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -167,37 +168,64 @@ class Tree:
 
 
 # -- small spatial algebra (MuJoCo's conventions: motion [angular, linear]) -----------------
+#
+# A model field that the design does not change is a constant; it enters as a numpy array,
+# and every helper computes on numpy when all its inputs are numpy, so operations on
+# constants (a body's fixed frame, a root joint's axis) cost no traced operation.
+
+def _xp(*xs):
+    """numpy when every input is a numpy constant, else jax.numpy."""
+    return np if all(isinstance(x, (np.ndarray, np.generic, float, int)) for x in xs) else jnp
+
+
+def _field(x, dtype):
+    """A model field: numpy when it is a constant (not traced), else as it is."""
+    return x if isinstance(x, jax.core.Tracer) else np.asarray(x, dtype=dtype)
+
 
 def _quat_to_mat(q):
+    xp = _xp(q)
     w, x, y, z = q[0], q[1], q[2], q[3]
-    return jnp.stack([
-        jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
-        jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
-        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])])
+    return xp.stack([
+        xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+        xp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
+        xp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])])
 
 
 def _axis_angle_mat(axis, angle):
     """Rotation by ``angle`` about the unit ``axis`` (the matrix of MuJoCo's axis-angle quat)."""
+    xp = _xp(axis, angle)
     half = 0.5 * angle
-    s = jnp.sin(half)
-    return _quat_to_mat(jnp.concatenate([jnp.cos(half)[None], axis * s]))
+    return _quat_to_mat(xp.concatenate([xp.cos(half)[None], axis * xp.sin(half)]))
+
+
+def _cross(a, b):
+    return _xp(a, b).cross(a, b)
+
+
+def _cat(*parts):
+    return _xp(*parts).concatenate(parts)
+
+
+def _dot(a, b):
+    return _xp(a, b).dot(a, b)
 
 
 def _mul_inert(inert, v):
     """Spatial inertia (I about the point, h = m * offset, m) times motion v -> force."""
     i_mat, h, m = inert
     w, u = v[:3], v[3:]
-    return jnp.concatenate([i_mat @ w + jnp.cross(h, u), m * u + jnp.cross(w, h)])
+    return _cat(i_mat @ w + _cross(h, u), m * u + _cross(w, h))
 
 
 def _cross_motion(v, s):
     w, u = v[:3], v[3:]
-    return jnp.concatenate([jnp.cross(w, s[:3]), jnp.cross(w, s[3:]) + jnp.cross(u, s[:3])])
+    return _cat(_cross(w, s[:3]), _cross(w, s[3:]) + _cross(u, s[:3]))
 
 
 def _cross_force(v, f):
     w, u = v[:3], v[3:]
-    return jnp.concatenate([jnp.cross(w, f[:3]) + jnp.cross(u, f[3:]), jnp.cross(w, f[3:])])
+    return _cat(_cross(w, f[:3]) + _cross(u, f[3:]), _cross(w, f[3:]))
 
 
 def _spd_solve(a, b):
@@ -238,70 +266,80 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
     off = lambda bit: bool(dis & int(bit))  # noqa: E731
     qpos, qvel = data.qpos, data.qvel
     dtype = qpos.dtype
+    f = lambda name: _field(getattr(sys, name), dtype)  # noqa: E731
+    body_pos, body_quat, body_ipos, body_iquat = (
+        f("body_pos"), f("body_quat"), f("body_ipos"), f("body_iquat"))
+    body_mass, body_inertia = f("body_mass"), f("body_inertia")
+    jnt_pos, jnt_axis, qpos0 = f("jnt_pos"), f("jnt_axis"), f("qpos0")
     nbody, nv = len(tree.parent), qvel.shape[0]
-    zero3 = jnp.zeros(3, dtype)
+    zero3 = np.zeros(3, dtype)
 
     # 1. kinematics
-    xpos, xmat = [zero3], [jnp.eye(3, dtype=dtype)]
-    xipos, ximat = [zero3], [jnp.eye(3, dtype=dtype)]
+    xpos, xmat = [zero3], [np.eye(3, dtype=dtype)]
+    xipos, ximat = [zero3], [np.eye(3, dtype=dtype)]
     anchor, axis = [None] * nv, [None] * nv
     for b in range(1, nbody):
         p = tree.parent[b]
-        pos = xpos[p] + xmat[p] @ sys.body_pos[b]
-        rot = xmat[p] @ _quat_to_mat(sys.body_quat[b])
+        pos = xpos[p] + xmat[p] @ body_pos[b]
+        rot = xmat[p] @ _quat_to_mat(body_quat[b])
         for j, hinge in tree.joints[b]:
-            anchor[j] = rot @ sys.jnt_pos[j] + pos
-            axis[j] = rot @ sys.jnt_axis[j]
+            anchor[j] = rot @ jnt_pos[j] + pos
+            axis[j] = rot @ jnt_axis[j]
             if hinge:
-                rot = rot @ _axis_angle_mat(sys.jnt_axis[j], qpos[j] - sys.qpos0[j])
-                pos = anchor[j] - rot @ sys.jnt_pos[j]
+                rot = rot @ _axis_angle_mat(jnt_axis[j], qpos[j] - qpos0[j])
+                pos = anchor[j] - rot @ jnt_pos[j]
             else:
-                pos = pos + axis[j] * (qpos[j] - sys.qpos0[j])
+                pos = pos + axis[j] * (qpos[j] - qpos0[j])
         xpos.append(pos)
         xmat.append(rot)
-        xipos.append(pos + rot @ sys.body_ipos[b])
-        ximat.append(rot @ _quat_to_mat(sys.body_iquat[b]))
+        xipos.append(pos + rot @ body_ipos[b])
+        ximat.append(rot @ _quat_to_mat(body_iquat[b]))
 
     # 2. inertias and motion axes at each tree's centre of mass, composite inertia, velocity
-    mass = [sys.body_mass[b] for b in range(nbody)]
+    mass = [body_mass[b] for b in range(nbody)]
     sub_m, sub_p = list(mass), [mass[b] * xipos[b] for b in range(nbody)]
     for b in reversed(range(1, nbody)):
         p = tree.parent[b]
         sub_m[p] = sub_m[p] + sub_m[b]
         sub_p[p] = sub_p[p] + sub_p[b]
-    com = [jnp.where(sub_m[b] < _MINVAL, xipos[b], sub_p[b] / jnp.maximum(sub_m[b], _MINVAL))
-           for b in range(nbody)]
+    com = []
+    for b in range(nbody):
+        xp = _xp(sub_m[b], sub_p[b], xipos[b])
+        com.append(xp.where(sub_m[b] < _MINVAL, xipos[b],
+                            sub_p[b] / xp.maximum(sub_m[b], _MINVAL)))
     cinert = []
     for b in range(nbody):
         off_b = xipos[b] - com[tree.root[b]]
         rot = ximat[b]
-        i_mat = (rot * sys.body_inertia[b]) @ rot.T
-        i_mat = i_mat + mass[b] * (jnp.dot(off_b, off_b) * jnp.eye(3, dtype=dtype)
-                                   - jnp.outer(off_b, off_b))
+        i_mat = (rot * body_inertia[b]) @ rot.T
+        xp = _xp(off_b, mass[b])
+        i_mat = i_mat + mass[b] * (_dot(off_b, off_b) * np.eye(3, dtype=dtype)
+                                   - xp.outer(off_b, off_b))
         cinert.append((i_mat, mass[b] * off_b, mass[b]))
     cdof = []
     for j in range(nv):
         c = com[tree.root[tree.dof_body[j]]]
         hinge = dict(tree.joints[tree.dof_body[j]])[j]
-        cdof.append(jnp.concatenate([axis[j], jnp.cross(axis[j], c - anchor[j])]) if hinge
-                    else jnp.concatenate([zero3, axis[j]]))
+        cdof.append(_cat(axis[j], _cross(axis[j], c - anchor[j])) if hinge
+                    else _cat(zero3, axis[j]))
 
     crb = list(cinert)
     for b in reversed(range(1, nbody)):
         p = tree.parent[b]
         if p:
             crb[p] = tuple(x + y for x, y in zip(crb[p], crb[b]))
+    armature = f("dof_armature")
     rows = [[jnp.zeros((), dtype)] * nv for _ in range(nv)]
     for i in range(nv):
-        f = _mul_inert(crb[tree.dof_body[i]], cdof[i])
-        rows[i][i] = jnp.dot(cdof[i], f) + sys.dof_armature[i]
+        frc = _mul_inert(crb[tree.dof_body[i]], cdof[i])
+        rows[i][i] = _dot(cdof[i], frc) + armature[i]
         j = tree.dof_parent[i]
         while j >= 0:
-            rows[i][j] = rows[j][i] = jnp.dot(cdof[j], f)
+            rows[i][j] = rows[j][i] = _dot(cdof[j], frc)
             j = tree.dof_parent[j]
     mass_matrix = jnp.stack([jnp.stack(r) for r in rows])
 
-    zero6 = jnp.zeros(6, dtype)
+    zero6 = np.zeros(6, dtype)
     cvel, cdof_dot = [zero6] * nbody, [None] * nv
     for b in range(1, nbody):
         v = cvel[tree.parent[b]]
@@ -311,8 +349,8 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
         cvel[b] = v
 
     # 3. forces
-    gravity = zero3 if off(_DSBL.mjDSBL_GRAVITY) else sys.opt.gravity.astype(dtype)
-    cacc = [jnp.concatenate([zero3, -gravity])] + [None] * (nbody - 1)
+    gravity = zero3 if off(_DSBL.mjDSBL_GRAVITY) else _field(sys.opt.gravity, dtype)
+    cacc = [_cat(zero3, -gravity)] + [None] * (nbody - 1)
     cfrc = [zero6] * nbody
     for b in range(1, nbody):
         a = cacc[tree.parent[b]]
@@ -324,61 +362,68 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
         p = tree.parent[b]
         if p:
             cfrc[p] = cfrc[p] + cfrc[b]
-    bias = jnp.stack([jnp.dot(cdof[j], cfrc[tree.dof_body[j]]) for j in range(nv)])
+    bias = jnp.stack([_dot(cdof[j], cfrc[tree.dof_body[j]]) for j in range(nv)])
 
     force = data.qfrc_applied.astype(dtype) - bias
     if not off(_DSBL.mjDSBL_SPRING):
-        force = force - sys.jnt_stiffness * (qpos - sys.qpos_spring)
+        force = force - f("jnt_stiffness") * (qpos - f("qpos_spring"))
     if tree.damped and not off(_DSBL.mjDSBL_DAMPER):
-        force = force - sys.dof_damping * qvel
+        force = force - f("dof_damping") * qvel
 
     ctrl = data.ctrl
     if sys.nu and not off(_DSBL.mjDSBL_CLAMPCTRL):
         lim = np.asarray(tree.ctrl_limited, bool)
-        lo, hi = sys.actuator_ctrlrange[:, 0], sys.actuator_ctrlrange[:, 1]
-        ctrl = jnp.where(lim, jnp.clip(ctrl, lo, hi), ctrl)
+        ctrl_range = f("actuator_ctrlrange")
+        ctrl = jnp.where(lim, jnp.clip(ctrl, ctrl_range[:, 0], ctrl_range[:, 1]), ctrl)
     if sys.nu and not off(_DSBL.mjDSBL_ACTUATION):
+        gear, wrap = f("actuator_gear"), f("wrap_prm")
         moments = []
         for i, (kind, idx) in enumerate(tree.trn):
-            gear = sys.actuator_gear[i, 0]
             if kind == "joint":
-                moments.append(jnp.zeros(nv, dtype).at[idx].set(gear))
+                moments.append(_unit(nv, idx, dtype) * gear[i, 0])
             else:
-                ten = jnp.zeros(nv, dtype)
-                for dof, w in tree.tendon_wraps[idx]:
-                    ten = ten.at[dof].add(sys.wrap_prm[w])
-                moments.append(gear * ten)
-        moment = jnp.stack(moments)
+                ten = sum((_unit(nv, dof, dtype) * wrap[w] for dof, w in tree.tendon_wraps[idx]),
+                          np.zeros(nv, dtype))
+                moments.append(gear[i, 0] * ten)
+        moment = _xp(*moments).stack(moments)
         length, velocity = moment @ qpos, moment @ qvel
-        prm, bprm = sys.actuator_gainprm, sys.actuator_biasprm
-        act = prm[:, 0] * ctrl + bprm[:, 0] + bprm[:, 1] * length + bprm[:, 2] * velocity
+        gain, bias_prm = f("actuator_gainprm"), f("actuator_biasprm")
+        act = gain[:, 0] * ctrl + bias_prm[:, 0] + bias_prm[:, 1] * length \
+            + bias_prm[:, 2] * velocity
         flim = np.asarray(tree.force_limited, bool)
-        act = jnp.where(flim, jnp.clip(act, sys.actuator_forcerange[:, 0],
-                                       sys.actuator_forcerange[:, 1]), act)
+        if flim.any():
+            force_range = f("actuator_forcerange")
+            act = jnp.where(flim, jnp.clip(act, force_range[:, 0], force_range[:, 1]), act)
         force = force + moment.T @ act
 
     # xfrc_applied (force, torque at each body's centre of mass) through the joints' J^T
     xfrc = data.xfrc_applied.astype(dtype)
-    points = jnp.stack(xipos)
+    points = jnp.stack([jnp.asarray(x, dtype) for x in xipos])
     moved = np.asarray(tree.subtree, dtype=np.dtype(dtype))
     per_dof = []
     for j in range(nv):
         c = com[tree.root[tree.dof_body[j]]]
         torque = xfrc[:, 3:] + jnp.cross(points - c, xfrc[:, :3])
-        per_dof.append(jnp.dot(cdof[j][:3], moved[j] @ torque)
-                       + jnp.dot(cdof[j][3:], moved[j] @ xfrc[:, :3]))
+        per_dof.append(_dot(cdof[j][:3], moved[j] @ torque)
+                       + _dot(cdof[j][3:], moved[j] @ xfrc[:, :3]))
     force = force + jnp.stack(per_dof)
 
     # 4. acceleration and the semi-implicit Euler step
     # as MuJoCo, data.qacc is the forward acceleration; the damped solve only integrates
-    h = sys.opt.timestep.astype(dtype)
+    h = jnp.asarray(sys.opt.timestep, dtype)
     qacc = _spd_solve(mass_matrix, force)
     acc = qacc
     if tree.damped and not off(_DSBL.mjDSBL_EULERDAMP):
-        acc = _spd_solve(mass_matrix + h * jnp.diag(sys.dof_damping), force)
+        acc = _spd_solve(mass_matrix + h * jnp.diag(f("dof_damping")), force)
     qvel = qvel + h * acc
     return data.replace(qpos=qpos + h * qvel, qvel=qvel, qacc=qacc, ctrl=ctrl,
                         time=data.time + h)
+
+
+def _unit(n: int, i: int, dtype) -> np.ndarray:
+    e = np.zeros(n, dtype)
+    e[i] = 1.0
+    return e
 
 
 def _subtree(parent, b0: int) -> set:
