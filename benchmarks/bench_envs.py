@@ -8,9 +8,11 @@ control steps of ``env.step`` in a ``lax.scan``:
 - forward+backward: ``jax.grad`` of a scalar rollout loss (sum of squared observations)
   with respect to the designs v and the action sequences.
 
-For cartpole the same two programs run on a hand-written pure-JAX cart-pole with the same
-equations (``handwritten_cartpole.py``), after checking that both agree over the rollout, and
-the table gives MJX / hand-written time ratios.
+Each system runs with ``--physics``: "mjx" (``mjx.step``) and "lean" (the lean step of
+``orchid_jax/envs/tree_step.py``, what ``env.step`` uses for these systems). For cartpole
+the same two programs run on a hand-written pure-JAX cart-pole with the same equations
+(``handwritten_cartpole.py``), after checking that both agree over the rollout, and the
+table gives each physics' time over the hand-written one's.
 
 Compile time (trace + XLA compile, ``jit(...).lower(...).compile()``) is reported apart from
 run time; run time is the best of ``--repeats`` calls after a warm-up, each ended by
@@ -53,7 +55,7 @@ def mjx_programs(env):
     """(forward, forward+backward) for a batch: f(v[N, n], keys[N], actions[N, T, nu])."""
 
     def one(v, key, actions):
-        sys = env.system(v)
+        sys = env.step_system(v)
         state = env.reset(sys, key)
 
         def body(state, a):
@@ -142,6 +144,7 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=3, help="timed calls per program (best)")
     p.add_argument("--markdown", type=pathlib.Path, help="also write the table here")
     p.add_argument("--json", type=pathlib.Path, help="also write raw numbers here")
+    p.add_argument("--physics", nargs="+", choices=("mjx", "lean"), default=["mjx", "lean"])
     a = p.parse_args(argv)
 
     start = time.perf_counter()
@@ -161,29 +164,37 @@ def main(argv=None):
 
     rows = []
     for name in a.systems:
-        env = orchid_jax.make(name)
-        forward, backward = mjx_programs(env)
+        hand = {}
         for n in a.n:
-            args = inputs(env, n, a.steps)
-            c_f, t_f = measure(forward, args, a.repeats)
-            c_b, t_b = measure(backward, args, a.repeats)
-            row = dict(system=name, impl="mjx", n=n, fwd_sps=n * a.steps / t_f,
-                       bwd_sps=n * a.steps / t_b, fwd_compile=c_f, bwd_compile=c_b,
-                       fwd_run=t_f, bwd_run=t_b)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-            if name == "cartpole":
-                v, keys, actions = args
-                state0 = jax.random.uniform(keys[0], (n, 4), minval=-0.05, maxval=0.05)
-                hf, hb = hw_programs()
-                hc_f, ht_f = measure(hf, (v, state0, actions), a.repeats)
-                hc_b, ht_b = measure(hb, (v, state0, actions), a.repeats)
-                row = dict(system=name, impl="handwritten", n=n,
-                           fwd_sps=n * a.steps / ht_f, bwd_sps=n * a.steps / ht_b,
-                           fwd_compile=hc_f, bwd_compile=hc_b, fwd_run=ht_f, bwd_run=ht_b,
-                           fwd_ratio=t_f / ht_f, bwd_ratio=t_b / ht_b)
+            for physics in a.physics:
+                env = type(orchid_jax.make(name))()
+                env.physics = physics
+                forward, backward = mjx_programs(env)
+                args = inputs(env, n, a.steps)
+                c_f, t_f = measure(forward, args, a.repeats)
+                c_b, t_b = measure(backward, args, a.repeats)
+                row = dict(system=name, impl=physics, n=n, fwd_sps=n * a.steps / t_f,
+                           bwd_sps=n * a.steps / t_b, fwd_compile=c_f, bwd_compile=c_b,
+                           fwd_run=t_f, bwd_run=t_b)
+                if name == "cartpole":
+                    if n not in hand:
+                        v, keys, actions = args
+                        state0 = jax.random.uniform(keys[0], (n, 4), minval=-0.05,
+                                                    maxval=0.05)
+                        hf, hb = hw_programs()
+                        hc_f, ht_f = measure(hf, (v, state0, actions), a.repeats)
+                        hc_b, ht_b = measure(hb, (v, state0, actions), a.repeats)
+                        hand[n] = dict(system=name, impl="handwritten", n=n,
+                                       fwd_sps=n * a.steps / ht_f, bwd_sps=n * a.steps / ht_b,
+                                       fwd_compile=hc_f, bwd_compile=hc_b, fwd_run=ht_f,
+                                       bwd_run=ht_b)
+                    row.update(fwd_ratio=t_f / hand[n]["fwd_run"],
+                               bwd_ratio=t_b / hand[n]["bwd_run"])
                 rows.append(row)
                 print(json.dumps(row), flush=True)
+            if n in hand:
+                rows.append(hand[n])
+                print(json.dumps(hand[n]), flush=True)
     meta["total_s"] = time.perf_counter() - start
     table = markdown(rows, meta)
     print(table)
@@ -212,7 +223,7 @@ def markdown(rows, meta):
     lines += [
         "",
         "| system | impl | N | forward steps/s | fwd+bwd steps/s | compile fwd (s) "
-        "| compile fwd+bwd (s) | MJX / hand-written time, fwd | fwd+bwd |",
+        "| compile fwd+bwd (s) | time / hand-written, fwd | fwd+bwd |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:

@@ -12,6 +12,10 @@
    vmapped K-step rollout with random actions (forward), and its ``jax.grad`` w.r.t. the
    design and the actions (forward+backward), as ratios measured in the same process; for
    the cartpole default ("hybrid": one forward pass, two adjoint passes) and "analytic".
+   Also against the same window with the controller in the loop (the actor's sampled
+   actions, ``jax.grad`` of the window's reward w.r.t. the design and the actor): the least
+   any estimator differentiates, since every one of them needs the actor's gradient through
+   the window.
 """
 
 from __future__ import annotations
@@ -93,7 +97,7 @@ def bench_overhead(estimator=None):
     v = jnp.asarray(space.default, jnp.float32)
 
     def rollout(v, actions):
-        sys_ = env.system(v)
+        sys_ = env.step_system(v)  # what the trainer steps
 
         def one(key, acts):
             st = env.reset(sys_, key, forward=False)
@@ -117,13 +121,42 @@ def bench_overhead(estimator=None):
         return jax.lax.fori_loop(0, n_up, lambda i, c: c + jnp.sum(g(v, a + 1e-3 * i)[0]),
                                  0.0)
 
+    policy, actor = tr.objective.policy, ts.params["actor"]
+
+    def closed_loop(v, actor, key):  # the window with the controller in the loop
+        sys_ = env.step_system(v)
+
+        def one(key):
+            k0, k1 = jax.random.split(key)
+            st = env.reset(sys_, k0, forward=False)
+
+            def body(c, k):
+                st, pc = c
+                mean, log_std, pc = policy.apply(actor, st.obs, pc, env.dt)
+                a = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
+                st = env.step(sys_, st, jnp.tanh(a))
+                return (st, pc), st.reward
+
+            c0 = (st, policy.init_carry(st.obs.dtype))
+            return jax.lax.scan(body, c0, jax.random.split(k1, k))[1].sum()
+
+        return jnp.sum(jax.vmap(one)(jax.random.split(key, n)))
+
+    def closed_many(v, actor):
+        g = jax.grad(closed_loop, argnums=(0, 1))
+        return jax.lax.fori_loop(
+            0, n_up, lambda i, c: c + jnp.sum(g(v, actor, jax.random.PRNGKey(i))[0]), 0.0)
+
     _, t_fwd = timed(jax.jit(fwd_many), v, acts)
     _, t_bwd = timed(jax.jit(bwd_many), v, acts)
+    _, t_closed = timed(jax.jit(closed_many), v, actor)
     steps = n_up * n * k
     return dict(estimator=cfg.estimator, batch=n, window=k, train_steps_per_s=train_sps,
                 rollout_fwd_steps_per_s=steps / t_fwd,
                 rollout_fwd_bwd_steps_per_s=steps / t_bwd,
+                closed_loop_fwd_bwd_steps_per_s=steps / t_closed,
                 train_over_fwd_bwd=train_sps / (steps / t_bwd),
+                train_over_closed_loop_fwd_bwd=train_sps / (steps / t_closed),
                 train_over_fwd=train_sps / (steps / t_fwd))
 
 

@@ -158,7 +158,9 @@ def test_vmap_rollouts_over_designs_equal_one_at_a_time(name):
     assert val_b.shape == (BATCH,) and obs_b.shape[:2] == (BATCH, STEPS)
     val_s, obs_s, _ = _singles(case, vs)
     np.testing.assert_allclose(val_b, val_s, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(obs_b, obs_s, rtol=1e-9, atol=1e-12)
+    # batched and single kernels may sum in other orders; the balancer's unstable dynamics
+    # grow those last-bit differences to ~2e-9 relative over the rollout
+    np.testing.assert_allclose(obs_b, obs_s, rtol=1e-8, atol=1e-12)
     assert np.unique(np.round(val_s, 8)).size > BATCH // 2  # the designs matter
     batched(jnp.asarray(_batch_of_designs(space, 3)))
     assert batched._cache_size() == 1
