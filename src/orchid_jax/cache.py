@@ -1,8 +1,10 @@
 """Where orchid_jax keeps its on-disk caches: one directory, so a cold start is reproducible.
 
 The root is ``$ORCHID_JAX_CACHE`` when set, else ``~/.cache/orchid_jax``. Inside it,
-``jax/`` holds JAX's persistent compilation cache (XLA executables). Point the variable at
-an empty folder to measure a cold start.
+``jax/`` holds JAX's persistent compilation cache (XLA executables, looked up after
+tracing), and ``programs/`` the program cache (:mod:`orchid_jax.program_cache`: a run's
+compiled programs, loaded without tracing; ``ORCHID_JAX_PROGRAM_CACHE=0`` turns it off).
+Point the variable at an empty folder to measure a cold start.
 """
 
 from __future__ import annotations

@@ -7,13 +7,15 @@ traced, lowered and compiled ahead of time (``jax.jit(fn).lower(...).compile()``
 measures tracing and XLA time exactly (no "first call minus second call" estimate). The
 initialisation and evaluation programs take one seed, so they serve any seed count.
 
-Measured and not kept (benchmarks/RESULTS.md): compiling in worker threads while the next
-program traces, and keeping ``jax.export``-ed programs on disk to skip tracing on warm runs;
-with jaxlib 0.9.2 both crashed the process (segfaults inside jaxlib) on this machine.
+A program given a ``description`` goes through the on-disk program cache
+(:mod:`orchid_jax.program_cache`): on a warm run it is loaded, neither traced nor
+compiled. Measured and not kept (benchmarks/RESULTS.md): compiling in worker threads while
+the next program traces (segfaults inside jaxlib 0.9.2).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sys
 import threading
@@ -22,13 +24,19 @@ from typing import Any, Callable, Sequence
 
 import jax
 
-from orchid_jax import distributed
+from orchid_jax import distributed, program_cache
 
 __all__ = ["Compiler", "Program"]
 
 
 def _spec(x, sharding=None):
     return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+
+
+def _shapes(out_info):
+    """Shapes, dtypes and weak types only (what a cached program stores of its output)."""
+    return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, weak_type=s.weak_type),
+                        out_info)
 
 
 @dataclasses.dataclass
@@ -38,8 +46,10 @@ class Program:
     Attributes:
       name: what it is, for the progress lines ("training chunk").
       out_shapes: the output as a pytree of ``jax.ShapeDtypeStruct``.
-      trace_s: seconds spent tracing and lowering.
-      compile_s: seconds of the XLA compile (or of loading it from JAX's cache).
+      trace_s: seconds spent tracing and lowering (0 when ``cached``).
+      compile_s: seconds of the XLA compile (or of loading it from JAX's cache), or of
+        loading it from the program cache when ``cached``.
+      cached: loaded from the program cache (:mod:`orchid_jax.program_cache`).
     """
 
     name: str
@@ -47,6 +57,7 @@ class Program:
     trace_s: float
     compile_s: float
     _compiled: Any
+    cached: bool = False
 
     def __call__(self, *args):
         return self._compiled(*args)
@@ -95,19 +106,37 @@ class Compiler:
     def __exit__(self, *exc):
         self._stop.set()
         self.wall_s = time.perf_counter() - self._t0
-        if exc[0] is None:
-            trace = sum(p.trace_s for p in self.programs)
-            xla = sum(p.compile_s for p in self.programs)
-            self._say(f"  compiled {len(self.programs)} programs in {self.wall_s:.1f} s "
-                      f"(tracing {trace:.1f} s, XLA {xla:.1f} s)")
+        if exc[0] is None and self.programs:
+            self._say("  " + self.summary())
         return False
+
+    def summary(self) -> str:
+        """What was compiled and what was loaded, and how long each took (the closing line)."""
+        built = [p for p in self.programs if not p.cached]
+        loaded = [p for p in self.programs if p.cached]
+        load_s = sum(p.compile_s for p in loaded)
+        parts = []
+        if built:
+            trace = sum(p.trace_s for p in built)
+            xla = sum(p.compile_s for p in built)
+            parts.append(f"compiled {_count(len(built))} in {self.wall_s - load_s:.1f} s "
+                         f"(tracing {trace:.1f} s, XLA {xla:.1f} s)")
+        if loaded:
+            parts.append(f"loaded {_count(len(loaded)) if not built else len(loaded)} from "
+                         f"the program cache in {load_s:.1f} s")
+        return "; ".join(parts)
 
     def _phase(self, what: str):
         with self._lock:
             self._busy = (what, time.perf_counter()) if what else None
 
-    def add(self, name: str, fn: Callable, args: Sequence[Any], sharding=None) -> Program:
+    def add(self, name: str, fn: Callable, args: Sequence[Any], sharding=None,
+            description: Any = None) -> Program:
         """Trace, lower and compile ``fn`` for ``args`` (arrays or ``ShapeDtypeStruct``s).
+
+        With a ``description``, an unsharded program of a single-process run is first looked
+        up in the program cache (loaded without tracing on a hit) and stored there after
+        compiling (:mod:`orchid_jax.program_cache`).
 
         Args:
           name: for the progress lines.
@@ -115,22 +144,49 @@ class Compiler:
           args: example arguments; only shapes, dtypes and tree structure matter.
           sharding: every input and output split along its first axis by this
             (:func:`orchid_jax.distributed.batch_sharding`); None: one device.
+          description: everything ``fn``'s result depends on besides ``args`` and
+            orchid_jax's sources (see :func:`orchid_jax.program_cache.key`); None: the
+            program is not cached.
 
         Returns:
           the compiled :class:`Program`.
         """
         specs = jax.tree.map(lambda x: _spec(x, sharding), tuple(args))
+        key = None
+        if (description is not None and sharding is None and jax.process_count() == 1
+                and program_cache.enabled()):
+            t = time.perf_counter()
+            self._phase(f"loading the {name} from the program cache")
+            try:
+                key = program_cache.key(name, description, specs)
+                hit = program_cache.load(key, specs, name)
+            finally:
+                self._phase("")
+            if hit is not None:
+                prog = Program(name=name, out_shapes=hit[1], trace_s=0.0,
+                               compile_s=time.perf_counter() - t, _compiled=hit[0],
+                               cached=True)
+                self.programs.append(prog)
+                return prog
         t = time.perf_counter()
         self._phase(f"tracing the {name}")
         lowered = distributed.jit(fn, sharding).lower(*specs)
         t1 = time.perf_counter()
         self._phase(f"compiling the {name}")
         try:
-            compiled = lowered.compile()
+            with program_cache.fresh_compile() if key else contextlib.nullcontext():
+                compiled = lowered.compile()
         finally:
             self._phase("")
         t2 = time.perf_counter()
-        prog = Program(name=name, out_shapes=lowered.out_info, trace_s=t1 - t,
+        out_shapes = _shapes(lowered.out_info)
+        if key is not None:
+            program_cache.store(key, compiled, out_shapes, name)
+        prog = Program(name=name, out_shapes=out_shapes, trace_s=t1 - t,
                        compile_s=t2 - t1, _compiled=compiled)
         self.programs.append(prog)
         return prog
+
+
+def _count(n: int) -> str:
+    return f"{n} program" if n == 1 else f"{n} programs"

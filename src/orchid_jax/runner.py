@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import checkpoint, distributed, io, plots, programs
+from orchid_jax import checkpoint, distributed, io, plots, program_cache, programs
 from orchid_jax.train import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
@@ -104,14 +104,17 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
               f"{distributed.used(sharding)} device(s), {n_up} updates of "
               f"{cfg.steps_per_update} env steps each", flush=True)
     # Initialisation and evaluation run seed by seed: their programs serve any seed count.
+    about = program_description(cfg, env)
     with programs.Compiler(quiet=quiet) as comp:
-        init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]))
+        init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]),
+                           description=about)
         ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
                                init_fn.out_shapes)
         run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
-                          (ts_spec,), sharding)
+                          (ts_spec,), sharding,
+                          description=about and dict(about, chunk_updates=clen, seeds=seeds))
         eval_fn = comp.add("evaluation", trainer.evaluate,
-                           (init_fn.out_shapes.params, k_eval[0]))
+                           (init_fn.out_shapes.params, k_eval[0]), description=about)
     compile_s = comp.wall_s
     if resume:
         ts = checkpoint.restore(stored, ts_spec, out)
@@ -219,6 +222,19 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if not quiet:
         print_table(summary, space)
     return 0
+
+
+def program_description(cfg: TrainConfig, env) -> Optional[dict]:
+    """What a run's programs compute besides their inputs and orchid_jax's sources, for
+    the program cache's key (:mod:`orchid_jax.program_cache`): the config, the system's
+    MJCF text, design space and step flags, and the source files of its Env class when
+    that lives outside orchid_jax. None (not cached) when those files cannot be read."""
+    code = program_cache.code_digest(type(env))
+    if code is None:
+        return None
+    return dict(config=dataclasses.asdict(cfg), env_class=type(env).__qualname__,
+                env_code=code, mjcf=env.mjcf(), design_space=env.design_space,
+                step_flags=env.step_flags)
 
 
 def _summary_base(cfg, trainer, seeds):

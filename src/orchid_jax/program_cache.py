@@ -1,0 +1,345 @@
+"""Compiled programs on disk, so that a warm run neither traces, lowers nor compiles them.
+
+JAX's persistent compilation cache (:func:`orchid_jax.cache.setup_compilation_cache`) skips
+XLA's compile, but a run still traces its functions in Python and lowers them to MLIR
+before JAX can look the executable up; for MJX training programs that is most of a warm
+start. This cache stores the executable itself (``jax.experimental.serialize_executable``)
+under a key computed without tracing, and :class:`orchid_jax.programs.Compiler` loads it
+instead of building the program.
+
+The key (sha256) covers: the program's name and its caller's description of what the
+function computes (for a run: its config, chunk length, seed count, the system's MJCF text
+and design space, and the source file of every class of its Env defined outside orchid_jax);
+the input specs (tree structure, shapes, dtypes); every ``.py`` file of the orchid_jax
+package; the versions of Python, numpy, jax, jaxlib, mujoco, mujoco-mjx, flax, optax and
+chex; ``XLA_FLAGS``; the jax settings that change tracing or lowering (x64, matmul
+precision, PRNG implementation, ...); the backend, its devices and, on CPU, the host's
+instruction-set flags.
+
+What the key cannot see: code outside the orchid_jax package other than the Env class's own
+files (a module a user's Env imports, a monkeypatched library), state set on objects at
+run time that the description leaves out, and environment variables other than
+``XLA_FLAGS`` that change what a library computes. After editing such code, delete
+``<cache root>/programs`` or set ``ORCHID_JAX_PROGRAM_CACHE=0`` (never read or write it).
+
+Only pure single-device programs are stored: none with host callbacks or effects, none
+whose constants JAX keeps outside the executable; the caller leaves sharded and
+multi-process programs out. An entry that cannot be read back (truncated, corrupt, another
+format or key) costs one warning line and a recompile, which overwrites it. Entries are
+pickles: the cache directory must be as trusted as the code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import hashlib
+import importlib.metadata
+import inspect
+import json
+import os
+import pathlib
+import pickle
+import re
+import sys
+from typing import Any, Optional
+
+import jax
+import numpy as np
+from jax.experimental import serialize_executable
+
+from orchid_jax import io
+from orchid_jax.cache import cache_root
+
+__all__ = ["enabled", "directory", "key", "code_digest", "sources_digest", "load", "store",
+           "fresh_compile"]
+
+FORMAT = b"orchid_jax.program.v1"
+ENV_VAR = "ORCHID_JAX_PROGRAM_CACHE"
+_PACKAGES = ("numpy", "jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "chex")
+# Public jax settings that change what a traced function lowers to (read at key time, so a
+# ``with jax.enable_x64():`` context counts too); jax's own trace context is added on top.
+_JAX_SETTINGS = (
+    "jax_enable_x64", "jax_default_matmul_precision", "jax_default_prng_impl",
+    "jax_threefry_partitionable", "jax_random_seed_offset", "jax_legacy_prng_key",
+    "jax_enable_custom_prng", "jax_numpy_dtype_promotion", "jax_numpy_rank_promotion",
+    "jax_default_dtype_bits", "jax_softmax_custom_jvp", "jax_debug_nans", "jax_debug_infs",
+    "jax_disable_jit", "jax_enable_checks", "jax_use_shardy_partitioner",
+    "jax_optimization_level", "jax_memory_fitting_level",
+    "jax_exec_time_optimization_effort", "jax_memory_fitting_effort")
+
+
+def enabled() -> bool:
+    """False when ``$ORCHID_JAX_PROGRAM_CACHE`` is ``0`` (or off/false/no)."""
+    return os.environ.get(ENV_VAR, "1").strip().lower() not in ("0", "off", "false", "no")
+
+
+def directory() -> pathlib.Path:
+    """``<cache root>/programs`` (:func:`orchid_jax.cache.cache_root`), not created."""
+    return cache_root() / "programs"
+
+
+def _canonical(x):
+    """``x`` as JSON-able data that is equal exactly when ``x`` is (arrays by content)."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {"__class__": type(x).__qualname__,
+                **{f.name: _canonical(getattr(x, f.name)) for f in dataclasses.fields(x)}}
+    if isinstance(x, dict):
+        return [[_canonical(k), _canonical(v)] for k, v in sorted(x.items(), key=repr)]
+    if isinstance(x, (list, tuple)):
+        return [_canonical(v) for v in x]
+    if isinstance(x, (np.ndarray, np.generic, jax.Array)):
+        a = np.asarray(x)
+        return {"dtype": str(a.dtype), "shape": list(a.shape),
+                "sha256": hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()}
+    if isinstance(x, float):
+        return repr(x)  # exact, and NaN/inf as text
+    if x is None or isinstance(x, (str, int, bool)):
+        return x
+    return repr(x)
+
+
+def _file_sha(path) -> str:
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
+
+
+def sources_digest(root) -> str:
+    """sha256 over every .py file under ``root`` (relative path and content)."""
+    root = pathlib.Path(root)
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=None)
+def _package_sources() -> str:
+    return sources_digest(pathlib.Path(__file__).resolve().parent)
+
+
+def code_digest(cls: type) -> Optional[dict[str, str]]:
+    """sha256 of the source file of each class in ``cls``'s MRO outside orchid_jax.
+
+    Args:
+      cls: a class whose methods a program traces (a user's Env subclass).
+
+    Returns:
+      ``{"module:qualname": sha256 of its file}`` (empty for orchid_jax's own classes, which
+      the package hash covers), or None when a file cannot be read (a class typed into an
+      interactive session): such a program cannot be keyed and is not cached.
+    """
+    out = {}
+    for c in cls.__mro__:
+        mod = c.__module__ or ""
+        if mod == "builtins" or mod == "orchid_jax" or mod.startswith("orchid_jax."):
+            continue
+        try:
+            out[f"{mod}:{c.__qualname__}"] = _file_sha(inspect.getsourcefile(c))
+        except (TypeError, OSError):
+            return None
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _host_cpu() -> str:
+    """The CPU's instruction-set flags (an executable for one may SIGILL on another)."""
+    try:
+        text = pathlib.Path("/proc/cpuinfo").read_text()
+        m = re.search(r"^(flags|Features)\s*:(.*)$", text, re.M)
+        if m:
+            return " ".join(sorted(m.group(2).split()))
+    except OSError:
+        pass
+    import platform
+    return f"{platform.machine()} {platform.processor()}"
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": sys.version}
+    for name in _PACKAGES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "none"
+    return out
+
+
+def _jax_settings() -> dict[str, str]:
+    out = {n: repr(getattr(jax.config, n, "<absent>")) for n in _JAX_SETTINGS}
+    try:  # the values jax keys its own in-memory jit cache by; private, hence guarded
+        from jax._src import config as _config
+        out["trace_context"] = repr(_config.trace_context())
+    except (ImportError, AttributeError):
+        out["trace_context"] = "<unavailable>"
+    return out
+
+
+def _backend() -> dict[str, Any]:
+    dev = jax.devices()[0]
+    out = {"platform": dev.platform, "device_kind": dev.device_kind,
+           "platform_version": getattr(dev.client, "platform_version", ""),
+           "devices": jax.device_count()}
+    if dev.platform == "cpu":
+        out["host_cpu"] = _host_cpu()
+    return out
+
+
+def _spec_text(specs) -> dict[str, Any]:
+    leaves, tree = jax.tree.flatten(specs)
+    return {"tree": str(tree),
+            "leaves": [[list(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))]
+                       for x in leaves]}
+
+
+def key(name: str, description: Any, specs) -> str:
+    """The cache key of a program, without tracing it.
+
+    Args:
+      name: the program's name ("training chunk").
+      description: everything the function's result depends on besides its inputs and the
+        orchid_jax sources (configs, model text, :func:`code_digest` of user classes):
+        dataclasses, dicts, lists, numbers, strings and arrays.
+      specs: the inputs as a pytree of ``jax.ShapeDtypeStruct``.
+
+    Returns:
+      a sha256 hex digest.
+    """
+    doc = {"name": name, "description": _canonical(description), "specs": _spec_text(specs),
+           "orchid_jax": _package_sources(), "versions": _versions(),
+           "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "jax": _jax_settings(),
+           "backend": _backend()}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def _path(k: str) -> pathlib.Path:
+    return directory() / f"{k}.bin"
+
+
+def _warn(text: str) -> None:
+    print(f"warning: {text}", file=sys.stderr, flush=True)
+
+
+def _register_kernels() -> None:
+    """Register jaxlib's lazily registered CPU/GPU solver kernels.
+
+    jaxlib registers its LAPACK kernels (MJX's mass-matrix factorisation calls them) when a
+    linear-algebra op is first *lowered*; a loaded program is never lowered, and calling
+    one whose kernels were not registered segfaults the process.
+    """
+    try:
+        from jaxlib import lapack
+        lapack._lapack.initialize()
+    except (ImportError, AttributeError):
+        # a jaxlib that moved the hook: lowering a factorisation registers the kernels
+        import jax.numpy as jnp
+        jax.jit(jnp.linalg.cholesky).trace(jax.ShapeDtypeStruct((1, 1), np.float32)).lower(
+            lowering_platforms=("cpu",))
+    try:
+        from jaxlib import gpu_solver
+        gpu_solver.initialize_hybrid_kernels()
+    except (ImportError, AttributeError):
+        pass
+
+
+def load(k: str, specs, name: str):
+    """The program stored under key ``k``, loaded; None when there is none.
+
+    An entry that cannot be loaded prints one warning line and gives None, so that the
+    caller compiles again (and :func:`store` overwrites the entry).
+
+    Args:
+      k: the key (:func:`key`).
+      specs: the inputs (their tree structure is not stored).
+      name: the program's name, for the warning.
+
+    Returns:
+      ``(compiled, out_info)``: a ``jax.stages.Compiled`` and its output as a pytree of
+      ``jax.ShapeDtypeStruct``; or None.
+    """
+    path = _path(k)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    except OSError as e:
+        _warn(f"cannot read the cached {name} ({path}: {e.strerror}); compiling it again")
+        return None
+    try:
+        magic, digest, payload = data.split(b"\n", 2)
+        if magic != FORMAT:
+            raise ValueError(f"not a {FORMAT.decode()} file")
+        if hashlib.sha256(payload).hexdigest().encode() != digest:
+            raise ValueError("truncated or corrupt: checksum mismatch")
+        entry = pickle.loads(payload)
+        if entry["key"] != k:
+            raise ValueError("it holds another key's program")
+        out_info = entry["out_info"]
+        _register_kernels()
+        compiled = serialize_executable.deserialize_and_load(
+            entry["executable"], jax.tree.structure((tuple(specs), {})),
+            jax.tree.structure(out_info))
+    except Exception as e:  # noqa: BLE001 - any unreadable entry is recompiled
+        what = str(e).splitlines()[0] if str(e) else ""
+        _warn(f"the cached {name} in {path} cannot be loaded ({type(e).__name__}"
+              f"{': ' + what if what else ''}); compiling it again")
+        return None
+    return compiled, out_info
+
+
+@contextlib.contextmanager
+def fresh_compile():
+    """Compile with JAX's persistent compilation cache off (restored afterwards).
+
+    An executable that JAX loaded from its persistent cache serialises without its
+    compiled kernels (jaxlib 0.9.2 on CPU: the copy loaded from such an entry fails with
+    "Function ... not found"), so a program meant for :func:`store` is compiled afresh.
+    """
+    from jax.experimental.compilation_cache import compilation_cache
+
+    was = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    compilation_cache.reset_cache()  # JAX decides once per process whether the cache is used
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_compilation_cache", was)
+        compilation_cache.reset_cache()
+
+
+def store(k: str, compiled, out_info, name: str) -> bool:
+    """Write ``compiled`` under key ``k`` atomically; skip what cannot be stored.
+
+    Args:
+      k: the key (:func:`key`).
+      compiled: a ``jax.stages.Compiled`` of one device and one process, compiled inside
+        :func:`fresh_compile`.
+      out_info: its output as a pytree of ``jax.ShapeDtypeStruct`` (``Lowered.out_info``).
+      name: the program's name, for a warning when the file cannot be written.
+
+    Returns:
+      whether it was stored (False for programs with host callbacks or effects, constants
+      kept outside the executable, or outputs that cannot be pickled).
+    """
+    unloaded = getattr(getattr(compiled, "_executable", None), "_unloaded_executable", None)
+    if unloaded is None or any(getattr(unloaded, f, None) for f in (
+            "host_callbacks", "keepalive", "ordered_effects", "unordered_effects")):
+        return False
+    try:
+        blob, _, out_tree = serialize_executable.serialize(compiled)
+        if out_tree != jax.tree.structure(out_info):
+            return False
+        payload = pickle.dumps({"key": k, "name": name, "executable": blob,
+                                "out_info": out_info}, protocol=pickle.HIGHEST_PROTOCOL)
+    except (NotImplementedError, ValueError, TypeError, AttributeError,
+            pickle.PicklingError):
+        return False
+    path = _path(k)
+    try:
+        io.atomic_write_bytes(path, FORMAT + b"\n" +
+                              hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+    except OSError as e:
+        _warn(f"cannot write the {name} to the program cache ({path}: {e.strerror}); "
+              "it will be compiled again next time")
+        return False
+    return True
