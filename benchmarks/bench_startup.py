@@ -8,8 +8,9 @@ fresh process twice per source tree: "cold" with ``ORCHID_JAX_CACHE`` pointing a
 folder, then "warm" with the cache the cold run filled. The reference tree (a checkout of an
 earlier commit, e.g. ``git worktree add /tmp/ref <commit>``) and this tree alternate run by
 run, so a machine whose load changes affects both alike; the ratios are the result. Each row
-records wall time, the compile time the run reports, the evaluation return and whether the
-run solved the task.
+records wall time, the compile time the run reports, the evaluation return, whether the
+run solved the task and (warm rows) whether its metrics.csv equals the cold run's byte for
+byte.
 """
 
 from __future__ import annotations
@@ -49,7 +50,12 @@ def bench(envs, reference: pathlib.Path | None) -> list[dict]:
             for phase in ("cold", "warm"):
                 for label, tree in trees:
                     cache = tmp / f"cache-{label.replace(' ', '_')}-{env}"
-                    r = run_once(tree, env, cache, tmp / f"run-{label}-{env}-{phase}")
+                    out = tmp / f"run-{label}-{env}-{phase}"
+                    r = run_once(tree, env, cache, out)
+                    if phase == "warm":  # the same training, bit for bit?
+                        cold = tmp / f"run-{label}-{env}-cold"
+                        r["metrics_equal_cold"] = ((out / "metrics.csv").read_bytes() ==
+                                                   (cold / "metrics.csv").read_bytes())
                     rows.append(dict(env=env, phase=phase, tree=label, **r))
                     print(json.dumps(rows[-1]), flush=True)
     return rows

@@ -1,6 +1,6 @@
-"""Shared test set-up: one on-disk cache root (JAX's persistent compilation cache in it
-saves minutes on reruns), XLA without its backend optimisations, and float64 for the
-modules that ask for it.
+"""Shared test set-up: one on-disk cache root (JAX's persistent compilation cache and the
+program cache in it save minutes on reruns), XLA without its backend optimisations, and
+float64 for the modules that ask for it.
 
 Compiling dominates the suite. ``--xla_backend_optimization_level=0`` roughly halves XLA's
 compile time of the training programs here, and makes their (short) runs slower

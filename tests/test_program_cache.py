@@ -91,6 +91,38 @@ def test_a_changed_key_compiles_again(cache, monkeypatch, change):
     assert (f.traces, again.cached) == (2, False) and len(_entries(cache)) == 2
 
 
+class _Aux:
+    """Static data of a pytree node whose repr shows only an address (as MJX's wrapped
+    numpy arrays in ``Contact``)."""
+
+    def __init__(self, ids):
+        self.ids = np.asarray(ids)
+
+    def __eq__(self, other):
+        return isinstance(other, _Aux) and np.array_equal(self.ids, other.ids)
+
+    def __hash__(self):
+        return hash(self.ids.tobytes())
+
+
+class _Node:
+    def __init__(self, x, aux):
+        self.x, self.aux = x, aux
+
+
+jax.tree_util.register_pytree_node(_Node, lambda n: ((n.x,), n.aux),
+                                   lambda aux, ch: _Node(ch[0], aux))
+
+
+def test_key_reads_a_trees_static_data_by_content():
+    """Equal static data in another object (another process, or unpickled from an entry)
+    gives the same key; other static data another key."""
+    x = jax.ShapeDtypeStruct((2,), np.float32)
+    k = program_cache.key("p", DESC, (_Node(x, _Aux([1, 2])),))
+    assert program_cache.key("p", DESC, (_Node(x, _Aux([1, 2])),)) == k
+    assert program_cache.key("p", DESC, (_Node(x, _Aux([1, 3])),)) != k
+
+
 def test_sources_digest_sees_python_files_only(tmp_path):
     (tmp_path / "pkg").mkdir()
     (tmp_path / "pkg" / "a.py").write_text("x = 1\n")

@@ -80,15 +80,16 @@ def directory() -> pathlib.Path:
     return cache_root() / "programs"
 
 
-def _canonical(x):
+def _canonical(x, depth: int = 0):
     """``x`` as JSON-able data that is equal exactly when ``x`` is (arrays by content)."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return {"__class__": type(x).__qualname__,
-                **{f.name: _canonical(getattr(x, f.name)) for f in dataclasses.fields(x)}}
+        return {"__class__": _canonical(type(x)), **{
+            f.name: _canonical(getattr(x, f.name), depth + 1) for f in dataclasses.fields(x)}}
     if isinstance(x, dict):
-        return [[_canonical(k), _canonical(v)] for k, v in sorted(x.items(), key=repr)]
+        return [[_canonical(k, depth + 1), _canonical(v, depth + 1)]
+                for k, v in sorted(x.items(), key=repr)]
     if isinstance(x, (list, tuple)):
-        return [_canonical(v) for v in x]
+        return [_canonical(v, depth + 1) for v in x]
     if isinstance(x, (np.ndarray, np.generic, jax.Array)):
         a = np.asarray(x)
         return {"dtype": str(a.dtype), "shape": list(a.shape),
@@ -97,7 +98,23 @@ def _canonical(x):
         return repr(x)  # exact, and NaN/inf as text
     if x is None or isinstance(x, (str, int, bool)):
         return x
+    if isinstance(x, type):
+        return f"{x.__module__}.{x.__qualname__}"
+    fields = getattr(x, "__dict__", None) or {
+        n: getattr(x, n) for n in getattr(type(x), "__slots__", ()) if hasattr(x, n)}
+    if fields and depth < 16:  # by content: a default repr shows only an address
+        return {"__class__": _canonical(type(x)),
+                **{k: _canonical(v, depth + 1) for k, v in sorted(fields.items())}}
     return repr(x)
+
+
+def _tree_text(tree):
+    """A pytree structure by node types and auxiliary data, the latter by content (MJX
+    keeps numpy arrays in wrappers whose repr is an address)."""
+    data = tree.node_data()
+    if data is None:
+        return "*"
+    return [_canonical(data[0]), _canonical(data[1]), [_tree_text(c) for c in tree.children()]]
 
 
 def _file_sha(path) -> str:
@@ -187,7 +204,7 @@ def _backend() -> dict[str, Any]:
 
 def _spec_text(specs) -> dict[str, Any]:
     leaves, tree = jax.tree.flatten(specs)
-    return {"tree": str(tree),
+    return {"tree": _tree_text(tree),
             "leaves": [[list(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))]
                        for x in leaves]}
 
