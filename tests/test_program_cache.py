@@ -123,6 +123,18 @@ def test_key_reads_a_trees_static_data_by_content():
     assert program_cache.key("p", DESC, (_Node(x, _Aux([1, 3])),)) != k
 
 
+def test_key_tells_descriptions_apart_by_type_and_content():
+    def k(d):
+        return program_cache.key("p", d, SPEC)
+
+    descs = [{"v": 1.0}, {"v": "1.0"}, {"v": 1}, {"v": True}, [["v", 1.0]], {"v": float("nan")},
+             {"v": np.array([1.0, 2.0])}, {"v": np.array([1.0, 2.5])},
+             {"v": np.array([1.0, 2.0], np.float32)}]
+    assert len({k(d) for d in descs}) == len(descs)
+    assert k({"v": np.array([1.0, 2.0])}) == k({"v": np.array([1.0, 2.0])})
+    assert k({"a": 1, "b": 2}) == k({"b": 2, "a": 1})
+
+
 def test_sources_digest_sees_python_files_only(tmp_path):
     (tmp_path / "pkg").mkdir()
     (tmp_path / "pkg" / "a.py").write_text("x = 1\n")

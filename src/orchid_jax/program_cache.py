@@ -24,7 +24,9 @@ run time that the description leaves out, and environment variables other than
 
 Only pure single-device programs are stored: none with host callbacks or effects, none
 whose constants JAX keeps outside the executable; the caller leaves sharded and
-multi-process programs out. An entry that cannot be read back (truncated, corrupt, another
+multi-process programs out. A program to be stored is compiled with JAX's persistent cache
+off (:func:`fresh_compile`), so a miss here costs a full XLA compile even where JAX's cache
+holds the program (once after every edit of orchid_jax's sources). An entry that cannot be read back (truncated, corrupt, another
 format or key) costs one warning line and a recompile, which overwrites it. Entries are
 pickles: the cache directory must be as trusted as the code.
 """
@@ -86,8 +88,8 @@ def _canonical(x, depth: int = 0):
         return {"__class__": _canonical(type(x)), **{
             f.name: _canonical(getattr(x, f.name), depth + 1) for f in dataclasses.fields(x)}}
     if isinstance(x, dict):
-        return [[_canonical(k, depth + 1), _canonical(v, depth + 1)]
-                for k, v in sorted(x.items(), key=repr)]
+        return {"__dict__": [[_canonical(k, depth + 1), _canonical(v, depth + 1)]
+                             for k, v in sorted(x.items(), key=repr)]}
     if isinstance(x, (list, tuple)):
         return [_canonical(v, depth + 1) for v in x]
     if isinstance(x, (np.ndarray, np.generic, jax.Array)):
@@ -95,7 +97,7 @@ def _canonical(x, depth: int = 0):
         return {"dtype": str(a.dtype), "shape": list(a.shape),
                 "sha256": hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()}
     if isinstance(x, float):
-        return repr(x)  # exact, and NaN/inf as text
+        return {"__float__": repr(x)}  # exact, and NaN/inf as text
     if x is None or isinstance(x, (str, int, bool)):
         return x
     if isinstance(x, type):
