@@ -26,9 +26,10 @@ Only pure single-device programs are stored: none with host callbacks or effects
 whose constants JAX keeps outside the executable; the caller leaves sharded and
 multi-process programs out. A program to be stored is compiled with JAX's persistent cache
 off (:func:`fresh_compile`), so a miss here costs a full XLA compile even where JAX's cache
-holds the program (once after every edit of orchid_jax's sources). An entry that cannot be read back (truncated, corrupt, another
-format or key) costs one warning line and a recompile, which overwrites it. Entries are
-pickles: the cache directory must be as trusted as the code.
+holds the program (once after every edit of orchid_jax's sources). An entry that cannot
+be read back (truncated, corrupt, another format or key) costs one warning line and a
+recompile, which overwrites it. Entries are pickles: the cache directory must be as trusted
+as the code.
 """
 
 from __future__ import annotations
