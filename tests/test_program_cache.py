@@ -222,23 +222,27 @@ def test_not_stored_without_description_sharded_or_impure(cache):
 
 
 def _child(mode, out):
+    """The probe in a fresh process that sees two CPU devices."""
     path = os.pathsep.join([str(pathlib.Path(orchid_jax.__file__).parents[1]), str(HERE),
                             os.environ.get("PYTHONPATH", "")])
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
     proc = subprocess.run(
         [sys.executable, str(HERE / "_program_cache_child.py"), mode, str(out)],
-        env=dict(os.environ, PYTHONPATH=path, TF_CPP_MIN_LOG_LEVEL="3"),
+        env=dict(os.environ, PYTHONPATH=path, XLA_FLAGS=flags.strip(),
+                 TF_CPP_MIN_LOG_LEVEL="3"),
         capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{mode}: rc {proc.returncode}: {proc.stderr[-3000:]}"
     return np.load(out)
 
 
 def test_fresh_process_loads_a_program_with_lapack_calls(cache, tmp_path):
-    """Two pitfalls, each of which once broke loading: jaxlib registers its LAPACK kernels
-    when a factorisation is first lowered, and a loaded program is not lowered (without
-    ``program_cache._register_kernels`` the loading process segfaults, rc -11); and an
-    executable that JAX took from its persistent cache serialises without its kernels
+    """Three pitfalls, each of which once broke loading: jaxlib registers its LAPACK
+    kernels when a factorisation is first lowered, and a loaded program is not lowered
+    (without ``program_cache._register_kernels`` the loading process segfaults, rc -11);
+    an executable that JAX took from its persistent cache serialises without its kernels
     (without ``program_cache.fresh_compile`` the loaded copy fails: "Function ... not
-    found")."""
+    found"); and a single-device program loaded onto every device of a process that has
+    several expects one input per device ("Expected args ... to have 2 shards")."""
     stored = _child("store", tmp_path / "stored.npz")
     loaded = _child("load", tmp_path / "loaded.npz")
     assert not stored["cached"] and bool(loaded["cached"]), "the second process compiled"

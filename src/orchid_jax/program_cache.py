@@ -195,11 +195,19 @@ def _jax_settings() -> dict[str, str]:
     return out
 
 
+def _default_device():
+    """The device an unsharded program is compiled for and runs on."""
+    dev = jax.config.jax_default_device
+    if dev is None or isinstance(dev, str):
+        return jax.devices(dev)[0]
+    return dev
+
+
 def _backend() -> dict[str, Any]:
-    dev = jax.devices()[0]
+    dev = _default_device()
     out = {"platform": dev.platform, "device_kind": dev.device_kind,
            "platform_version": getattr(dev.client, "platform_version", ""),
-           "devices": jax.device_count()}
+           "device": dev.id, "devices": jax.device_count()}
     if dev.platform == "cpu":
         out["host_cpu"] = _host_cpu()
     return out
@@ -296,9 +304,10 @@ def load(k: str, specs, name: str):
             raise ValueError("it holds another key's program")
         out_info = entry["out_info"]
         _register_kernels()
+        dev = _default_device()  # not every device: the program runs on one
         compiled = serialize_executable.deserialize_and_load(
             entry["executable"], jax.tree.structure((tuple(specs), {})),
-            jax.tree.structure(out_info))
+            jax.tree.structure(out_info), backend=dev.client, execution_devices=[dev])
     except Exception as e:  # noqa: BLE001 - any unreadable entry is recompiled
         what = str(e).splitlines()[0] if str(e) else ""
         _warn(f"the cached {name} in {path} cannot be loaded ({type(e).__name__}"
