@@ -227,14 +227,16 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
 def program_description(cfg: TrainConfig, env) -> Optional[dict]:
     """What a run's programs compute besides their inputs and orchid_jax's sources, for
     the program cache's key (:mod:`orchid_jax.program_cache`): the config, the system's
-    MJCF text, design space and step flags, and the source files of its Env class when
-    that lives outside orchid_jax. None (not cached) when those files cannot be read."""
+    MJCF text, design space, step flags and physics (lean step or ``mjx.step``), and the
+    source files of its Env class when that lives outside orchid_jax. None (not cached)
+    when those files cannot be read."""
     code = program_cache.code_digest(type(env))
     if code is None:
         return None
     return dict(config=dataclasses.asdict(cfg), env_class=type(env).__qualname__,
                 env_code=code, mjcf=env.mjcf(), design_space=env.design_space,
-                step_flags=env.step_flags)
+                step_flags=env.step_flags, physics=env.physics,
+                lean_step=env.lean_tree is not None)
 
 
 def _summary_base(cfg, trainer, seeds):
