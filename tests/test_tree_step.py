@@ -226,12 +226,13 @@ def test_step_system_skips_only_what_the_lean_step_never_reads():
     gives the same next state from either."""
     env = orchid_jax.make("balancer")
     v = jnp.asarray(env.design_space.upper)
-    full, lean = env.system(v), env.step_system(v)
+    full, lean = jax.jit(env.system)(v), jax.jit(env.step_system)(v)
     differ = {f for f in ("body_subtreemass", "dof_invweight0", "body_invweight0", "dof_M0",
                           "actuator_acc0", "body_mass", "body_pos", "body_ipos",
                           "body_inertia") if not np.allclose(getattr(full, f), getattr(lean, f))}
     assert differ and differ <= {"body_subtreemass", "dof_invweight0", "body_invweight0",
                                  "dof_M0", "actuator_acc0"}
-    d = env.reset(full, jax.random.PRNGKey(1), forward=False).data
-    a, b = (tree_step.step(env.lean_tree, s, d.replace(ctrl=jnp.ones(1))) for s in (full, lean))
+    d = env.reset(full, jax.random.PRNGKey(1), forward=False).data.replace(ctrl=jnp.ones(1))
+    step = jax.jit(lambda s: tree_step.step(env.lean_tree, s, d))
+    a, b = step(full), step(lean)
     np.testing.assert_array_equal(a.qvel, b.qvel)
