@@ -23,8 +23,10 @@ FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "ge
 
 def stretch(p, plan: BodyPlan, s):
     """Stretch point(s) p (body frame) by s along the link axis about its proximal end."""
-    axis = jnp.asarray(plan.axis, jnp.result_type(p, s))
-    return p + (s - 1.0) * jnp.dot(p - plan.proximal, axis)[..., None] * axis
+    dtype = jnp.result_type(p, s)
+    # both cast: jax lowers a numpy constant first met under x64 as float64 later too
+    axis, p0 = jnp.asarray(plan.axis, dtype), jnp.asarray(plan.proximal, dtype)
+    return p + (s - 1.0) * jnp.dot(p - p0, axis)[..., None] * axis
 
 
 def _scales(plan: BodyPlan, v, dtype):
