@@ -181,6 +181,7 @@ def test_systems_step_as_mj_step_at_random_designs(name):
             qpos=jnp.asarray(qpos), qvel=jnp.asarray(qvel), ctrl=jnp.asarray(ctrls[0]),
             qfrc_applied=jnp.asarray(qfrc[0]), xfrc_applied=jnp.asarray(xfrc[0]))
         d = step(sys, d)
+        np.testing.assert_array_equal(d.ctrl, ctrls[0])  # clamped for the forces only
         got = np.concatenate([d.qpos, d.qvel, d.qacc])
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
@@ -192,6 +193,7 @@ _REFUSED = {
                 ('<geom contype="0" conaffinity="0"/>', '<geom contype="1" conaffinity="1"/>')],
     "integrator": [('integrator="Euler"', 'integrator="RK4"')],
     "sensors": [('<tendon>', '<sensor><jointpos joint="hinge_d"/></sensor><tendon>')],
+    "damper": [('<flag contact="disable"/>', '<flag contact="disable" damper="disable"/>')],
     "free or ball": [('<body name="d"', '<body name="e" pos="0 0 2"><freejoint/>'
                       '<geom size="0.1"/></body><body name="d"')],
 }

@@ -14,7 +14,7 @@ then ``EpisodeWrapper`` and ``AutoResetWrapper``) therefore work unchanged, and
 
 A step of ``BraxEnv`` is our ``env.step`` on ``sys``: ``state.pipeline_state`` holds our
 own :class:`orchid_jax.State` (its ``.data`` is the ``mjx.Data``; with the lean step of
-``envs/tree_step.py`` only its ``qpos``, ``qvel``, ``qacc``, ``ctrl`` and ``time`` advance, so
+``envs/tree_step.py`` only its ``qpos``, ``qvel``, ``qacc`` and ``time`` advance, so
 call ``mjx.forward`` before reading frames from it), so Brax's auto-reset restores every
 part of it, and ``done`` is our ``terminated``. Time limits are Brax's
 ``EpisodeWrapper``'s: pass ``episode_length=env.episode_length`` to Brax's trainers, which

@@ -19,8 +19,8 @@ same step from the same model fields with the same algorithms, and nothing else:
    ``(M + h D)^-1 f`` in place of ``qacc`` for joint damping ``D``, unless ``EULERDAMP`` is
    disabled), ``qpos += h qvel``, ``time += h``.
 
-It returns ``data`` with ``qpos``, ``qvel``, ``qacc``, ``ctrl`` (clamped as MuJoCo clamps
-it) and ``time`` advanced. The derived fields (frames, inertias, forces) keep the values they
+It returns ``data`` with ``qpos``, ``qvel``, ``qacc`` and ``time`` advanced (``ctrl`` is
+clamped to the control range for the forces only, as in MuJoCo). The derived fields (frames, inertias, forces) keep the values they
 had: MuJoCo's own step reports those of the state *before* the step too, and the systems'
 observations, rewards and terminations read ``qpos`` and ``qvel`` only. Call ``mjx.forward``
 on the result where the derived fields are needed.
@@ -78,6 +78,8 @@ def unsupported(m: mujoco.MjModel) -> Optional[str]:
         return "it has mocap bodies, flexes or sensors"
     if np.any(m.body_gravcomp) or m.opt.density or m.opt.viscosity:
         return "it has gravity compensation or fluid forces"
+    if off(_DSBL.mjDSBL_DAMPER) and np.any(m.dof_damping):
+        return "it disables the damper of damped joints"
     if np.any(m.jnt_actfrclimited):
         return "it limits actuator forces per joint"
     if m.ntendon:
@@ -259,8 +261,8 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
         ``xfrc_applied`` and ``time``.
 
     Returns:
-      ``data`` with ``qpos``, ``qvel``, ``qacc``, ``ctrl`` and ``time`` advanced one step
-      of ``sys.opt.timestep`` seconds.
+      ``data`` with ``qpos``, ``qvel``, ``qacc`` and ``time`` advanced one step of
+      ``sys.opt.timestep`` seconds.
     """
     dis = int(sys.opt.disableflags)
     off = lambda bit: bool(dis & int(bit))  # noqa: E731
@@ -416,8 +418,7 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
     if tree.damped and not off(_DSBL.mjDSBL_EULERDAMP):
         acc = _spd_solve(mass_matrix + h * jnp.diag(f("dof_damping")), force)
     qvel = qvel + h * acc
-    return data.replace(qpos=qpos + h * qvel, qvel=qvel, qacc=qacc, ctrl=ctrl,
-                        time=data.time + h)
+    return data.replace(qpos=qpos + h * qvel, qvel=qvel, qacc=qacc, time=data.time + h)
 
 
 def _unit(n: int, i: int, dtype) -> np.ndarray:
