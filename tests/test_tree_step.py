@@ -129,35 +129,40 @@ def test_stress_model_trajectory_matches_mj_step():
 
 
 def test_lean_derivative_matches_central_differences_of_mj_step():
-    """d(state after 20 steps)/d(controls and initial state), reverse mode through the lean
-    step, against central differences of MuJoCo's C step."""
+    """Directional derivatives of the state after 20 steps w.r.t. the initial state, the
+    controls, the body masses and the inertial positions (what a design moves), through the
+    lean step by forward mode, against central differences of MuJoCo's C step along the
+    same directions. Forward mode compiles in a fraction of reverse mode's time here; JAX
+    derives reverse mode from the same linearisation, and the trainer's reverse-mode
+    gradients are checked against central differences in tests/test_gradients.py."""
     m = mujoco.MjModel.from_xml_string(STRESS)
     steps = 20
     qpos, qvel, ctrls, qfrc, xfrc = _inputs(m, steps, 1)
     ctrls = np.clip(ctrls, -0.9, 0.9)  # away from the motor's clamp, where it has a kink
     roll = _lean_rollout(tree_step.Tree.of(m))
     sys = mjx.put_model(m)
-    w = np.random.default_rng(2).normal(size=2 * m.nv + m.nv)
+    primal = (qpos, qvel, ctrls, m.body_mass.copy(), m.body_ipos.copy())
+    rng = np.random.default_rng(2)
 
-    def final(qp, qv, c):
-        return np.dot(w, _mj_rollout(m, qp, qv, c, qfrc, xfrc)[-1])
+    def lean(qp, qv, c, mass, ipos):
+        s = sys.replace(body_mass=mass, body_ipos=ipos)
+        return roll(s, qp, qv, c, jnp.asarray(qfrc), jnp.asarray(xfrc))[-1]
 
-    g = jax.grad(lambda qp, qv, c: jnp.dot(jnp.asarray(w), roll(
-        sys, qp, qv, c, jnp.asarray(qfrc), jnp.asarray(xfrc))[-1]), argnums=(0, 1, 2))(
-        *(jnp.asarray(x) for x in (qpos, qvel, ctrls)))
+    def mj(x):
+        mm = mujoco.MjModel.from_xml_string(STRESS)
+        mm.body_mass[:], mm.body_ipos[:] = x[3], x[4]
+        return _mj_rollout(mm, x[0], x[1], x[2], qfrc, xfrc)[-1]
+
     eps = 1e-6
-    for arg, grad in zip(range(3), g):
-        args = [qpos, qvel, ctrls]
-        flat = args[arg].reshape(-1)
-        fd = np.empty(flat.size)
-        for i in range(flat.size):
-            hi, lo = flat.copy(), flat.copy()
-            hi[i] += eps
-            lo[i] -= eps
-            a_hi, a_lo = list(args), list(args)
-            a_hi[arg], a_lo[arg] = hi.reshape(args[arg].shape), lo.reshape(args[arg].shape)
-            fd[i] = (final(*a_hi) - final(*a_lo)) / (2 * eps)
-        np.testing.assert_allclose(np.asarray(grad).reshape(-1), fd, rtol=1e-5,
+    for _ in range(3):
+        tangent = [rng.normal(size=np.shape(x)) for x in primal]
+        tangent[3][0] = tangent[4][0] = 0.0  # the world body has no mass to move
+        _, jvp = jax.jvp(lean, tuple(jnp.asarray(x) for x in primal),
+                         tuple(jnp.asarray(t) for t in tangent))
+        hi = mj([x + eps * t for x, t in zip(primal, tangent)])
+        lo = mj([x - eps * t for x, t in zip(primal, tangent)])
+        fd = (hi - lo) / (2 * eps)
+        np.testing.assert_allclose(np.asarray(jvp), fd, rtol=1e-5,
                                    atol=1e-6 * np.max(np.abs(fd)))
 
 
