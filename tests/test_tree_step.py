@@ -229,16 +229,17 @@ def test_env_falls_back_to_mjx_step_and_says_why():
 
 
 def test_step_system_skips_only_what_the_lean_step_never_reads():
-    """step_system(v) differs from system(v) only in the mj_setConst constants; the lean step
-    gives the same next state from either."""
+    """step_system(v) differs from system(v) only in the mj_setConst constants (not the
+    subtree masses); the lean step gives the same next state from either."""
     env = orchid_jax.make("balancer")
     v = jnp.asarray(env.design_space.upper)
     full, lean = jax.jit(env.system)(v), jax.jit(env.step_system)(v)
     differ = {f for f in ("body_subtreemass", "dof_invweight0", "body_invweight0", "dof_M0",
                           "actuator_acc0", "body_mass", "body_pos", "body_ipos",
                           "body_inertia") if not np.allclose(getattr(full, f), getattr(lean, f))}
-    assert differ and differ <= {"body_subtreemass", "dof_invweight0", "body_invweight0",
-                                 "dof_M0", "actuator_acc0"}
+    # the subtree masses stay right: a reward or observation may read them
+    assert differ and differ <= {"dof_invweight0", "body_invweight0", "dof_M0",
+                                 "actuator_acc0"}
     d = env.reset(full, jax.random.PRNGKey(1), forward=False).data.replace(ctrl=jnp.ones(1))
     step = jax.jit(lambda s: tree_step.step(env.lean_tree, s, d))
     a, b = step(full), step(lean)

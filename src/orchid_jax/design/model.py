@@ -13,7 +13,7 @@ from mujoco import mjx
 from orchid_jax.design.export import edit_spec, precise_xml
 from orchid_jax.design.plan import make_plans
 from orchid_jax.design.primitives import Primitive
-from orchid_jax.design.setconst import set_const
+from orchid_jax.design.setconst import set_const, subtree_mass
 from orchid_jax.design.space import DesignSpace
 from orchid_jax.design.traced import design_fields
 
@@ -86,10 +86,11 @@ class DesignableModel:
         Args:
           v: design vector, shape (n,), in the units of ``space.units``. Not checked (it may
             be a tracer); call ``space.check`` on concrete values.
-          constants: recompute the ``mj_setConst`` constants and subtree masses. False
-            leaves them at the compiled model's values: only for a stepper that never reads
-            them (the lean step of ``orchid_jax.envs.tree_step``), where it saves tracing
-            and compiling a kinematics and mass-matrix pass per design.
+          constants: recompute the ``mj_setConst`` constants. False leaves them at the
+            compiled model's values (the subtree masses are still recomputed): only for a
+            stepper that never reads them (the lean step of ``orchid_jax.envs.tree_step``),
+            where it saves tracing and compiling a kinematics and mass-matrix pass per
+            design.
 
         Returns:
           An ``mjx.Model`` whose design-dependent fields and constants follow v.
@@ -99,7 +100,9 @@ class DesignableModel:
         v = jnp.asarray(v, dtype)
         fields = design_fields(self._plans, self._gears, self._mounts, base, v, dtype)
         sys = base.replace(**fields)
-        return set_const(sys, self.mj_model) if constants else sys
+        if constants:
+            return set_const(sys, self.mj_model)
+        return sys.replace(body_subtreemass=subtree_mass(sys, self.mj_model))
 
     def to_spec(self, v) -> mujoco.MjSpec:
         """A ``mujoco.MjSpec`` of design v (v is checked first)."""

@@ -13,7 +13,16 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-__all__ = ["set_const"]
+__all__ = ["set_const", "subtree_mass"]
+
+
+def subtree_mass(m: mjx.Model, mj_model: mujoco.MjModel) -> jax.Array:
+    """``body_subtreemass``: each body's mass plus that of every body below it."""
+    parent = mj_model.body_parentid
+    sub = m.body_mass
+    for i in range(mj_model.nbody - 1, 0, -1):
+        sub = sub.at[parent[i]].add(sub[i])
+    return sub
 
 
 def set_const(m: mjx.Model, mj_model: mujoco.MjModel) -> mjx.Model:
@@ -28,10 +37,7 @@ def set_const(m: mjx.Model, mj_model: mujoco.MjModel) -> mjx.Model:
       mj_model: the host model it came from (static structure: tree, joint types, simple bodies).
     """
     nv, nbody = mj_model.nv, mj_model.nbody
-    parent = mj_model.body_parentid
-    sub = m.body_mass
-    for i in range(nbody - 1, 0, -1):
-        sub = sub.at[parent[i]].add(sub[i])
+    sub = subtree_mass(m, mj_model)
     d = mjx.make_data(m, device=jax.local_devices()[0])
     d = d.replace(qpos=m.qpos0)
     d = mjx.kinematics(m, d)
