@@ -86,6 +86,8 @@ def _mj_rollout(m, qpos, qvel, ctrls, qfrc, xfrc):
 
 @functools.lru_cache(maxsize=None)
 def _lean_rollout(tree):
+    """The lean step's rollout of ``tree``'s model, one jitted function per tree."""
+
     def rollout(sys, qpos, qvel, ctrls, qfrc, xfrc):
         data = mjx.make_data(sys).replace(qpos=qpos, qvel=qvel)
 
@@ -97,6 +99,13 @@ def _lean_rollout(tree):
         return jax.lax.scan(body, data, (ctrls, qfrc, xfrc))[1]
 
     return jax.jit(rollout)
+
+
+@functools.lru_cache(maxsize=None)
+def _stress():
+    """The stress model and its Tree, built once (the Tree keys the compiled rollout)."""
+    m = mujoco.MjModel.from_xml_string(STRESS)
+    return m, tree_step.Tree.of(m)
 
 
 def _inputs(m, steps, seed, scale=1.0):
@@ -118,11 +127,11 @@ def test_stress_model_is_supported_and_uses_every_feature():
 
 
 def test_stress_model_trajectory_matches_mj_step():
-    m = mujoco.MjModel.from_xml_string(STRESS)
+    m, tree = _stress()
     steps = 60
     qpos, qvel, ctrls, qfrc, xfrc = _inputs(m, steps, 0)
     want = _mj_rollout(m, qpos, qvel, ctrls, qfrc, xfrc)
-    got = np.asarray(_lean_rollout(tree_step.Tree.of(m))(
+    got = np.asarray(_lean_rollout(tree)(
         mjx.put_model(m), *(jnp.asarray(x) for x in (qpos, qvel, ctrls, qfrc, xfrc))))
     scale = np.maximum(1.0, np.abs(want))
     np.testing.assert_array_less(np.abs(got - want) / scale, 1e-9)
@@ -135,11 +144,11 @@ def test_lean_derivative_matches_central_differences_of_mj_step():
     same directions. Forward mode compiles in a fraction of reverse mode's time here; JAX
     derives reverse mode from the same linearisation, and the trainer's reverse-mode
     gradients are checked against central differences in tests/test_gradients.py."""
-    m = mujoco.MjModel.from_xml_string(STRESS)
+    m, tree = _stress()
     steps = 20
     qpos, qvel, ctrls, qfrc, xfrc = _inputs(m, steps, 1)
     ctrls = np.clip(ctrls, -0.9, 0.9)  # away from the motor's clamp, where it has a kink
-    roll = _lean_rollout(tree_step.Tree.of(m))
+    roll = _lean_rollout(tree)
     sys = mjx.put_model(m)
     primal = (qpos, qvel, ctrls, m.body_mass.copy(), m.body_ipos.copy())
     rng = np.random.default_rng(2)
