@@ -165,10 +165,12 @@ def main(argv=None):
     rows = []
     for name in a.systems:
         hand = {}
+        envs = {}
+        for physics in a.physics:  # a fresh instance each: physics is read once per Env
+            envs[physics] = type(orchid_jax.make(name))()
+            envs[physics].physics = physics
         for n in a.n:
-            for physics in a.physics:
-                env = type(orchid_jax.make(name))()
-                env.physics = physics
+            for physics, env in envs.items():
                 forward, backward = mjx_programs(env)
                 args = inputs(env, n, a.steps)
                 c_f, t_f = measure(forward, args, a.repeats)

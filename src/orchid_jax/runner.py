@@ -235,8 +235,8 @@ def program_description(cfg: TrainConfig, env) -> Optional[dict]:
         return None
     return dict(config=dataclasses.asdict(cfg), env_class=type(env).__qualname__,
                 env_code=code, mjcf=env.mjcf(), design_space=env.design_space,
-                step_flags=env.step_flags, physics=env.physics,
-                lean_step=env.lean_tree is not None)
+                step_flags=env.step_flags,
+                physics="mjx" if env.lean_tree is None else "lean")  # the step in use
 
 
 def _summary_base(cfg, trainer, seeds):
