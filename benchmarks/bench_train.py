@@ -81,20 +81,21 @@ def bench_seeds(steps):
                 speedup=loop / best_v)
 
 
-def bench_overhead(estimator=None):
+def bench_overhead(estimator=None, n_up=20, rounds=10):
+    """The training loop against its parts, each a jitted program of ``n_up`` windows.
+
+    All programs are compiled first and then timed in interleaved rounds (medians), so
+    that a slow spell of the machine hits every one alike.
+    """
     cfg = TrainConfig.for_env("cartpole", "mlp",
                               **({"estimator": estimator} if estimator else {}))
     tr = Trainer(cfg)
-    env, space = tr.env, tr.space
+    env, space, obj = tr.env, tr.space, tr.objective
     ts = tr.init(jax.random.PRNGKey(0))
-    n_up = 20
-    run = jax.jit(lambda s: tr.run(s, n_up))
-    _, t_train = timed(run, ts)
-    train_sps = n_up * cfg.steps_per_update / t_train
-
     n, k = cfg.num_envs, cfg.window
     keys = jax.random.split(jax.random.PRNGKey(1), n)
     v = jnp.asarray(space.default, jnp.float32)
+    policy, actor, phi = obj.policy, ts.params["actor"], ts.params["critic"]
 
     def rollout(v, actions):
         sys_ = env.step_system(v)  # what the trainer steps
@@ -112,16 +113,6 @@ def bench_overhead(estimator=None):
 
     acts = jax.random.uniform(jax.random.PRNGKey(2), (n, k, env.action_size), minval=-1,
                               maxval=1)
-
-    def fwd_many(v, a):  # n_up windows, as many steps as the training chunk
-        return jax.lax.fori_loop(0, n_up, lambda i, c: c + rollout(v, a + 1e-3 * i), 0.0)
-
-    def bwd_many(v, a):
-        g = jax.grad(rollout, argnums=(0, 1))
-        return jax.lax.fori_loop(0, n_up, lambda i, c: c + jnp.sum(g(v, a + 1e-3 * i)[0]),
-                                 0.0)
-
-    policy, actor = tr.objective.policy, ts.params["actor"]
 
     def closed_loop(v, actor, key):  # the window with the controller in the loop
         sys_ = env.step_system(v)
@@ -142,22 +133,82 @@ def bench_overhead(estimator=None):
 
         return jnp.sum(jax.vmap(one)(jax.random.split(key, n)))
 
-    def closed_many(v, actor):
-        g = jax.grad(closed_loop, argnums=(0, 1))
-        return jax.lax.fori_loop(
-            0, n_up, lambda i, c: c + jnp.sum(g(v, actor, jax.random.PRNGKey(i))[0]), 0.0)
+    # one window's records, as inputs of the networks-only programs
+    diff, rest = obj._window(actor, ts.params["design"], ts.carries, ts.key, space.bound)
+    obs_tk = jnp.swapaxes(diff["obs"], 0, 1)  # (K, n, obs)
+    pcarry = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape),
+                          policy.init_carry(obs_tk.dtype))
 
-    _, t_fwd = timed(jax.jit(fwd_many), v, acts)
-    _, t_bwd = timed(jax.jit(bwd_many), v, acts)
-    _, t_closed = timed(jax.jit(closed_many), v, actor)
-    steps = n_up * n * k
-    return dict(estimator=cfg.estimator, batch=n, window=k, train_steps_per_s=train_sps,
-                rollout_fwd_steps_per_s=steps / t_fwd,
-                rollout_fwd_bwd_steps_per_s=steps / t_bwd,
-                closed_loop_fwd_bwd_steps_per_s=steps / t_closed,
-                train_over_fwd_bwd=train_sps / (steps / t_bwd),
-                train_over_closed_loop_fwd_bwd=train_sps / (steps / t_closed),
-                train_over_fwd=train_sps / (steps / t_fwd))
+    def actor_alone(actor, obs):  # the actor's share of the window: per step, no physics
+        def body(c, o):
+            mean, log_std, _ = jax.vmap(policy.apply, in_axes=(None, 0, 0, None))(
+                actor, o, pcarry, env.dt)
+            return c + jnp.sum(jnp.tanh(mean)) + jnp.sum(log_std), None
+
+        return jax.lax.scan(body, 0.0, obs)[0]
+
+    controller = "orchid" if cfg.estimator == "hybrid" else cfg.estimator
+
+    def loss_terms(d, phi):  # critic, returns and loss from the records, as the estimator
+        total = obj._terms(controller, d, rest, phi)[0]
+        if cfg.estimator == "hybrid":  # the design's "analytic" window return
+            total = total + obj._terms("analytic", d, rest, jax.lax.stop_gradient(phi))[0]
+        return total
+
+    def many(f):  # n_up calls of f(i), their outputs summed
+        def loop(*args):
+            return jax.lax.fori_loop(
+                0, n_up, lambda i, c: c + sum(jnp.sum(x) for x in
+                                              jax.tree.leaves(f(i, *args))), 0.0)
+        return loop
+
+    def value_and_grad(ts):
+        def body(i, c):
+            carries, key, acc = c
+            key, kk = jax.random.split(key)
+            (loss, aux), g = obj.value_and_grad(ts.params, carries, kk, space.bound)
+            return aux["carries"], key, acc + loss + sum(jnp.sum(x)
+                                                         for x in jax.tree.leaves(g))
+        return jax.lax.fori_loop(0, n_up, body, (ts.carries, ts.key, 0.0))[2]
+
+    progs = {
+        "train": (lambda s: tr.run(s, n_up)[1]["loss"], (ts,)),
+        "value_and_grad": (value_and_grad, (ts,)),
+        "rollout_fwd": (many(lambda i, v, a: rollout(v, a + 1e-3 * i)), (v, acts)),
+        "rollout_fwd_bwd": (many(lambda i, v, a: jax.grad(rollout, argnums=(0, 1))(
+            v, a + 1e-3 * i)), (v, acts)),
+        "closed_loop_fwd_bwd": (many(lambda i, v, actor: jax.grad(
+            closed_loop, argnums=(0, 1))(v, actor, jax.random.PRNGKey(i))), (v, actor)),
+        "actor_alone_fwd_bwd": (many(lambda i, actor, o: jax.grad(
+            actor_alone, argnums=(0, 1))(actor, o + 1e-6 * i)), (actor, obs_tk)),
+        "loss_terms_fwd_bwd": (many(lambda i, d, phi: jax.grad(loss_terms, argnums=(0, 1))(
+            jax.tree.map(lambda x: x + 1e-6 * i, d), phi)), (diff, phi)),
+    }
+    compiled = {name: jax.jit(f).lower(*a).compile() for name, (f, a) in progs.items()}
+    times = {name: [] for name in progs}
+    for name in progs:
+        jax.block_until_ready(compiled[name](*progs[name][1]))
+    for _ in range(rounds):
+        for name in progs:
+            t = time.perf_counter()
+            jax.block_until_ready(compiled[name](*progs[name][1]))
+            times[name].append(time.perf_counter() - t)
+    ms = {name: 1e3 * float(np.median(t)) / n_up for name, t in times.items()}
+    steps = n * k
+    out = dict(estimator=cfg.estimator, batch=n, window=k, rounds=rounds,
+               ms_per_update=ms,
+               train_steps_per_s=steps / ms["train"] * 1e3,
+               rollout_fwd_steps_per_s=steps / ms["rollout_fwd"] * 1e3,
+               rollout_fwd_bwd_steps_per_s=steps / ms["rollout_fwd_bwd"] * 1e3,
+               closed_loop_fwd_bwd_steps_per_s=steps / ms["closed_loop_fwd_bwd"] * 1e3)
+    out.update(
+        train_over_fwd_bwd=ms["rollout_fwd_bwd"] / ms["train"],
+        train_over_closed_loop_fwd_bwd=ms["closed_loop_fwd_bwd"] / ms["train"],
+        train_over_fwd=ms["rollout_fwd"] / ms["train"],
+        # the loop runs the physics, the actor and the loss terms at least once each
+        bound_fwd_bwd_over_physics_plus_networks=ms["rollout_fwd_bwd"] / (
+            ms["rollout_fwd_bwd"] + ms["actor_alone_fwd_bwd"] + ms["loss_terms_fwd_bwd"]))
+    return out
 
 
 def main():
