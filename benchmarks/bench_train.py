@@ -15,7 +15,12 @@
    Also against the same window with the controller in the loop (the actor's sampled
    actions, ``jax.grad`` of the window's reward w.r.t. the design and the actor): the least
    any estimator differentiates, since every one of them needs the actor's gradient through
-   the window.
+   the window. And against the loop's parts, each alone: the actor's forward and backward
+   pass over the window's observations without the physics, and the loss terms (critic,
+   n-step returns, the estimator's loss) differentiated from one window's records. The
+   loop runs each part at least once, so ``bound_fwd_bwd_over_physics_plus_networks``
+   (physics / (physics + actor + loss terms)) is as high as its ratio to the bare rollout
+   can get with these networks. Times per update are medians of interleaved rounds.
 """
 
 from __future__ import annotations
@@ -121,15 +126,15 @@ def bench_overhead(estimator=None, n_up=20, rounds=10):
             k0, k1 = jax.random.split(key)
             st = env.reset(sys_, k0, forward=False)
 
-            def body(c, k):
+            def body(c, eps):
                 st, pc = c
                 mean, log_std, pc = policy.apply(actor, st.obs, pc, env.dt)
-                a = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape)
-                st = env.step(sys_, st, jnp.tanh(a))
+                st = env.step(sys_, st, jnp.tanh(mean + jnp.exp(log_std) * eps))
                 return (st, pc), st.reward
 
             c0 = (st, policy.init_carry(st.obs.dtype))
-            return jax.lax.scan(body, c0, jax.random.split(k1, k))[1].sum()
+            noise = jax.random.normal(k1, (k, env.action_size))  # drawn once, as the trainer
+            return jax.lax.scan(body, c0, noise)[1].sum()
 
         return jnp.sum(jax.vmap(one)(jax.random.split(key, n)))
 

@@ -115,9 +115,10 @@ class Objective:
         reset = sg(self.init_carry(sys, k_reset))
         fixed_actions = self.estimator == "complete"
 
-        def step(c: EnvCarry, eps):
+        def step(c: EnvCarry, k):
             state = c.state
             mean, log_std, pcarry = policy.apply(actor, state.obs, c.policy_carry, env.dt)
+            eps = jax.random.normal(k, mean.shape, mean.dtype)
             a_raw = mean + jnp.exp(log_std).astype(mean.dtype) * eps
             drive = sg(a_raw) if fixed_actions else a_raw
             nxt = env.step(sys, state, jnp.tanh(drive))
@@ -132,13 +133,8 @@ class Objective:
             new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
             return new, record
 
-        # All of the window's noise in one draw, the same numbers as one draw per step:
-        # on CPU every draw is a loop of its own (jax lowers threefry rolled there).
-        mean = jax.eval_shape(policy.apply, actor, carry.state.obs, carry.policy_carry,
-                              env.dt)[0]
-        eps = jax.vmap(lambda k: jax.random.normal(k, mean.shape, mean.dtype))(
-            jax.random.split(k_steps, self.window))
-        return jax.lax.scan(step, carry, eps)
+        keys = jax.random.split(k_steps, self.window)
+        return jax.lax.scan(step, carry, keys)
 
     def _returns(self, rewards, terminated, truncated, v_final, v_end):
         """n-step returns R_t (eq. 3) by a backward pass over the window."""
