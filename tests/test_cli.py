@@ -83,6 +83,14 @@ def test_bad_input_is_one_line(args, needle, tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+def test_bad_program_cache_limit_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("ORCHID_JAX_PROGRAM_CACHE_MB", "lots")
+    proc = _cli(*TINY, "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2
+    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and "ORCHID_JAX_PROGRAM_CACHE_MB must be a positive" in lines[0]
+
+
 def test_nonfinite_stops_with_update_and_quantity(tmp_path):
     proc = _cli(*TINY, "--lr-critic", "1e38", "--out", str(tmp_path))
     assert proc.returncode == 1, proc.stderr

@@ -207,6 +207,38 @@ def test_turned_off_by_the_environment_variable(cache, monkeypatch):
     assert f.traces == 3 and _entries(cache) == []  # nor is anything stored
 
 
+def test_the_least_recently_used_entries_go_when_over_the_size_limit(cache, monkeypatch):
+    """Over the limit, the entries last used longest ago are deleted; loading one counts
+    as using it; the entry just written stays even when it alone is over the limit."""
+    f = Counted()
+    builds, path = {}, {}
+    for name in "ab":
+        before = set(_entries(cache))
+        builds[name] = _build(f, description=dict(DESC, name=name))
+        (path[name],) = set(_entries(cache)) - before
+    for age, name in enumerate("ab"):  # a older than b, both long ago
+        os.utime(path[name], (1e9 + age, 1e9 + age))
+    assert _build(f, description=dict(DESC, name="a")).cached  # a used now
+    size = max(p.stat().st_size for p in path.values())
+    monkeypatch.setenv(program_cache.LIMIT_VAR, str(2.5 * size / 2**20))
+    _build(f, description=dict(DESC, name="c"))  # three entries: one must go
+    assert not path["b"].exists() and path["a"].exists() and len(_entries(cache)) == 2
+    monkeypatch.setenv(program_cache.LIMIT_VAR, "1e-6")  # a byte: only the newest stays
+    newest = _build(f, description=dict(DESC, name="d"))
+    assert len(_entries(cache)) == 1 and not newest.cached
+    assert _build(f, description=dict(DESC, name="d")).cached
+    assert f.traces == 4 and all(not p.cached for p in builds.values())
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "lots", "nan"])
+def test_a_bad_size_limit_fails_before_compiling(cache, monkeypatch, value):
+    monkeypatch.setenv(program_cache.LIMIT_VAR, value)
+    f = Counted()
+    with pytest.raises(ValueError, match=program_cache.LIMIT_VAR + " must be a positive"):
+        _build(f)
+    assert f.traces == 0 and _entries(cache) == []
+
+
 def test_not_stored_without_description_sharded_or_impure(cache):
     f = Counted()
     _build(f, description=None)

@@ -30,6 +30,11 @@ holds the program (once after every edit of orchid_jax's sources). An entry that
 be read back (truncated, corrupt, another format or key) costs one warning line and a
 recompile, which overwrites it. Entries are pickles: the cache directory must be as trusted
 as the code.
+
+The directory is kept under ``$ORCHID_JAX_PROGRAM_CACHE_MB`` megabytes (default 2048, about
+200 configurations): after each store the least recently used entries (by modification
+time, which a load refreshes) are deleted until the rest fit. The entry just written is
+never deleted, even when it alone is larger than the limit.
 """
 
 from __future__ import annotations
@@ -55,11 +60,13 @@ from jax.experimental import serialize_executable
 from orchid_jax import io
 from orchid_jax.cache import cache_root
 
-__all__ = ["enabled", "directory", "key", "code_digest", "sources_digest", "load", "store",
-           "fresh_compile"]
+__all__ = ["enabled", "directory", "limit_bytes", "key", "code_digest", "sources_digest",
+           "load", "store", "prune", "fresh_compile"]
 
 FORMAT = b"orchid_jax.program.v1"
 ENV_VAR = "ORCHID_JAX_PROGRAM_CACHE"
+LIMIT_VAR = "ORCHID_JAX_PROGRAM_CACHE_MB"
+DEFAULT_LIMIT_MB = 2048
 _PACKAGES = ("numpy", "jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "chex")
 # Public jax settings that change what a traced function lowers to (read at key time, so a
 # ``with jax.enable_x64():`` context counts too); jax's own trace context is added on top.
@@ -81,6 +88,63 @@ def enabled() -> bool:
 def directory() -> pathlib.Path:
     """``<cache root>/programs`` (:func:`orchid_jax.cache.cache_root`), not created."""
     return cache_root() / "programs"
+
+
+def limit_bytes() -> int:
+    """The directory's size limit in bytes: ``$ORCHID_JAX_PROGRAM_CACHE_MB`` megabytes.
+
+    Raises:
+      ValueError: when the variable is set to anything but a positive number.
+    """
+    text = os.environ.get(LIMIT_VAR, "").strip()
+    if not text:
+        return DEFAULT_LIMIT_MB * 2**20
+    try:
+        mb = float(text)
+    except ValueError:
+        mb = float("nan")
+    if not (np.isfinite(mb) and mb > 0):
+        raise ValueError(f"{LIMIT_VAR} must be a positive number of megabytes, got {text!r}; "
+                         f"unset it for the default ({DEFAULT_LIMIT_MB} MB)")
+    return int(mb * 2**20)
+
+
+def prune(keep: pathlib.Path, limit: int) -> list[pathlib.Path]:
+    """Delete the least recently used entries until the directory holds ``limit`` bytes.
+
+    Another process may prune or write at the same time: an entry already gone is skipped,
+    and a run that then misses an entry compiles it again.
+
+    Args:
+      keep: an entry never deleted (the one just written).
+      limit: bytes (:func:`limit_bytes`).
+
+    Returns:
+      the entries deleted, oldest first.
+    """
+    entries = []
+    for path in directory().glob("*.bin"):
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        entries.append((st.st_mtime, path.name, st.st_size, path))
+    total = sum(e[2] for e in entries)
+    removed = []
+    for _, _, size, path in sorted(entries):
+        if total <= limit:
+            break
+        if path == keep:
+            continue
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:
+            continue
+        total -= size
+        removed.append(path)
+    return removed
 
 
 def _canonical(x, depth: int = 0):
@@ -313,6 +377,10 @@ def load(k: str, specs, name: str):
         _warn(f"the cached {name} in {path} cannot be loaded ({type(e).__name__}"
               f"{': ' + what if what else ''}); compiling it again")
         return None
+    try:
+        os.utime(path)  # used now: the last entry :func:`prune` deletes
+    except OSError:
+        pass
     return compiled, out_info
 
 
@@ -371,4 +439,5 @@ def store(k: str, compiled, out_info, name: str) -> bool:
         _warn(f"cannot write the {name} to the program cache ({path}: {e.strerror}); "
               "it will be compiled again next time")
         return False
+    prune(path, limit_bytes())
     return True

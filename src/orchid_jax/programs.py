@@ -155,6 +155,7 @@ class Compiler:
         key = None
         if (description is not None and sharding is None and jax.process_count() == 1
                 and program_cache.enabled()):
+            program_cache.limit_bytes()  # a bad size limit fails now, not after compiling
             t = time.perf_counter()
             self._phase(f"loading the {name} from the program cache")
             try:
