@@ -16,7 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from flax import struct
+
 import orchid_jax
+from orchid_jax.envs.fast import Fast, FastData
 from orchid_jax.objective import Objective
 from orchid_jax.policies import Critic, MLPPolicy
 from orchid_jax.train import TrainConfig, Trainer, make_train
@@ -321,3 +324,79 @@ def test_training_chunk_feeds_itself_without_retracing():
     for _ in range(3):
         ts, metrics = chunk(ts)
     assert int(ts.update) == 6 and np.all(np.asarray(metrics["finite"]))
+
+
+def test_live_leaves_are_those_a_step_reads_or_writes():
+    """``a`` is written, ``b`` only read, ``c`` passes through unread, ``d`` is read by a
+    dead equation only (counted as read: the answer may be conservative, never short)."""
+    from orchid_jax.objective import _live_leaves
+
+    def transition(c, x):
+        _unused = c["d"] * 2.0
+        return dict(a=c["a"] + c["b"] * x, b=c["b"], c=c["c"], d=c["d"]), c["a"]
+
+    carry = {k: jnp.ones(2) for k in "abcd"}
+    assert _live_leaves(transition, carry, 3.0) == [True, True, False, True]
+
+
+@struct.dataclass
+class _PushedData:
+    """The fast system's data plus ``push`` (a force the step reads and never writes) and
+    ``tag`` (neither read nor written), both drawn anew at every reset."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    ctrl: jax.Array
+    push: jax.Array
+    tag: jax.Array
+
+
+class _Pushed(Fast):
+    name = "pushed"
+    episode_length = 5  # episodes end inside a window
+
+    def _initial_data(self, sys, qpos, qvel, forward):
+        d = super()._initial_data(sys, qpos, qvel, forward)
+        return _PushedData(qpos=d.qpos, qvel=d.qvel, ctrl=d.ctrl, push=3.0 * qpos,
+                           tag=7.0 * qvel)
+
+    def _advance(self, sys, d, action):
+        n = super()._advance(sys, FastData(d.qpos, d.qvel + self.dt * d.push, d.ctrl), action)
+        return d.replace(qpos=n.qpos, qvel=n.qvel, ctrl=n.ctrl)
+
+
+@pytest.mark.parametrize("window", [3, 8])
+def test_window_equals_stepping_one_step_at_a_time(window):
+    """A window (which carries only the leaves a step reads or writes) gives the records and
+    the final carry of stepping the env in a Python loop and restarting every finished
+    episode from the window's reset state. Window 8 ends episodes (of 5 steps) inside it,
+    window 3 does not; the pushed system has a leaf read and never written and one never
+    read, both drawn anew at each reset."""
+    env = _Pushed()
+    ds = env.design_space
+    policy = MLPPolicy(env.observation_size, env.action_size, tuple(env.obs_scale),
+                       hidden=(8,), init_log_std=-0.5)
+    obj = Objective(env=env, policy=policy, critic=None, window=window)
+    actor = policy.init(jax.random.PRNGKey(0))
+    sys = env.step_system(jnp.asarray(ds.default))
+    carry = obj.init_carry(sys, jax.random.PRNGKey(1))
+    key = jax.random.PRNGKey(2)
+    final, rec = jax.jit(obj._rollout)(actor, sys, carry, key)
+
+    k_reset, k_steps = jax.random.split(key)
+    reset = obj.init_carry(sys, k_reset)
+    c, obs, rewards, ends = carry, [], [], []
+    for k in jax.random.split(k_steps, window):
+        mean, log_std, pc = policy.apply(actor, c.state.obs, c.policy_carry, env.dt)
+        a = mean + jnp.exp(log_std) * jax.random.normal(k, mean.shape, mean.dtype)
+        nxt = env.step(sys, c.state, jnp.tanh(a))
+        done = bool(nxt.terminated or nxt.truncated)
+        obs.append(c.state.obs), rewards.append(nxt.reward), ends.append(done)
+        c = reset if done else c.replace(state=nxt, policy_carry=pc,
+                                         episode_return=c.episode_return + nxt.reward)
+    assert any(ends) == (window == 8)
+    np.testing.assert_array_equal(np.asarray(rec["finished"]), ends)
+    np.testing.assert_allclose(np.asarray(rec["obs"]), np.stack(obs), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(rec["reward"]), np.stack(rewards), rtol=1e-6)
+    for got, want in zip(jax.tree.leaves(final), jax.tree.leaves(c)):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6)
