@@ -326,19 +326,6 @@ def test_training_chunk_feeds_itself_without_retracing():
     assert int(ts.update) == 6 and np.all(np.asarray(metrics["finite"]))
 
 
-def test_live_leaves_are_those_a_step_reads_or_writes():
-    """``a`` is written, ``b`` only read, ``c`` passes through unread, ``d`` is read by a
-    dead equation only (counted as read: the answer may be conservative, never short)."""
-    from orchid_jax.objective import _live_leaves
-
-    def transition(c, x):
-        _unused = c["d"] * 2.0
-        return dict(a=c["a"] + c["b"] * x, b=c["b"], c=c["c"], d=c["d"]), c["a"]
-
-    carry = {k: jnp.ones(2) for k in "abcd"}
-    assert _live_leaves(transition, carry, 3.0) == [True, True, False, True]
-
-
 @struct.dataclass
 class _PushedData:
     """The fast system's data plus ``push`` (a force the step reads and never writes) and
@@ -367,9 +354,8 @@ class _Pushed(Fast):
 
 @pytest.mark.parametrize("window", [3, 8])
 def test_window_equals_stepping_one_step_at_a_time(window):
-    """A window (which carries only the leaves a step reads or writes) gives the records and
-    the final carry of stepping the env in a Python loop and restarting every finished
-    episode from the window's reset state. Window 8 ends episodes (of 5 steps) inside it,
+    """A window gives the records and the final carry of stepping the env in a Python loop
+    and restarting every finished episode from the window's reset state. Window 8 ends episodes (of 5 steps) inside it,
     window 3 does not; the pushed system has a leaf read and never written and one never
     read, both drawn anew at each reset."""
     env = _Pushed()

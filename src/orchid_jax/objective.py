@@ -109,20 +109,13 @@ class Objective:
     # -- the window ------------------------------------------------------------------------
 
     def _rollout(self, actor, sys, carry: EnvCarry, key):
-        """K steps of one environment; returns (final carry, per-step records).
-
-        An episode that ends inside the window restarts from the window's reset state. Only
-        the leaves of the carry that a step reads or writes go through the scan
-        (:func:`_live_leaves`; under the lean step that leaves out most of ``mjx.Data``).
-        Each other leaf ends the window as the reset's value if an episode ended in it, as
-        it came in otherwise: what selecting it at every step would give.
-        """
+        """K steps of one environment; returns (final carry, per-step records)."""
         env, policy = self.env, self.policy
         k_reset, k_steps = jax.random.split(key)
-        reset = jax.tree.leaves(sg(self.init_carry(sys, k_reset)))
+        reset = sg(self.init_carry(sys, k_reset))
         fixed_actions = self.estimator == "complete"
 
-        def transition(c: EnvCarry, k):
+        def step(c: EnvCarry, k):
             state = c.state
             mean, log_std, pcarry = policy.apply(actor, state.obs, c.policy_carry, env.dt)
             eps = jax.random.normal(k, mean.shape, mean.dtype)
@@ -136,29 +129,12 @@ class Objective:
                           truncated=nxt.truncated, final_obs=nxt.obs,
                           finished_return=jnp.where(done, sg(ep_ret), 0.0),
                           finished=done)
-            return EnvCarry(state=nxt, policy_carry=pcarry, episode_return=ep_ret), record
-
-        keys = jax.random.split(k_steps, self.window)
-        leaves, treedef = jax.tree.flatten(carry)
-        live = _live_leaves(transition, carry, keys[0])
-
-        def merge(moving, idle):
-            moving, idle = iter(moving), iter(idle)
-            return jax.tree.unflatten(treedef, [next(moving) if m else next(idle)
-                                                for m in live])
-
-        idle = [x for x, m in zip(leaves, live) if not m]
-
-        def step(moving, k):
-            cont, record = transition(merge(moving, idle), k)
-            new = [jnp.where(record["finished"], r, n)
-                   for r, n, m in zip(reset, jax.tree.leaves(cont), live) if m]
+            cont = EnvCarry(state=nxt, policy_carry=pcarry, episode_return=ep_ret)
+            new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
             return new, record
 
-        moving, records = jax.lax.scan(step, [x for x, m in zip(leaves, live) if m], keys)
-        ended = jnp.any(records["finished"])
-        idle = [jnp.where(ended, r, x) for r, x, m in zip(reset, leaves, live) if not m]
-        return merge(moving, idle), records
+        keys = jax.random.split(k_steps, self.window)
+        return jax.lax.scan(step, carry, keys)
 
     def _returns(self, rewards, terminated, truncated, v_final, v_end):
         """n-step returns R_t (eq. 3) by a backward pass over the window."""
@@ -308,31 +284,6 @@ class Objective:
         g_actor, g_design = _pull_back(vjp, ct_controller, ct_design)
         grads = dict(actor=g_actor, critic=g_critic, design=g_design)
         return (total + design_term, aux), grads
-
-
-def _live_leaves(transition, carry, x) -> list[bool]:
-    """Which leaves of ``carry`` one ``transition(carry, x) -> (carry, out)`` reads or writes.
-
-    Found at trace time from the jaxpr of one call. A leaf is written when the returned
-    carry holds a new value in its place, and read when an equation or an output uses it.
-    The rest only pass through. The answer is conservative: a leaf that only a dead
-    equation reads counts as read.
-
-    Returns:
-      one bool per leaf of ``carry`` (``jax.tree.leaves`` order).
-    """
-    leaves, treedef = jax.tree.flatten(carry)
-    written: list[bool] = []
-
-    def probe(*xs):
-        new, out = transition(jax.tree.unflatten(treedef, xs), x)
-        new = jax.tree.leaves(new)
-        written[:] = [n is not old for n, old in zip(new, xs)]
-        return [n for n, w in zip(new, written) if w], out
-
-    jaxpr = jax.make_jaxpr(probe)(*leaves).jaxpr
-    used = {id(v) for eqn in jaxpr.eqns for v in eqn.invars} | {id(v) for v in jaxpr.outvars}
-    return [w or id(v) in used for w, v in zip(written, jaxpr.invars)]
 
 
 def _pull_back(vjp, ct_controller, ct_design):
