@@ -125,6 +125,24 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["f.json"]
 
 
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_atomic_write_gives_the_mode_a_new_file_gets(tmp_path, umask, mode):
+    old = os.umask(umask)
+    try:
+        io.atomic_write_json(tmp_path / "f.json", {"a": 1})
+    finally:
+        os.umask(old)
+    assert (tmp_path / "f.json").stat().st_mode & 0o777 == mode
+
+
+def test_atomic_write_keeps_a_files_mode(tmp_path):
+    path = tmp_path / "f.json"
+    io.atomic_write_json(path, {"a": 1})
+    os.chmod(path, 0o640)
+    io.atomic_write_json(path, {"a": 2})
+    assert path.stat().st_mode & 0o777 == 0o640 and json.loads(path.read_text()) == {"a": 2}
+
+
 @pytest.mark.slow
 def test_cli_subprocess_runs_cartpole(tmp_path):
     """The real command in its own process on the default system: exit 0 and the files."""

@@ -25,8 +25,31 @@ class CheckpointError(ValueError):
     """A checkpoint file that cannot be read back (missing, corrupt, or another format)."""
 
 
+def _umask() -> int:
+    try:  # Linux: read it without changing it (os.umask sets it, for every thread)
+        for line in pathlib.Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def replace_into(tmp, path) -> None:
+    """Rename the finished temp file ``tmp`` to ``path``, with the mode ``path`` had, or
+    else the mode a new file gets (0666 less the umask; a temp file starts as 0600)."""
+    try:
+        mode = os.stat(path).st_mode & 0o7777
+    except FileNotFoundError:
+        mode = 0o666 & ~_umask()
+    os.chmod(tmp, mode)
+    os.replace(tmp, path)
+
+
 def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
+    """Write ``data`` to ``path`` atomically (:func:`replace_into`)."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -35,7 +58,7 @@ def atomic_write_bytes(path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        replace_into(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)

@@ -243,7 +243,7 @@ def _write_video(frames: Sequence[np.ndarray], path: pathlib.Path, fps: float) -
         try:
             subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True,
                            capture_output=True)
-            os.replace(tmp, path)
+            io.replace_into(tmp, path)
         except BaseException:
             pathlib.Path(tmp).unlink(missing_ok=True)
             raise
