@@ -292,7 +292,8 @@ def test_mount_on_a_stretched_links_child_is_refused():
                         (Length("l", "body0", 0.05, 0.2), Mount("m", "joint1", (0, 1, 0), -1, 1)))
 
 
-def test_settotalmass_is_refused():
+@pytest.mark.filterwarnings("ignore:compiler attribute 'settotalmass' is deprecated")
+def test_settotalmass_is_refused():  # MuJoCo warns while parsing; we refuse after
     with pytest.raises(ValueError, match="settotalmass"):
         DesignableModel((ASSETS / "half_cheetah.xml").read_text(),
                         (Length("l", "bthigh", 0.1, 0.9),))
