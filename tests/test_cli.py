@@ -89,6 +89,7 @@ def test_bad_program_cache_limit_is_one_line(tmp_path, monkeypatch):
     assert proc.returncode == 2
     lines = [l for l in proc.stderr.splitlines() if l.strip()]
     assert len(lines) == 1 and "ORCHID_JAX_PROGRAM_CACHE_MB must be a positive" in lines[0]
+    assert not (tmp_path / "x").exists()  # nothing written
 
 
 def test_nonfinite_stops_with_update_and_quantity(tmp_path):

@@ -217,11 +217,14 @@ def _run(args, argv) -> int:
             render_run(args.resume, quiet=args.quiet)
         return code
     cfg = config_from_args(args)
+    from orchid_jax import program_cache
     from orchid_jax.envs import make
     from orchid_jax.io import check_run_dir
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
+    if program_cache.enabled():
+        program_cache.limit_bytes()  # a bad limit: an error before the run directory exists
     out = check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
                                     f"{cfg.controller}-{args.method}")
     setup_compilation_cache()
