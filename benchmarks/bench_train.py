@@ -177,7 +177,7 @@ def bench_overhead(estimator=None, n_up=20, rounds=10):
         return jax.lax.fori_loop(0, n_up, body, (ts.carries, ts.key, 0.0))[2]
 
     progs = {
-        "train": (lambda s: tr.run(s, n_up)[1]["loss"], (ts,)),
+        "train": (lambda s: tr.run(s, n_up), (ts,)),  # state and metrics, as the runner
         "value_and_grad": (value_and_grad, (ts,)),
         "rollout_fwd": (many(lambda i, v, a: rollout(v, a + 1e-3 * i)), (v, acts)),
         "rollout_fwd_bwd": (many(lambda i, v, a: jax.grad(rollout, argnums=(0, 1))(
