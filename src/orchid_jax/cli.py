@@ -223,8 +223,7 @@ def _run(args, argv) -> int:
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
-    if program_cache.enabled():
-        program_cache.limit_bytes()  # a bad limit: an error before the run directory exists
+    program_cache.check_settings()  # before check_run_dir makes the run directory
     out = check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
                                     f"{cfg.controller}-{args.method}")
     setup_compilation_cache()

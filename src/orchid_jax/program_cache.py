@@ -60,8 +60,8 @@ from jax.experimental import serialize_executable
 from orchid_jax import io
 from orchid_jax.cache import cache_root
 
-__all__ = ["enabled", "directory", "limit_bytes", "key", "code_digest", "sources_digest",
-           "load", "store", "prune", "fresh_compile"]
+__all__ = ["enabled", "directory", "limit_bytes", "check_settings", "key", "code_digest",
+           "sources_digest", "load", "store", "prune", "fresh_compile"]
 
 FORMAT = b"orchid_jax.program.v1"
 ENV_VAR = "ORCHID_JAX_PROGRAM_CACHE"
@@ -107,6 +107,17 @@ def limit_bytes() -> int:
         raise ValueError(f"{LIMIT_VAR} must be a positive number of megabytes, got {text!r}; "
                          f"unset it for the default ({DEFAULT_LIMIT_MB} MB)")
     return int(mb * 2**20)
+
+
+def check_settings() -> None:
+    """Raise now for a bad setting of the cache (a bad ``$ORCHID_JAX_PROGRAM_CACHE_MB`` while
+    the cache is on), so that a run fails before it makes a directory or compiles.
+
+    Raises:
+      ValueError: saying which variable and what to do.
+    """
+    if enabled():
+        limit_bytes()
 
 
 def prune(keep: pathlib.Path, limit: int) -> list[pathlib.Path]:

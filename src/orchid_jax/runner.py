@@ -66,8 +66,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
       orchid_jax.io.CheckpointError: ``resume`` with a missing, corrupt or foreign checkpoint.
     """
     t_start = time.perf_counter()
-    if program_cache.enabled():
-        program_cache.limit_bytes()  # a bad limit fails before the run directory is made
+    program_cache.check_settings()  # before the run directory is made
     out = pathlib.Path(out)
     writer = distributed.is_writer()
     quiet = quiet or not writer
