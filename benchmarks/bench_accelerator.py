@@ -9,7 +9,7 @@ window of a training update; compile time excluded, best of the timed calls):
 
 1. one seed, batches of 1,024 to 65,536 environments (``--small``: 64 to 1,024);
 2. a 10-seed sweep (``jax.vmap`` over seeds, 1,024 environments per seed; ``--small``:
-   64), split over every device JAX sees (:mod:`orchid_jax.distributed`);
+   64), split over every device JAX sees (:mod:`orchid_jax.runs.hosts`);
 3. that sweep on 1, 2, ... devices (the device counts that divide 10), as a ratio to one
    device in the same process.
 

@@ -34,8 +34,8 @@ import orchid_jax  # noqa: F401  (first: quiets XLA's C++ logs)
 import jax
 import numpy as np
 
-from orchid_jax import baselines
-from orchid_jax.cache import setup_compilation_cache
+from orchid_jax.search import baselines
+from orchid_jax.compile.xla_cache import setup_compilation_cache
 from orchid_jax.train import TrainConfig, Trainer
 
 HEADING = "## Baselines: vmapped candidates vs separate runs"

@@ -19,7 +19,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from orchid_jax import objective
+from orchid_jax.learn import objective
 from orchid_jax.train import TrainConfig, Trainer
 
 

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import orchid_jax
-from orchid_jax.runner import run_training
+from orchid_jax.runs.runner import run_training
 from orchid_jax.train import TrainConfig, Trainer, make_train
 
 

@@ -204,7 +204,9 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     cached = load_cell(results, mode, cell)
     if cached is not None:
         return cached
-    from orchid_jax import baselines, cli, io
+    from orchid_jax.search import baselines
+    from orchid_jax.cli import train as train_cli
+    from orchid_jax.runs import rundir
 
     out = cell_dir(results, mode, cell)
     resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell)
@@ -214,7 +216,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
         if out.exists():
             shutil.rmtree(out)
         out.mkdir(parents=True)
-        io.atomic_write_json(out / "design_space.json", design_space(cell.env))
+        rundir.atomic_write_json(out / "design_space.json", design_space(cell.env))
         argv = argv_for(mode, cell, out, quiet)
     cmd = "python -m orchid_jax.train " + " ".join(shlex.quote(a) for a in argv)
     print(f"[{mode}] {cell.name}: {cmd}", flush=True)
@@ -223,7 +225,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     os.chdir(REPO)
     try:
         try:
-            cli.main(argv)
+            train_cli.main(argv)
             code = 0
         except SystemExit as e:
             code = e.code or 0
@@ -239,7 +241,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
                            command="python -m orchid_jax.train " + " ".join(
                                shlex.quote(a) for a in argv_for(mode, cell, out, quiet)),
                            script_wall_s=time.perf_counter() - t)
-    io.atomic_write_json(out / "summary.json", s)
+    rundir.atomic_write_json(out / "summary.json", s)
     return s
 
 
@@ -316,9 +318,9 @@ def fmt(x, digits: int = 1) -> str:
 
 
 def write_text(path: pathlib.Path, text: str) -> None:
-    from orchid_jax import io
+    from orchid_jax.runs import rundir
 
-    io.atomic_write_text(path, text)
+    rundir.atomic_write_text(path, text)
 
 
 def parse_common(parser, default_envs=ENVS, quick_envs=("cartpole",)):

@@ -2,7 +2,7 @@
 
 For every system and both controllers (mountain_car: MLP only), each method's final
 deterministic policy is evaluated on its final design (``eval_return`` of summary.json;
-for cmaes/random the refit of the best design, see ``orchid_jax.baselines``). Writes
+for cmaes/random the refit of the best design, see ``orchid_jax.search.baselines``). Writes
 ``results/fig3.png`` (box plots: median, quartiles, whiskers at min and max) and
 ``results/fig3.md``; both are rewritten after every cell.
 

@@ -149,12 +149,12 @@ def ensure_run(results: pathlib.Path, env: str) -> pathlib.Path:
     if ok and all(cfg.get(k) == v for k, v in want.items()) and cfg.get("seeds") == 1 \
             and cfg.get("base_seed") == 0:
         return out
-    from orchid_jax import cli
+    from orchid_jax.cli import train as train_cli
 
     argv = ["--env", env, "--out", common._rel(out)]
     print(f"[gradcheck] {env}: python -m orchid_jax.train {' '.join(argv)}", flush=True)
     try:
-        cli.main(argv)
+        train_cli.main(argv)
     except SystemExit as e:
         if e.code:
             raise RuntimeError(f"training {env} failed (exit {e.code})") from None
@@ -168,7 +168,8 @@ def design_moved(run: pathlib.Path) -> bool:
 
 def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> dict:
     """One check, from the cache when its settings match."""
-    from orchid_jax import gradcheck, io
+    from orchid_jax import gradcheck
+    from orchid_jax.runs import rundir
 
     cfg = json.loads((run / "config.json").read_text())
     want = settings(env, kind, cfg["window"])
@@ -181,7 +182,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
         pass
     import jax
 
-    from orchid_jax.cache import setup_compilation_cache
+    from orchid_jax.compile.xla_cache import setup_compilation_cache
 
     setup_compilation_cache()
     trained = gradcheck.DesignGradientCheck.from_run(common._rel(run), 0, design=kind[1],
@@ -199,7 +200,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
                        progress=lambda s: print("  " + s, flush=True))
     result["settings"] = want
     result = json.loads(json.dumps(result, default=_jsonable))
-    io.atomic_write_json(path, result)
+    rundir.atomic_write_json(path, result)
     return result
 
 

@@ -3,7 +3,7 @@
 Convergence: the first point at which the method has a controller whose finished training
 episodes average at least ``env.solved_threshold`` (fixed/orchid: the runner's
 ``first_solved_wall_s``; cmaes/random: the search's candidates replayed batch by batch, then
-the refit, see ``orchid_jax.baselines``). A seed that never gets there counts the time to the
+the refit, see ``orchid_jax.search.baselines``). A seed that never gets there counts the time to the
 end of its budget (``wall_time_s - compile_time_s`` of the run: its Python, file and Optuna
 overhead included), and the table says how many seeds converged. Times are averaged over
 seeds, as in the paper; they are wall seconds of the vmapped program that trains all seeds

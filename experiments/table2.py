@@ -56,9 +56,9 @@ def row_name(cell: Cell) -> str:
 
 
 def load_actor(run_dir: pathlib.Path):
-    from orchid_jax import io
+    from orchid_jax.runs import rundir
 
-    tree, _ = io.load_checkpoint(run_dir / "checkpoint.msgpack")
+    tree, _ = rundir.load_checkpoint(run_dir / "checkpoint.msgpack")
     return tree["params"]["actor"]
 
 
@@ -78,7 +78,7 @@ def survival(controller: str, actor, designs, impulses, episodes: int, seed: int
     import jax
     import jax.numpy as jnp
 
-    from orchid_jax.objective import EnvCarry
+    from orchid_jax.learn.objective import EnvCarry
     from orchid_jax.train import TrainConfig, Trainer
 
     trainer = Trainer(TrainConfig.for_env(ENV, controller, method="fixed"))
@@ -194,9 +194,9 @@ def main():
     raw = {f"{cell.controller}-{row_name(cell)}": dict(
         survived=a.mean(axis=(1, 2)).tolist(), impulses=list(IMPULSES),
         episodes=EPISODES[args.mode], seeds=int(a.shape[1])) for cell, (a, _) in surv.items()}
-    from orchid_jax import io
+    from orchid_jax.runs import rundir
 
-    io.atomic_write_json(args.results / "raw" / args.mode / "table2_perturbation.json", raw)
+    rundir.atomic_write_json(args.results / "raw" / args.mode / "table2_perturbation.json", raw)
     print(f"wrote {args.results / 'table2.md'}")
 
 

@@ -1,4 +1,4 @@
-"""The command line called in-process (``cli.main(argv)``), as a user's shell would see it:
+"""The command line called in-process (``train_cli.main(argv)``), as a user's shell would see it:
 exit code, stdout and stderr. In-process calls share the compiled programs of one test
 session; subprocesses would compile everything again."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import contextlib
 import io
 
-from orchid_jax import cli
+from orchid_jax.cli import train as train_cli
 
 
 def run_cli(argv) -> tuple[int, str, str]:
@@ -19,7 +19,7 @@ def run_cli(argv) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            cli.main(list(argv))
+            train_cli.main(list(argv))
             code = 0
         except SystemExit as e:
             code = 0 if e.code is None else e.code

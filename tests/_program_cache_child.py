@@ -30,9 +30,9 @@ def inputs():
 
 
 def build():
-    from orchid_jax import programs
+    from orchid_jax.compile import compiler
 
-    with programs.Compiler(quiet=True) as comp:  # a fresh function: no in-memory cache hit
+    with compiler.Compiler(quiet=True) as comp:  # a fresh function: no in-memory cache hit
         return comp.add(NAME, lambda a, b: solve(a, b), SPECS, description=DESCRIPTION)
 
 
@@ -41,7 +41,7 @@ if __name__ == "__main__":
     if mode == "store":
         import os
 
-        from orchid_jax.cache import setup_compilation_cache
+        from orchid_jax.compile.xla_cache import setup_compilation_cache
 
         setup_compilation_cache()
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)

@@ -23,7 +23,7 @@ import pytest  # noqa: E402
 # the CLI, called in-process or in a subprocess, finds the same root
 os.environ.setdefault("ORCHID_JAX_CACHE",
                       str(pathlib.Path(__file__).resolve().parents[1] / ".jax_cache"))
-from orchid_jax.cache import setup_compilation_cache  # noqa: E402
+from orchid_jax.compile.xla_cache import setup_compilation_cache  # noqa: E402
 
 setup_compilation_cache()
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

@@ -21,7 +21,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from orchid_jax import baselines, cli, io, search_storage
+from orchid_jax.search import baselines
+from orchid_jax.cli import train as train_cli
+from orchid_jax.runs import rundir
+from orchid_jax.search import study_store
 from orchid_jax.train import TrainConfig, Trainer
 
 TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
@@ -34,7 +37,7 @@ FILES = ("config.json", "metrics.csv", "summary.json", "design_seed0.xml", "chec
 
 def _cli(argv) -> int:
     with pytest.raises(SystemExit) as info:
-        cli.main(argv)
+        train_cli.main(argv)
     return info.value.code
 
 
@@ -77,7 +80,7 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
     rows = _rows(out)
     assert [int(r["trial"]) for r in rows] == [0, 1, 2, 3]
     assert {r["generation"] for r in rows} == {"0", "1"}
-    tree, meta = io.load_checkpoint(out / "checkpoint.msgpack")
+    tree, meta = rundir.load_checkpoint(out / "checkpoint.msgpack")
     assert meta["best_trial"] == [s["best_trial"][0]]
     assert "0" in tree["best"] and "refit" in tree
 
@@ -106,7 +109,7 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     before = {t.number: (t.value, t.datetime_complete) for t in study.get_trials()}
     assert len(before) == 2
     ghost = study.ask()  # a worker that asked and was killed before telling
-    ghost.set_user_attr("worker", dict(host=search_storage.socket.gethostname(), pid=os.getpid(),
+    ghost.set_user_attr("worker", dict(host=study_store.socket.gethostname(), pid=os.getpid(),
                                        start="not-this-process", token="dead"))
     assert _cli(["--resume", str(out), "--quiet"]) == 0
     trials = baselines.load_studies(out, 1)[0].get_trials()

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from orchid_jax import io
+from orchid_jax.runs import rundir
 from _cli import run_cli
 
 TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
@@ -63,7 +63,7 @@ def test_tiny_run_writes_every_file(tiny_run):
     # progress lines and the final table
     assert "steps" in proc.stdout and "eval return" in proc.stdout and "mass [kg]" in proc.stdout
     # the checkpoint reads back
-    tree, meta = io.load_checkpoint(out / "checkpoint.msgpack")
+    tree, meta = rundir.load_checkpoint(out / "checkpoint.msgpack")
     assert meta["seeds"] == 2 and "params" in tree
 
 
@@ -107,21 +107,21 @@ def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):
     data = (out / "checkpoint.msgpack").read_bytes()
     bad = tmp_path / "bad.msgpack"
     bad.write_bytes(data[: len(data) // 2])
-    with pytest.raises(io.CheckpointError, match="corrupt or truncated"):
-        io.load_checkpoint(bad)
-    with pytest.raises(io.CheckpointError, match="cannot read"):
-        io.load_checkpoint(tmp_path / "missing.msgpack")
+    with pytest.raises(rundir.CheckpointError, match="corrupt or truncated"):
+        rundir.load_checkpoint(bad)
+    with pytest.raises(rundir.CheckpointError, match="cannot read"):
+        rundir.load_checkpoint(tmp_path / "missing.msgpack")
 
 
 def test_atomic_write_keeps_old_file_on_failure(tmp_path):
     path = tmp_path / "f.json"
-    io.atomic_write_json(path, {"a": 1})
+    rundir.atomic_write_json(path, {"a": 1})
 
     class Boom:
         pass
 
     with pytest.raises(TypeError):
-        io.atomic_write_json(path, {"a": Boom()})
+        rundir.atomic_write_json(path, {"a": Boom()})
     assert json.loads(path.read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["f.json"]
 
@@ -130,7 +130,7 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
 def test_atomic_write_gives_the_mode_a_new_file_gets(tmp_path, umask, mode):
     old = os.umask(umask)
     try:
-        io.atomic_write_json(tmp_path / "f.json", {"a": 1})
+        rundir.atomic_write_json(tmp_path / "f.json", {"a": 1})
     finally:
         os.umask(old)
     assert (tmp_path / "f.json").stat().st_mode & 0o777 == mode
@@ -138,9 +138,9 @@ def test_atomic_write_gives_the_mode_a_new_file_gets(tmp_path, umask, mode):
 
 def test_atomic_write_keeps_a_files_mode(tmp_path):
     path = tmp_path / "f.json"
-    io.atomic_write_json(path, {"a": 1})
+    rundir.atomic_write_json(path, {"a": 1})
     os.chmod(path, 0o640)
-    io.atomic_write_json(path, {"a": 2})
+    rundir.atomic_write_json(path, {"a": 2})
     assert path.stat().st_mode & 0o777 == 0o640 and json.loads(path.read_text()) == {"a": 2}
 
 

@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 import _cli
-from orchid_jax import baselines, distributed
+from orchid_jax.search import baselines
+from orchid_jax.runs import hosts
 
 TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
@@ -87,7 +88,7 @@ def test_seeds_sharded_over_two_devices_match_one_device(reference, tmp_path):
      "--process-id must be in 0..1"),
 ])
 def test_device_and_host_flag_errors_are_one_line(flags, needle, tmp_path):
-    assert distributed.device_count(6) == 1  # this process sees one CPU device
+    assert hosts.device_count(6) == 1  # this process sees one CPU device
     code, _, err = _cli.run_cli([*TINY, *flags, "--out", str(tmp_path)])
     err = err.strip().splitlines()
     assert code == 2 and len(err) == 1 and needle in err[0], err

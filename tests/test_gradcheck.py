@@ -35,12 +35,12 @@ import numpy as np
 import pytest
 
 import orchid_jax
-from orchid_jax import gradcheck
-from orchid_jax.cli import gradcheck_main
+from orchid_jax.analysis import gradcheck
+from orchid_jax.cli.train import gradcheck_main
 from orchid_jax.design import DesignableModel, Mass
 from orchid_jax.envs.fast import Fast
-from orchid_jax.gradcheck import DesignGradientCheck, ZeroCritic
-from orchid_jax.io import CheckpointError
+from orchid_jax.analysis.gradcheck import DesignGradientCheck, ZeroCritic
+from orchid_jax.runs.rundir import CheckpointError
 
 XML = """
 <mujoco model="slider">
@@ -346,7 +346,7 @@ def test_cli_bad_run_directory(tmp_path, capsys):
 
 def _fake_run(tmp_path, seeds=2):
     """A run directory as the trainer writes it, with distinguishable per-seed parameters."""
-    from orchid_jax import io
+    from orchid_jax.runs import rundir
     from orchid_jax.train import TrainConfig, Trainer
 
     cfg = TrainConfig.for_env("cartpole", "mlp", num_envs=2, window=2, total_steps=4)
@@ -358,9 +358,9 @@ def _fake_run(tmp_path, seeds=2):
     tree = jax.tree.map(lambda s: np.broadcast_to(
         np.arange(seeds).reshape((seeds,) + (1,) * (len(s.shape) - 1)), s.shape).astype(s.dtype)
         if s.shape and s.shape[0] == seeds else np.zeros(s.shape, s.dtype), tree)
-    io.atomic_write_json(tmp_path / "config.json",
+    rundir.atomic_write_json(tmp_path / "config.json",
                          dict(dataclasses.asdict(cfg), seeds=seeds, base_seed=0))
-    io.save_checkpoint(tmp_path / "checkpoint.msgpack", tree, dict(seeds=seeds))
+    rundir.save_checkpoint(tmp_path / "checkpoint.msgpack", tree, dict(seeds=seeds))
     return cfg
 
 

@@ -354,7 +354,7 @@ def test_user_mjcf_limited_trajectory_matches_mj_step(arm):
 
 @pytest.mark.parametrize("name", systems())
 def test_step_flags_leave_the_step_unchanged(name):
-    """The disable bits that ``env.step`` adds (``envs/step_flags.py``) change no state:
+    """The disable bits that ``env.step`` adds (``physics/step_flags.py``) change no state:
     200 flagged steps (the rollout test_trajectories_match_mj_step compiles) equal those of
     the model as compiled, in float64."""
     env = orchid_jax.make(name)

@@ -24,8 +24,8 @@ def test_console_scripts_resolve():
 
 
 def test_library_does_not_import_its_command_line():
-    code = ("import sys, orchid_jax, orchid_jax.train, orchid_jax.gradcheck, orchid_jax.runner; "
-            "print(sorted(m for m in sys.modules if m.startswith('orchid_jax.cli')))")
+    code = ("import sys, orchid_jax, orchid_jax.train, orchid_jax.gradcheck, orchid_jax.runs.runner; "
+            "print(sorted(m for m in sys.modules if m.startswith('orchid_jax.cli.train')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"

@@ -21,7 +21,8 @@ from jax.experimental.compilation_cache import compilation_cache
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import orchid_jax
-from orchid_jax import program_cache, programs
+from orchid_jax.compile import program_store
+from orchid_jax.compile import compiler
 import _program_cache_child as child
 from _cli import run_cli
 
@@ -35,7 +36,7 @@ X = np.array([0.0, 0.5, -2.0], np.float32)
 def cache(tmp_path, monkeypatch):
     """An empty cache root, the program cache on; the program directory."""
     monkeypatch.setenv("ORCHID_JAX_CACHE", str(tmp_path / "cache"))
-    monkeypatch.delenv(program_cache.ENV_VAR, raising=False)
+    monkeypatch.delenv(program_store.ENV_VAR, raising=False)
     return tmp_path / "cache" / "programs"
 
 
@@ -53,7 +54,7 @@ class Counted:
 def _build(fn, specs=SPEC, description=DESC, **kw):
     """``fn`` built through the cache; a fresh wrapper each time, so that JAX's in-memory
     trace cache cannot stand in for the program cache."""
-    with programs.Compiler(quiet=True) as comp:
+    with compiler.Compiler(quiet=True) as comp:
         return comp.add("probe", lambda *a: fn(*a), specs, description=description, **kw)
 
 
@@ -84,7 +85,7 @@ def test_a_changed_key_compiles_again(cache, monkeypatch, change):
     elif change == "dtype":
         specs = (jax.ShapeDtypeStruct((3,), np.int32),)
     elif change == "sources":
-        monkeypatch.setattr(program_cache, "_package_sources", lambda: "edited")
+        monkeypatch.setattr(program_store, "_package_sources", lambda: "edited")
     else:
         monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_dump_to=/x")
     again = _build(f, specs, desc)
@@ -118,14 +119,14 @@ def test_key_reads_a_trees_static_data_by_content():
     """Equal static data in another object (another process, or unpickled from an entry)
     gives the same key; other static data another key."""
     x = jax.ShapeDtypeStruct((2,), np.float32)
-    k = program_cache.key("p", DESC, (_Node(x, _Aux([1, 2])),))
-    assert program_cache.key("p", DESC, (_Node(x, _Aux([1, 2])),)) == k
-    assert program_cache.key("p", DESC, (_Node(x, _Aux([1, 3])),)) != k
+    k = program_store.key("p", DESC, (_Node(x, _Aux([1, 2])),))
+    assert program_store.key("p", DESC, (_Node(x, _Aux([1, 2])),)) == k
+    assert program_store.key("p", DESC, (_Node(x, _Aux([1, 3])),)) != k
 
 
 def test_key_tells_descriptions_apart_by_type_and_content():
     def k(d):
-        return program_cache.key("p", d, SPEC)
+        return program_store.key("p", d, SPEC)
 
     descs = [{"v": 1.0}, {"v": "1.0"}, {"v": 1}, {"v": True}, [["v", 1.0]], {"v": float("nan")},
              {"v": np.array([1.0, 2.0])}, {"v": np.array([1.0, 2.5])},
@@ -139,14 +140,14 @@ def test_sources_digest_sees_python_files_only(tmp_path):
     (tmp_path / "pkg").mkdir()
     (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
     (tmp_path / "notes.txt").write_text("a")
-    before = program_cache.sources_digest(tmp_path)
+    before = program_store.sources_digest(tmp_path)
     (tmp_path / "notes.txt").write_text("b")
-    assert program_cache.sources_digest(tmp_path) == before
+    assert program_store.sources_digest(tmp_path) == before
     (tmp_path / "pkg" / "a.py").write_text("x = 2\n")
-    edited = program_cache.sources_digest(tmp_path)
+    edited = program_store.sources_digest(tmp_path)
     assert edited != before
     (tmp_path / "pkg" / "a.py").rename(tmp_path / "pkg" / "b.py")
-    assert program_cache.sources_digest(tmp_path) not in (before, edited)
+    assert program_store.sources_digest(tmp_path) not in (before, edited)
 
 
 def test_code_digest_reads_user_classes_files(tmp_path, monkeypatch):
@@ -156,12 +157,12 @@ def test_code_digest_reads_user_classes_files(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     import _user_env_for_digest as user
 
-    d = program_cache.code_digest(user.Robot)
+    d = program_store.code_digest(user.Robot)
     assert set(d) == {"_user_env_for_digest:Robot", "_user_env_for_digest:Base"}
     mod.write_text(mod.read_text() + "# edited\n")
-    assert program_cache.code_digest(user.Robot) != d
-    assert program_cache.code_digest(orchid_jax.envs.Fast) == {}
-    assert program_cache.code_digest(type("Typed", (), {"__module__": "not_a_module"})) is None
+    assert program_store.code_digest(user.Robot) != d
+    assert program_store.code_digest(orchid_jax.envs.Fast) == {}
+    assert program_store.code_digest(type("Typed", (), {"__module__": "not_a_module"})) is None
 
 
 def _damage(path, how, other):
@@ -199,7 +200,7 @@ def test_a_damaged_entry_warns_recompiles_and_is_rewritten(cache, capsys, how):
 def test_turned_off_by_the_environment_variable(cache, monkeypatch):
     f = Counted()
     _build(f)
-    monkeypatch.setenv(program_cache.ENV_VAR, "0")
+    monkeypatch.setenv(program_store.ENV_VAR, "0")
     assert not _build(f).cached and f.traces == 2  # an existing entry is not read
     for p in _entries(cache):
         p.unlink()
@@ -220,10 +221,10 @@ def test_the_least_recently_used_entries_go_when_over_the_size_limit(cache, monk
         os.utime(path[name], (1e9 + age, 1e9 + age))
     assert _build(f, description=dict(DESC, name="a")).cached  # a used now
     size = max(p.stat().st_size for p in path.values())
-    monkeypatch.setenv(program_cache.LIMIT_VAR, str(2.5 * size / 2**20))
+    monkeypatch.setenv(program_store.LIMIT_VAR, str(2.5 * size / 2**20))
     _build(f, description=dict(DESC, name="c"))  # three entries: one must go
     assert not path["b"].exists() and path["a"].exists() and len(_entries(cache)) == 2
-    monkeypatch.setenv(program_cache.LIMIT_VAR, "1e-6")  # a byte: only the newest stays
+    monkeypatch.setenv(program_store.LIMIT_VAR, "1e-6")  # a byte: only the newest stays
     newest = _build(f, description=dict(DESC, name="d"))
     assert len(_entries(cache)) == 1 and not newest.cached
     assert _build(f, description=dict(DESC, name="d")).cached
@@ -232,9 +233,9 @@ def test_the_least_recently_used_entries_go_when_over_the_size_limit(cache, monk
 
 @pytest.mark.parametrize("value", ["0", "-5", "lots", "nan"])
 def test_a_bad_size_limit_fails_before_compiling(cache, monkeypatch, value):
-    monkeypatch.setenv(program_cache.LIMIT_VAR, value)
+    monkeypatch.setenv(program_store.LIMIT_VAR, value)
     f = Counted()
-    with pytest.raises(ValueError, match=program_cache.LIMIT_VAR + " must be a positive"):
+    with pytest.raises(ValueError, match=program_store.LIMIT_VAR + " must be a positive"):
         _build(f)
     assert f.traces == 0 and _entries(cache) == []
 
@@ -270,9 +271,9 @@ def _child(mode, out):
 def test_fresh_process_loads_a_program_with_lapack_calls(cache, tmp_path):
     """Three pitfalls, each of which once broke loading: jaxlib registers its LAPACK
     kernels when a factorisation is first lowered, and a loaded program is not lowered
-    (without ``program_cache._register_kernels`` the loading process segfaults, rc -11);
+    (without ``program_store._register_kernels`` the loading process segfaults, rc -11);
     an executable that JAX took from its persistent cache serialises without its kernels
-    (without ``program_cache.fresh_compile`` the loaded copy fails: "Function ... not
+    (without ``program_store.fresh_compile`` the loaded copy fails: "Function ... not
     found"); and a single-device program loaded onto every device of a process that has
     several expects one input per device ("Expected args ... to have 2 shards")."""
     stored = _child("store", tmp_path / "stored.npz")
@@ -290,7 +291,7 @@ def own_cache_root(tmp_path, monkeypatch):
     """An empty ORCHID_JAX_CACHE for CLI runs; JAX's compilation-cache setting restored."""
     old = jax.config.jax_compilation_cache_dir
     monkeypatch.setenv("ORCHID_JAX_CACHE", str(tmp_path / "cache"))
-    monkeypatch.delenv(program_cache.ENV_VAR, raising=False)
+    monkeypatch.delenv(program_store.ENV_VAR, raising=False)
     yield tmp_path
     jax.config.update("jax_compilation_cache_dir", old)
     compilation_cache.reset_cache()  # in case the CLI initialised JAX's cache in tmp_path

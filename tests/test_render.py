@@ -1,7 +1,7 @@
 """Pictures and plots of a run: ``--render`` and ``python -m orchid_jax.render``, curves.png,
 and the argv that ``main(argv)`` records.
 
-One tiny real run on the ``fast`` test system (in process, through ``orchid_jax.cli.main``;
+One tiny real run on the ``fast`` test system (in process, through ``orchid_jax.cli.train.main``;
 the flags of tests/test_cli.py, so a session shares its compiled programs) serves the tests
 of the run's files. Rendering is headless (EGL or OSMesa, see orchid_jax.render).
 """
@@ -17,7 +17,10 @@ import pytest
 from matplotlib import image as mpimg
 
 import orchid_jax
-from orchid_jax import cli, io, plots, render
+from orchid_jax.viz import render
+from orchid_jax.cli import train as train_cli
+from orchid_jax.runs import rundir
+from orchid_jax.viz import plots
 
 TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]
@@ -28,7 +31,7 @@ def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     argv = [*TINY, "--out", str(out), "--render", "--quiet"]
     with pytest.raises(SystemExit) as e:
-        cli.main(argv)
+        train_cli.main(argv)
     assert e.value.code == 0
     return out, argv
 
@@ -89,7 +92,7 @@ def test_curves_plot_every_seed_and_design_parameter(run):
 
 
 def test_render_without_checkpoint_is_one_clear_error(tmp_path, capsys):
-    io.atomic_write_json(tmp_path / "config.json", {"env": "cartpole"})
+    rundir.atomic_write_json(tmp_path / "config.json", {"env": "cartpole"})
     assert render.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert "no checkpoint.msgpack" in err and "orchid_jax.train --out" in err

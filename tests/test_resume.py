@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import _cli
-from orchid_jax import checkpoint, io
+from orchid_jax.runs import checkpoint
+from orchid_jax.runs import rundir
 
 TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
         "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]  # 2 chunks of 1
@@ -44,7 +45,7 @@ def reference(tmp_path_factory):
 
 
 def _state(out):
-    tree, meta = io.load_checkpoint(out / checkpoint.FILE)
+    tree, meta = rundir.load_checkpoint(out / checkpoint.FILE)
     return tree["train_state"], meta
 
 
@@ -117,7 +118,7 @@ def test_foreign_or_corrupt_checkpoint_is_refused(reference, tmp_path):
     other = tmp_path / "other"
     shutil.copytree(reference, other)
     saved = json.loads((other / "config.json").read_text())
-    io.atomic_write_json(other / "config.json", dict(saved, lr_actor=0.5))
+    rundir.atomic_write_json(other / "config.json", dict(saved, lr_actor=0.5))
     line = _one_line_error(["--resume", str(other)], "another configuration")
     assert "lr_actor" in line
     corrupt = tmp_path / "corrupt"

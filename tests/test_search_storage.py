@@ -21,7 +21,7 @@ import pytest
 
 import _cli
 import _postgres
-from orchid_jax import baselines
+from orchid_jax.search import baselines
 
 TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
         "--eval-episodes", "2", "--population", "2", "--generations", "2",

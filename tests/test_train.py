@@ -20,8 +20,8 @@ from flax import struct
 
 import orchid_jax
 from orchid_jax.envs.fast import Fast, FastData
-from orchid_jax.objective import Objective
-from orchid_jax.policies import Critic, MLPPolicy
+from orchid_jax.learn.objective import Objective
+from orchid_jax.learn.networks import Critic, MLPPolicy
 from orchid_jax.train import TrainConfig, Trainer, make_train
 
 

@@ -1,4 +1,4 @@
-"""The lean physics step (``orchid_jax.envs.tree_step``) against MuJoCo's own ``mj_step``.
+"""The lean physics step (``orchid_jax.physics.tree_step``) against MuJoCo's own ``mj_step``.
 
 Oracle: MuJoCo's C engine, in float64. One model is built here to exercise everything the
 lean step claims to support at once: two trees, oblique and off-centre joint axes, two
@@ -24,7 +24,7 @@ from mujoco import mjx
 
 import orchid_jax
 from conftest import ALL_SYSTEMS
-from orchid_jax.envs import tree_step
+from orchid_jax.physics import tree_step
 
 pytestmark = pytest.mark.usefixtures("x64_module")
 

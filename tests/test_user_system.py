@@ -9,7 +9,7 @@ import pytest
 
 import orchid_jax
 from orchid_jax import Env, Length, Mass
-from orchid_jax.cli import build_parser, config_from_args
+from orchid_jax.cli.train import build_parser, config_from_args
 from orchid_jax.envs import env_class
 from orchid_jax.train import TrainConfig
 

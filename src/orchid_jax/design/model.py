@@ -88,7 +88,7 @@ class DesignableModel:
             be a tracer); call ``space.check`` on concrete values.
           constants: recompute the ``mj_setConst`` constants. False leaves them at the
             compiled model's values (the subtree masses are still recomputed): only for a
-            stepper that never reads them (the lean step of ``orchid_jax.envs.tree_step``),
+            stepper that never reads them (the lean step of ``orchid_jax.physics.tree_step``),
             where it saves tracing and compiling a kinematics and mass-matrix pass per
             design.
 

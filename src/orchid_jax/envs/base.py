@@ -19,8 +19,8 @@ from mujoco import mjx
 
 from orchid_jax import _assets
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
-from orchid_jax.envs import tree_step
-from orchid_jax.envs.step_flags import exact_disable_flags, with_flags
+from orchid_jax.physics import tree_step
+from orchid_jax.physics.step_flags import exact_disable_flags, with_flags
 
 __all__ = ["Env", "State"]
 
@@ -85,7 +85,7 @@ class Env:
     #: "pid": {...}}`` (controller entries override common ones; read, never written).
     train_defaults: Mapping[str, Mapping[str, Any]] = {}
     #: how :meth:`step` advances the physics: "auto" takes the lean step of
-    #: ``envs/tree_step.py`` when the model allows it (``tree_step.unsupported``) and
+    #: ``physics/tree_step.py`` when the model allows it (``tree_step.unsupported``) and
     #: ``mjx.step`` otherwise; "mjx" always ``mjx.step``; "lean" the lean step or an error.
     physics: str = "auto"
 
@@ -122,7 +122,7 @@ class Env:
     @functools.cached_property
     def step_flags(self) -> int:
         """MuJoCo disable bits that cannot change this model's step, added by :meth:`step`
-        (``envs/step_flags.py``); assign 0 to step the model exactly as compiled."""
+        (``physics/step_flags.py``); assign 0 to step the model exactly as compiled."""
         return exact_disable_flags(self.model.mj_model)
 
     @functools.cached_property

@@ -1,5 +1,5 @@
-"""``python -m orchid_jax.train``: the training command line (:func:`orchid_jax.cli.main`)."""
+"""``python -m orchid_jax.train``: the training command line (:func:`orchid_jax.cli.train.main`)."""
 
-from orchid_jax.cli import main
+from orchid_jax.cli.train import main
 
 main()

@@ -25,7 +25,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from orchid_jax import io
+from orchid_jax.runs import rundir
 
 FILE = "checkpoint.msgpack"
 #: entries of config.json that decide what a run computes (argv and timings do not).
@@ -34,7 +34,7 @@ _IGNORED = ("argv",)
 
 def run_settings(config: dict) -> dict:
     """The entries of a run's config.json that decide its result, JSON-normalised."""
-    return json.loads(json.dumps(io._jsonable({k: v for k, v in config.items()
+    return json.loads(json.dumps(rundir._jsonable({k: v for k, v in config.items()
                                                 if k not in _IGNORED})))
 
 
@@ -49,7 +49,7 @@ def save(out, ts, config: dict) -> None:
     leaves = jax.tree.leaves(ts)
     tree = {"params": ts.params, "update": ts.update,
             "train_state": {str(i): x for i, x in enumerate(leaves)}}
-    io.save_checkpoint(pathlib.Path(out) / FILE, tree,
+    rundir.save_checkpoint(pathlib.Path(out) / FILE, tree,
                        dict(run=run_settings(config), update=int(np.max(ts.update)),
                             seeds=config.get("seeds"), base_seed=config.get("base_seed")))
 
@@ -61,20 +61,20 @@ def read(out, config: dict) -> tuple[dict, int]:
       (the raw stored tree, the number of updates it has done).
 
     Raises:
-      orchid_jax.io.CheckpointError: missing, corrupt, of another format, or written by
+      orchid_jax.runs.rundir.CheckpointError: missing, corrupt, of another format, or written by
         another configuration than ``config``.
     """
     path = pathlib.Path(out) / FILE
-    tree, meta = io.load_checkpoint(path)
+    tree, meta = rundir.load_checkpoint(path)
     if not isinstance(tree, dict) or "train_state" not in tree or "run" not in meta:
-        raise io.CheckpointError(f"checkpoint {path} holds no resumable training state "
+        raise rundir.CheckpointError(f"checkpoint {path} holds no resumable training state "
                                  "(written by another version?); start the run afresh")
     want, got = run_settings(config), meta["run"]
     diff = sorted(k for k in set(want) | set(got) if want.get(k) != got.get(k))
     if diff:
         shown = ", ".join(f"{k}: {got.get(k)!r} in the checkpoint, {want.get(k)!r} in "
                           f"config.json" for k in diff[:3])
-        raise io.CheckpointError(f"checkpoint {path} was written by another configuration "
+        raise rundir.CheckpointError(f"checkpoint {path} was written by another configuration "
                                  f"({shown}); resume a directory with its own checkpoint "
                                  "or start a new run with --out")
     return tree, int(meta["update"])
@@ -84,18 +84,18 @@ def restore(tree: dict, like, path="checkpoint") -> Any:
     """The stored training state, in the structure of ``like`` (a fresh batched state).
 
     Raises:
-      orchid_jax.io.CheckpointError: when the leaves do not match ``like``'s.
+      orchid_jax.runs.rundir.CheckpointError: when the leaves do not match ``like``'s.
     """
     want, treedef = jax.tree.flatten(like)
     stored = tree["train_state"]
     if len(stored) != len(want):
-        raise io.CheckpointError(f"{path} has {len(stored)} state arrays, this code "
+        raise rundir.CheckpointError(f"{path} has {len(stored)} state arrays, this code "
                                  f"builds {len(want)}; start the run afresh")
     leaves = []
     for i, w in enumerate(want):
         x = np.asarray(stored[str(i)])
         if x.shape != tuple(w.shape) or x.dtype != w.dtype:
-            raise io.CheckpointError(f"{path}: state array {i} is {x.dtype}{list(x.shape)}, "
+            raise rundir.CheckpointError(f"{path}: state array {i} is {x.dtype}{list(x.shape)}, "
                                      f"this configuration needs {w.dtype}{list(w.shape)}")
         leaves.append(x)
     return jax.tree.unflatten(treedef, leaves)
@@ -106,7 +106,7 @@ def metrics_rows(path, header, updates: int) -> list[list]:
     seed and update columns), to continue the file of an interrupted run.
 
     Raises:
-      orchid_jax.io.CheckpointError: when the file lacks some of those updates.
+      orchid_jax.runs.rundir.CheckpointError: when the file lacks some of those updates.
     """
     path = pathlib.Path(path)
     rows = []
@@ -114,25 +114,25 @@ def metrics_rows(path, header, updates: int) -> list[list]:
         with path.open(newline="") as f:
             reader = csv.reader(f)
             if next(reader, None) != list(header):
-                raise io.CheckpointError(f"{path} has other columns than this run writes")
+                raise rundir.CheckpointError(f"{path} has other columns than this run writes")
             for r in reader:
                 seed, update = int(r[0]), int(r[1])
                 if update <= updates:
                     rows.append([seed, update, *r[2:]])
     except OSError as e:
-        raise io.CheckpointError(f"cannot read {path}: {e.strerror}") from None
+        raise rundir.CheckpointError(f"cannot read {path}: {e.strerror}") from None
     except (ValueError, IndexError):
-        raise io.CheckpointError(f"{path} is corrupt") from None
+        raise rundir.CheckpointError(f"{path} is corrupt") from None
     seeds = {r[0] for r in rows}
     if updates and len(rows) != len(seeds) * updates:
-        raise io.CheckpointError(f"{path} does not hold every update up to {updates}, the "
+        raise rundir.CheckpointError(f"{path} does not hold every update up to {updates}, the "
                                  "checkpoint's; the run cannot be continued")
     return rows
 
 
 def train_config(saved: dict):
     """The :class:`~orchid_jax.train.TrainConfig` stored in a run's config.json."""
-    from orchid_jax.train import TrainConfig
+    from orchid_jax.learn.trainer import TrainConfig
 
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     tc = {k: v for k, v in saved.items() if k in fields}
@@ -157,10 +157,10 @@ def resume_cli(args, argv=()) -> int:
     out = pathlib.Path(args.resume)
     saved = read_config(out)
     if "search" in saved:
-        from orchid_jax import baselines
+        from orchid_jax.search import baselines
 
         return baselines.run_cli(args, None, out, argv)
-    from orchid_jax.runner import run_training
+    from orchid_jax.runs.runner import run_training
 
     try:
         cfg = train_config(saved)

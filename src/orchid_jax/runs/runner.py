@@ -16,8 +16,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from orchid_jax import checkpoint, distributed, io, plots, program_cache, programs
-from orchid_jax.train import Trainer, TrainConfig
+from orchid_jax.runs import checkpoint
+from orchid_jax.runs import hosts
+from orchid_jax.runs import rundir
+from orchid_jax.viz import plots
+from orchid_jax.compile import program_store
+from orchid_jax.compile import compiler
+from orchid_jax.learn.trainer import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
                 "actor_loss", "critic_loss", "entropy", "mean_reward")
@@ -54,25 +59,25 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
 
     Args:
       resume: continue the run in ``out`` from its checkpoint (the other arguments must be
-        those of its config.json; see :mod:`orchid_jax.checkpoint`).
+        those of its config.json; see :mod:`orchid_jax.runs.checkpoint`).
       devices: split the seeds over this many devices (None: all JAX sees, see
-        :func:`orchid_jax.distributed.device_count`); with several processes, each trains
+        :func:`orchid_jax.runs.hosts.device_count`); with several processes, each trains
         its share and process 0 writes the files.
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
 
     Raises:
-      orchid_jax.io.CheckpointError: ``resume`` with a missing, corrupt or foreign checkpoint.
+      orchid_jax.runs.rundir.CheckpointError: ``resume`` with a missing, corrupt or foreign checkpoint.
     """
     t_start = time.perf_counter()
-    program_cache.check_settings()  # before the run directory is made
+    program_store.check_settings()  # before the run directory is made
     out = pathlib.Path(out)
-    writer = distributed.is_writer()
+    writer = hosts.is_writer()
     quiet = quiet or not writer
     if writer:
         out.mkdir(parents=True, exist_ok=True)
-    sharding = distributed.batch_sharding(seeds, devices)
+    sharding = hosts.batch_sharding(seeds, devices)
     trainer = Trainer(cfg)
     env, space = trainer.env, trainer.space
     keys = seed_keys(base_seed, seeds)
@@ -89,24 +94,24 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if resume:
         stored, done = checkpoint.read(out, run_config)
         if done % clen or done > n_up:
-            raise io.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
+            raise rundir.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
                                      f"end of a chunk of {clen} updates of this run")
     elif writer:
-        io.atomic_write_json(out / "config.json", run_config)
+        rundir.atomic_write_json(out / "config.json", run_config)
 
     def save(state):  # every process gathers, process 0 writes
-        state = distributed.to_host(state)
+        state = hosts.to_host(state)
         if writer:
             checkpoint.save(out, state, run_config)
         return state
 
     if not quiet:
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s) on "
-              f"{distributed.used(sharding)} device(s), {n_up} updates of "
+              f"{hosts.used(sharding)} device(s), {n_up} updates of "
               f"{cfg.steps_per_update} env steps each", flush=True)
     # Initialisation and evaluation run seed by seed: their programs serve any seed count.
     about = program_description(cfg, env)
-    with programs.Compiler(quiet=quiet) as comp:
+    with compiler.Compiler(quiet=quiet) as comp:
         init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]),
                            description=about)
         ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
@@ -123,7 +128,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         ts = jax.tree.map(lambda *xs: jnp.stack(xs),
                           *(init_fn(k_init[s], v0[s]) for s in range(seeds)))
     if sharding is not None:
-        ts = distributed.put(jax.tree.map(np.asarray, ts), sharding)
+        ts = hosts.put(jax.tree.map(np.asarray, ts), sharding)
 
     def evaluate(params):
         return np.stack([np.asarray(eval_fn(jax.tree.map(lambda x: x[s], params), k_eval[s]))
@@ -145,7 +150,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     for c in range(done // clen, n_up // clen):
         t = time.perf_counter()
         ts, m = run_fn(ts)
-        m = distributed.to_host(m)  # leaves: (seeds, clen, ...)
+        m = hosts.to_host(m)  # leaves: (seeds, clen, ...)
         chunk_times.append(time.perf_counter() - t)
         elapsed = time.perf_counter() - t_run
         bad = ~m["finite"]
@@ -161,7 +166,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
         if writer:
-            io.atomic_write_csv(out / "metrics.csv", header,
+            rundir.atomic_write_csv(out / "metrics.csv", header,
                                 sorted(rows, key=lambda r: (r[1], r[0])))
         save(good_ts if bad.any() else ts)
         if bad.any():
@@ -173,7 +178,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                    f"up to update {update - 1} are in {out}. Lower the learning rates "
                    f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
             if writer:
-                io.atomic_write_json(out / "summary.json", dict(
+                rundir.atomic_write_json(out / "summary.json", dict(
                     _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
                     wall_time_s=time.perf_counter() - t_start,
                     compile_time_s=compile_s))
@@ -199,7 +204,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
-        io.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
+        rundir.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
     solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
     wall = time.perf_counter() - t_start
     summary = dict(
@@ -215,10 +220,10 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              for i in solved_idx],
         wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s,
         resumed_at_update=done if resume else None,
-        devices=distributed.used(sharding), processes=jax.process_count())
+        devices=hosts.used(sharding), processes=jax.process_count())
     if extra_summary:
         summary.update(extra_summary)
-    io.atomic_write_json(out / "summary.json", summary)
+    rundir.atomic_write_json(out / "summary.json", summary)
     plots.write_curves(out)
     if not quiet:
         print_table(summary, space)
@@ -227,11 +232,11 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
 
 def program_description(cfg: TrainConfig, env) -> Optional[dict]:
     """What a run's programs compute besides their inputs and orchid_jax's sources, for
-    the program cache's key (:mod:`orchid_jax.program_cache`): the config, the system's
+    the program cache's key (:mod:`orchid_jax.compile.program_store`): the config, the system's
     MJCF text, design space, step flags and physics (lean step or ``mjx.step``), and the
     source files of its Env class when that lives outside orchid_jax. None (not cached)
     when those files cannot be read."""
-    code = program_cache.code_digest(type(env))
+    code = program_store.code_digest(type(env))
     if code is None:
         return None
     return dict(config=dataclasses.asdict(cfg), env_class=type(env).__qualname__,

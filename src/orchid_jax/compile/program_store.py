@@ -1,10 +1,10 @@
 """Compiled programs on disk, so that a warm run neither traces, lowers nor compiles them.
 
-JAX's persistent compilation cache (:func:`orchid_jax.cache.setup_compilation_cache`) skips
+JAX's persistent compilation cache (:func:`orchid_jax.compile.xla_cache.setup_compilation_cache`) skips
 XLA's compile, but a run still traces its functions in Python and lowers them to MLIR
 before JAX can look the executable up; for MJX training programs that is most of a warm
 start. This cache stores the executable itself (``jax.experimental.serialize_executable``)
-under a key computed without tracing, and :class:`orchid_jax.programs.Compiler` loads it
+under a key computed without tracing, and :class:`orchid_jax.compile.compiler.Compiler` loads it
 instead of building the program.
 
 The key (sha256) covers: the program's name and its caller's description of what the
@@ -57,8 +57,8 @@ import jax
 import numpy as np
 from jax.experimental import serialize_executable
 
-from orchid_jax import io
-from orchid_jax.cache import cache_root
+from orchid_jax.runs import rundir
+from orchid_jax.compile.xla_cache import cache_root
 
 __all__ = ["enabled", "directory", "limit_bytes", "check_settings", "key", "code_digest",
            "sources_digest", "load", "store", "prune", "fresh_compile"]
@@ -86,7 +86,7 @@ def enabled() -> bool:
 
 
 def directory() -> pathlib.Path:
-    """``<cache root>/programs`` (:func:`orchid_jax.cache.cache_root`), not created."""
+    """``<cache root>/programs`` (:func:`orchid_jax.compile.xla_cache.cache_root`), not created."""
     return cache_root() / "programs"
 
 
@@ -444,7 +444,7 @@ def store(k: str, compiled, out_info, name: str) -> bool:
         return False
     path = _path(k)
     try:
-        io.atomic_write_bytes(path, FORMAT + b"\n" +
+        rundir.atomic_write_bytes(path, FORMAT + b"\n" +
                               hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
     except OSError as e:
         _warn(f"cannot write the {name} to the program cache ({path}: {e.strerror}); "

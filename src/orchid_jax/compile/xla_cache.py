@@ -2,7 +2,7 @@
 
 The root is ``$ORCHID_JAX_CACHE`` when set, else ``~/.cache/orchid_jax``. Inside it,
 ``jax/`` holds JAX's persistent compilation cache (XLA executables, looked up after
-tracing), and ``programs/`` the program cache (:mod:`orchid_jax.program_cache`: a run's
+tracing), and ``programs/`` the program cache (:mod:`orchid_jax.compile.program_store`: a run's
 compiled programs, loaded without tracing; ``ORCHID_JAX_PROGRAM_CACHE=0`` turns it off).
 Point the variable at an empty folder to measure a cold start.
 """

@@ -4,7 +4,7 @@ Files in ``--out`` (each written atomically): ``config.json``, ``metrics.csv`` (
 update and seed), ``summary.json``, ``design_seed<k>.xml`` (the final design of seed k as
 MJCF) and ``checkpoint.msgpack`` (the whole training state of every seed, rewritten at every
 progress line, from which ``--resume DIR`` continues a killed run; see
-:mod:`orchid_jax.checkpoint`).
+:mod:`orchid_jax.runs.checkpoint`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from orchid_jax.cache import setup_compilation_cache
+from orchid_jax.compile.xla_cache import setup_compilation_cache
 
 METHODS_ALL = ("orchid", "fixed", "cmaes", "random")
 
@@ -29,7 +29,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from orchid_jax.envs import list_envs
-    from orchid_jax.objective import ESTIMATORS
+    from orchid_jax.learn.objective import ESTIMATORS
 
     p = _Parser(prog="python -m orchid_jax.train",
                 description="Co-design a robot's hardware and controller with ORCHID "
@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--render", action="store_true",
                    help="at the end, write pictures of the designs and videos of the final "
                         "policies into <out>/render/ (as python -m orchid_jax.render)")
-    d = p.add_argument_group("devices and hosts (see orchid_jax.distributed)")
+    d = p.add_argument_group("devices and hosts (see orchid_jax.runs.hosts)")
     d.add_argument("--devices", type=_positive_int, default=None,
                    help="split the seeds (for cmaes/random: each batch of candidates) over N "
                         "devices, one program (default: every device JAX sees, as many as "
@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="processes of the multi-process run")
     d.add_argument("--process-id", type=_nonnegative_int, default=None, metavar="I",
                    help="this process's index, 0 .. P-1")
-    b = p.add_argument_group("search baselines (--method cmaes|random; see orchid_jax.baselines)")
+    b = p.add_argument_group("search baselines (--method cmaes|random; see orchid_jax.search.baselines)")
     b.add_argument("--population", type=_positive_int, default=6,
                    help="candidate designs per batch and study (one CMA-ES generation), "
                         "trained together in one vmapped program (default: 6)")
@@ -147,7 +147,7 @@ _positive_float = _number(float, lambda x: x > 0 and np.isfinite(x), "a positive
 
 def config_from_args(args):
     """The :class:`TrainConfig` named by parsed arguments (raises ValueError when bad)."""
-    from orchid_jax.train import TrainConfig
+    from orchid_jax.learn.trainer import TrainConfig
 
     overrides = {}
     for flag, field in (("steps", "total_steps"), ("num_envs", "num_envs"),
@@ -203,48 +203,48 @@ def _main(parser, run, argv, interrupted: str):
 
 
 def _run(args, argv) -> int:
-    from orchid_jax import distributed
+    from orchid_jax.runs import hosts
 
-    distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    hosts.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.resume:
-        from orchid_jax import checkpoint
+        from orchid_jax.runs import checkpoint
 
         setup_compilation_cache()
         code = checkpoint.resume_cli(args, argv)
         if code == 0 and args.render:
-            from orchid_jax.render import render_run
+            from orchid_jax.viz.render import render_run
 
             render_run(args.resume, quiet=args.quiet)
         return code
     cfg = config_from_args(args)
-    from orchid_jax import program_cache
+    from orchid_jax.compile import program_store
     from orchid_jax.envs import make
-    from orchid_jax.io import check_run_dir
+    from orchid_jax.runs.rundir import check_run_dir
 
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
-    program_cache.check_settings()  # before check_run_dir makes the run directory
+    program_store.check_settings()  # before check_run_dir makes the run directory
     out = check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
                                     f"{cfg.controller}-{args.method}")
     setup_compilation_cache()
     if args.storage and args.method not in ("cmaes", "random"):
         raise ValueError("--storage applies to --method cmaes|random only")
     if args.render:
-        from orchid_jax.render import gl_backend
+        from orchid_jax.viz.render import gl_backend
 
         gl_backend()  # no OpenGL: say so before training, not after
     if args.method in ("cmaes", "random"):
-        from orchid_jax import baselines
+        from orchid_jax.search import baselines
 
         code = baselines.run_cli(args, cfg, out, argv)
     else:
-        from orchid_jax.runner import run_training
+        from orchid_jax.runs.runner import run_training
 
         code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
                             design_init=design_init, progress_every=args.progress_every,
                             quiet=args.quiet, argv=argv, devices=args.devices)
     if code == 0 and args.render:
-        from orchid_jax.render import render_run
+        from orchid_jax.viz.render import render_run
 
         render_run(out, quiet=args.quiet)
     return code
@@ -267,8 +267,8 @@ def _csv(kind, conv):
 
 
 def build_gradcheck_parser() -> argparse.ArgumentParser:
-    from orchid_jax.gradcheck import CRITIC_MODES, DEFAULT_ESTIMATORS, DEFAULT_FD_STEPS
-    from orchid_jax.objective import ESTIMATORS
+    from orchid_jax.analysis.gradcheck import CRITIC_MODES, DEFAULT_ESTIMATORS, DEFAULT_FD_STEPS
+    from orchid_jax.learn.objective import ESTIMATORS
 
     p = _Parser(prog="python -m orchid_jax.gradcheck",
                 description="Design-gradient check: compare each estimator's design gradient "
@@ -339,11 +339,11 @@ def gradcheck_main(argv=None) -> int:
 def _run_gradcheck(args, argv) -> int:
     import jax
 
-    from orchid_jax import io
+    from orchid_jax.runs import rundir
     from orchid_jax.envs import env_class, make
-    from orchid_jax.gradcheck import DesignGradientCheck, _validate, format_markdown, \
+    from orchid_jax.analysis.gradcheck import DesignGradientCheck, _validate, format_markdown, \
         format_table
-    from orchid_jax.train import TrainConfig
+    from orchid_jax.learn.trainer import TrainConfig
 
     _validate(args.estimators, args.windows or [1])
     if args.run is None:
@@ -357,7 +357,7 @@ def _run_gradcheck(args, argv) -> int:
         if args.untrained:
             raise ValueError("--untrained needs --run (without --run the check is untrained)")
     elif not pathlib.Path(args.run).is_dir():
-        raise io.CheckpointError(f"run directory {args.run} does not exist")
+        raise rundir.CheckpointError(f"run directory {args.run} does not exist")
     design = args.design
     if design not in ("default", "run"):
         try:
@@ -397,8 +397,8 @@ def _run_gradcheck(args, argv) -> int:
                        (lambda s: print(s, flush=True)))
         result["argv"] = argv
         stem = f"{args.name}{suffix}"
-        io.atomic_write_json(out / f"{stem}.json", result)
-        io.atomic_write_text(out / f"{stem}.md", format_markdown(result))
+        rundir.atomic_write_json(out / f"{stem}.json", result)
+        rundir.atomic_write_text(out / f"{stem}.md", format_markdown(result))
         print(format_table(result))
         print(f"wrote {out / stem}.json and .md ({result['seconds']:.1f} s)", flush=True)
     return 0

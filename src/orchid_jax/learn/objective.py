@@ -41,7 +41,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from orchid_jax.envs.base import Env, State
-from orchid_jax.policies import gaussian_entropy, gaussian_log_prob
+from orchid_jax.learn.networks import gaussian_entropy, gaussian_log_prob
 
 ESTIMATORS = ("orchid", "analytic", "complete", "hybrid")
 

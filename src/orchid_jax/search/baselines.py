@@ -26,7 +26,7 @@ Seeds: ``--seeds N`` runs N independent studies (study k: sampler seed and PRNG 
 from ``fold_in(PRNGKey(seed), k)``), advanced in lockstep: every batch trains the N x P
 candidates in one program.
 
-Storage and resume (see :mod:`orchid_jax.search_storage`): by default the studies live in
+Storage and resume (see :mod:`orchid_jax.search.study_store`): by default the studies live in
 ``<out>/study.journal`` (Optuna's ``JournalStorage``), one study per seed (``seed<k>``), for
 workers on one machine; ``--storage URL`` puts them in any Optuna database (PostgreSQL
 first) for workers on one or many machines, under ``<study-name>seed<k>``. ``--resume DIR``
@@ -69,10 +69,14 @@ import optuna
 from optuna.distributions import FloatDistribution
 from optuna.trial import TrialState
 
-from orchid_jax import checkpoint, distributed, io, plots, search_storage
-from orchid_jax.search_storage import STORAGE_FILE
-from orchid_jax.runner import first_solved, print_rows, seed_keys
-from orchid_jax.train import TrainConfig, Trainer
+from orchid_jax.runs import checkpoint
+from orchid_jax.runs import hosts
+from orchid_jax.runs import rundir
+from orchid_jax.viz import plots
+from orchid_jax.search import study_store
+from orchid_jax.search.study_store import STORAGE_FILE
+from orchid_jax.runs.runner import first_solved, print_rows, seed_keys
+from orchid_jax.learn.trainer import TrainConfig, Trainer
 
 __all__ = ["BASELINES", "SearchConfig", "batched_train", "train_candidates", "run_search",
            "run_cli", "load_studies"]
@@ -134,9 +138,9 @@ def batched_train(cfg: TrainConfig, sharding=None):
     """``jax.jit(jax.vmap(Trainer(cfg).train))``, one per configuration (cached).
 
     Call it as ``fn(keys, designs)`` with keys of shape (B, 2) and designs (B, n).
-    ``sharding`` (:func:`orchid_jax.distributed.batch_sharding`) splits B over devices.
+    ``sharding`` (:func:`orchid_jax.runs.hosts.batch_sharding`) splits B over devices.
     """
-    return distributed.jit(jax.vmap(Trainer(cfg).train), sharding)
+    return hosts.jit(jax.vmap(Trainer(cfg).train), sharding)
 
 
 _EXECUTABLES: dict = {}
@@ -169,7 +173,7 @@ def train_candidates(cfg: TrainConfig, keys, designs, sharding=None):
       keys: PRNG keys, shape (B, 2).
       designs: candidate designs in SI units, shape (B, n).
       sharding: split the B candidates over devices
-        (:func:`orchid_jax.distributed.batch_sharding`; None: one device).
+        (:func:`orchid_jax.runs.hosts.batch_sharding`; None: one device).
 
     Returns:
       the batched :class:`~orchid_jax.train.TrainResult` (leading axis B).
@@ -179,7 +183,7 @@ def train_candidates(cfg: TrainConfig, keys, designs, sharding=None):
       >>> res = train_candidates(cfg, jax.random.split(key, 6), designs)  # designs: (6, 2)
       >>> res.eval_return  # one score per candidate
     """
-    keys, designs = distributed.put((np.asarray(keys, np.uint32),
+    keys, designs = hosts.put((np.asarray(keys, np.uint32),
                                      np.asarray(designs, np.float32)), sharding)
     return _executable(cfg, *designs.shape, sharding)(keys, designs)
 
@@ -215,7 +219,7 @@ def load_studies(out, seeds: int, storage: Optional[str] = None, study_name: str
       storage: the run's database URL (None: the journal file in ``out``).
       study_name: the run's study name prefix (``--study-name``).
     """
-    st = search_storage.Storage(out, storage).optuna
+    st = study_store.Storage(out, storage).optuna
     return [optuna.load_study(study_name=_study_name(study_name, k), storage=st)
             for k in range(seeds)]
 
@@ -252,7 +256,7 @@ class _Search:
     """One worker's view of a baseline run directory."""
 
     def __init__(self, cfg: TrainConfig, search: SearchConfig, out: pathlib.Path, *,
-                 quiet: bool, storage: search_storage.Storage, study_name: str = "",
+                 quiet: bool, storage: study_store.Storage, study_name: str = "",
                  run: Optional[dict] = None, devices: Optional[int] = None):
         self.cfg, self.search, self.out, self.quiet = cfg, search, out, quiet
         self.trainer = Trainer(cfg)
@@ -263,7 +267,7 @@ class _Search:
         self.batch = search.seeds * search.population
         if devices:
             self.batch = -(-self.batch // devices) * devices
-        self.sharding = distributed.batch_sharding(self.batch, devices)
+        self.sharding = hosts.batch_sharding(self.batch, devices)
         self.keys = seed_keys(search.base_seed, search.seeds)
         self.dists = {n: FloatDistribution(float(lo), float(hi)) for n, lo, hi in
                       zip(self.space.names, self.space.lower, self.space.upper)}
@@ -282,7 +286,7 @@ class _Search:
                                             direction="maximize", load_if_exists=True)
             except Exception as e:
                 raise ValueError(f"storage {storage.label}: "
-                                 f"{storage.hide(search_storage._first_line(e))}") from None
+                                 f"{storage.hide(study_store._first_line(e))}") from None
             if run is not None:  # another run's study under this name is not joined
                 mine = checkpoint.run_settings(run)
                 theirs = study.user_attrs.get("run")
@@ -321,8 +325,8 @@ class _Search:
         if not path.exists():
             return
         try:
-            tree, meta = io.load_checkpoint(path)
-        except io.CheckpointError:
+            tree, meta = rundir.load_checkpoint(path)
+        except rundir.CheckpointError:
             return
         numbers = meta.get("best_trial") or []
         scores = meta.get("best_score") or [None] * len(numbers)
@@ -394,7 +398,7 @@ class _Search:
         slots, owners = [], []
         for k, trials in enumerate(asked):
             for t in trials:
-                slots.append((k, search_storage.key_number(t), self._design_of(t)))
+                slots.append((k, study_store.key_number(t), self._design_of(t)))
                 owners.append((k, t))
         if not slots:
             return False
@@ -442,7 +446,7 @@ class _Search:
         tree = {"best": {str(k): p for k, (_, _, p) in self.best.items()}}
         if refit is not None:
             tree["refit"] = refit
-        io.save_checkpoint(self.out / "checkpoint.msgpack", tree, dict(
+        rundir.save_checkpoint(self.out / "checkpoint.msgpack", tree, dict(
             config=dataclasses.asdict(self.cfg), search=dataclasses.asdict(self.search),
             best_trial=numbers, best_score=scores, refit=refit is not None))
 
@@ -453,7 +457,7 @@ class _Search:
         for t in self.studies[k].get_trials(deepcopy=False):
             outcome = t.user_attrs.get("outcome")
             if outcome is None and t.state == TrialState.FAIL:  # failed by Optuna's heartbeat
-                outcome = search_storage.ABANDONED
+                outcome = study_store.ABANDONED
             rows.append(dict(
                 trial=t.number, state=t.state.name, outcome=outcome,
                 retry_of=t.system_attrs.get("failed_trial"),
@@ -486,7 +490,7 @@ class _Search:
                              f"{r['state']}:{r['outcome']}",
                              *[_blank(r["design"][n]) for n in names], _blank(r["score"]),
                              r["env_steps"], cum, _blank(r["batch_wall_s"]), r["batch"] or ""])
-        io.atomic_write_csv(self.out / "metrics.csv", header, rows)
+        rundir.atomic_write_csv(self.out / "metrics.csv", header, rows)
         return records
 
     def _base_summary(self) -> dict:
@@ -501,7 +505,7 @@ class _Search:
                                 inner_steps=self.steps_per_trial,
                                 sampler=type(self.studies[0].sampler).__name__,
                                 storage=self.storage.label),
-                    devices=distributed.used(self.sharding))
+                    devices=hosts.used(self.sharding))
 
     def _times(self) -> tuple[float, float]:
         sessions = self._sessions()
@@ -518,7 +522,7 @@ class _Search:
             best.append(max(scores) if scores else None)
         done = [sum(self._counted(r) for r in recs) for recs in records]
         w, c = self._times()
-        io.atomic_write_json(self.out / "summary.json", dict(
+        rundir.atomic_write_json(self.out / "summary.json", dict(
             self._base_summary(), status="running", trials_done=done, best_score=best,
             wall_time_s=w, compile_time_s=c))
         txt = "  ".join("-" if b is None else f"{b:.2f}" for b in best)
@@ -567,7 +571,7 @@ class _Search:
             self.log(f"re-training the best candidate of {len(missing)} stud"
                      f"{'y' if len(missing) == 1 else 'ies'} (trained by another worker or "
                      "session) from its key")
-            res, _ = self._train_slots([(k, search_storage.key_number(t), self._design_of(t))
+            res, _ = self._train_slots([(k, study_store.key_number(t), self._design_of(t))
                                         for k, t in missing])
             for i, (k, t) in enumerate(missing):
                 recovered[k] = float(res.eval_return[i])
@@ -631,7 +635,7 @@ class _Search:
         # files
         for k, d in enumerate(designs):
             if d is not None:
-                io.atomic_write_text(self.out / f"design_seed{k}.xml",
+                rundir.atomic_write_text(self.out / f"design_seed{k}.xml",
                                      self.env.to_mjcf(np.clip(np.asarray(d, np.float64),
                                                               self.space.lower,
                                                               self.space.upper)))
@@ -659,7 +663,7 @@ class _Search:
             search_wall_s=float(max(search_wall) if search_wall else 0.0),
             wall_time_s=wall, compile_time_s=comp,
             trials=records, **self.extra_summary)
-        io.atomic_write_json(self.out / "summary.json", summary)
+        rundir.atomic_write_json(self.out / "summary.json", summary)
         plots.write_curves(self.out)
         self.studies[0].set_user_attr("finalized", True)
         if not self.quiet:
@@ -736,7 +740,7 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
                extra_config: Optional[dict] = None,
                extra_summary: Optional[dict] = None, storage: Optional[str] = None,
                study_name: Optional[str] = None,
-               heartbeat_s: int = search_storage.HEARTBEAT_S,
+               heartbeat_s: int = study_store.HEARTBEAT_S,
                devices: Optional[int] = None) -> int:
     """Run (or continue, or join) a CMA-ES / random design search and write its files.
 
@@ -778,15 +782,15 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
     run = dict(dataclasses.asdict(cfg), method=search.method, search=dataclasses.asdict(search))
     # config.json before the study file: a worker that joins once the study exists finds it
     if not (resume and (out / "config.json").exists()):
-        io.atomic_write_json(out / "config.json", dict(
+        rundir.atomic_write_json(out / "config.json", dict(
             dataclasses.asdict(cfg), method=search.method, inner_method=cfg.method,
             search=dataclasses.asdict(search),
             seeds=search.seeds, base_seed=search.base_seed, num_updates=cfg.num_updates,
             steps_per_update=cfg.steps_per_update,
-            storage=STORAGE_FILE if storage is None else search_storage.redact(storage),
+            storage=STORAGE_FILE if storage is None else study_store.redact(storage),
             study_name=study_name, heartbeat_s=heartbeat_s,
-            argv=search_storage.redact_argv(argv), **(extra_config or {})))
-    store = search_storage.Storage(out, storage, heartbeat_s)
+            argv=study_store.redact_argv(argv), **(extra_config or {})))
+    store = study_store.Storage(out, storage, heartbeat_s)
     s = _Search(cfg, search, out, quiet=quiet, storage=store, study_name=study_name, run=run,
                 devices=devices)
     s.extra_summary = dict(extra_summary or {})
@@ -845,7 +849,7 @@ def run_cli(args, cfg: TrainConfig, out, argv=()) -> int:
         return run_search(cfg, search, out, resume=True, quiet=args.quiet, argv=argv,
                           storage=url, study_name=saved.get("study_name"),
                           heartbeat_s=int(saved.get("heartbeat_s",
-                                                    search_storage.HEARTBEAT_S)),
+                                                    study_store.HEARTBEAT_S)),
                           devices=getattr(args, "devices", None))
     if args.method not in BASELINES:
         raise ValueError(f"--method {args.method} is not a search baseline")
@@ -866,5 +870,5 @@ def run_cli(args, cfg: TrainConfig, out, argv=()) -> int:
                           base_seed=args.seed, refit_steps=refit)
     return run_search(cfg, search, out, quiet=args.quiet, argv=argv, storage=url,
                       study_name=getattr(args, "study_name", None),
-                      heartbeat_s=getattr(args, "heartbeat", search_storage.HEARTBEAT_S),
+                      heartbeat_s=getattr(args, "heartbeat", study_store.HEARTBEAT_S),
                       devices=getattr(args, "devices", None))

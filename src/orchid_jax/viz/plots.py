@@ -2,7 +2,7 @@
 environment steps, one line per seed, the solved threshold marked.
 
 It reads the run's own files (``metrics.csv``, ``summary.json``), so it draws any run,
-finished or stopped: ``python -m orchid_jax.plots RUN_DIR``. Training runs plot each
+finished or stopped: ``python -m orchid_jax.viz.plots RUN_DIR``. Training runs plot each
 update's ``episode_return`` against ``env_steps``; search runs (``--method cmaes|random``)
 plot each candidate's ``score`` against ``cum_env_steps``.
 """
@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-from orchid_jax import io
+from orchid_jax.runs import rundir
 
 __all__ = ["write_curves", "curves_figure"]
 
@@ -55,7 +55,7 @@ def write_curves(run_dir) -> pathlib.Path | None:
     buf = _io.BytesIO()
     fig.savefig(buf, format="png")
     path = pathlib.Path(run_dir) / "curves.png"
-    io.atomic_write_bytes(path, buf.getvalue())
+    rundir.atomic_write_bytes(path, buf.getvalue())
     return path
 
 
@@ -111,16 +111,16 @@ def curves_figure(run_dir):
 
 
 def main(argv=None) -> int:
-    """``python -m orchid_jax.plots RUN_DIR...``: (re)draw each run's curves.png."""
+    """``python -m orchid_jax.viz.plots RUN_DIR...``: (re)draw each run's curves.png."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print("usage: python -m orchid_jax.plots RUN_DIR [RUN_DIR ...]")
+        print("usage: python -m orchid_jax.viz.plots RUN_DIR [RUN_DIR ...]")
         return 0 if argv else 2
     for d in argv:
         try:
             path = write_curves(d)
         except ValueError as e:
-            print(f"python -m orchid_jax.plots: error: {e}", file=sys.stderr)
+            print(f"python -m orchid_jax.viz.plots: error: {e}", file=sys.stderr)
             return 2
         print(f"wrote {path}" if path else f"{d}: no metrics rows yet")
     return 0

@@ -8,7 +8,7 @@ measures tracing and XLA time exactly (no "first call minus second call" estimat
 initialisation and evaluation programs take one seed, so they serve any seed count.
 
 A program given a ``description`` goes through the on-disk program cache
-(:mod:`orchid_jax.program_cache`): on a warm run it is loaded, neither traced nor
+(:mod:`orchid_jax.compile.program_store`): on a warm run it is loaded, neither traced nor
 compiled. Measured and not kept (benchmarks/RESULTS.md): compiling in worker threads while
 the next program traces (segfaults inside jaxlib 0.9.2).
 """
@@ -24,7 +24,8 @@ from typing import Any, Callable, Sequence
 
 import jax
 
-from orchid_jax import distributed, program_cache
+from orchid_jax.runs import hosts
+from orchid_jax.compile import program_store
 
 __all__ = ["Compiler", "Program"]
 
@@ -49,7 +50,7 @@ class Program:
       trace_s: seconds spent tracing and lowering (0 when ``cached``).
       compile_s: seconds of the XLA compile (or of loading it from JAX's cache), or of
         loading it from the program cache when ``cached``.
-      cached: loaded from the program cache (:mod:`orchid_jax.program_cache`).
+      cached: loaded from the program cache (:mod:`orchid_jax.compile.program_store`).
     """
 
     name: str
@@ -136,16 +137,16 @@ class Compiler:
 
         With a ``description``, an unsharded program of a single-process run is first looked
         up in the program cache (loaded without tracing on a hit) and stored there after
-        compiling (:mod:`orchid_jax.program_cache`).
+        compiling (:mod:`orchid_jax.compile.program_store`).
 
         Args:
           name: for the progress lines.
           fn: a pure function of ``args``.
           args: example arguments; only shapes, dtypes and tree structure matter.
           sharding: every input and output split along its first axis by this
-            (:func:`orchid_jax.distributed.batch_sharding`); None: one device.
+            (:func:`orchid_jax.runs.hosts.batch_sharding`); None: one device.
           description: everything ``fn``'s result depends on besides ``args`` and
-            orchid_jax's sources (see :func:`orchid_jax.program_cache.key`); None: the
+            orchid_jax's sources (see :func:`orchid_jax.compile.program_store.key`); None: the
             program is not cached.
 
         Returns:
@@ -154,13 +155,13 @@ class Compiler:
         specs = jax.tree.map(lambda x: _spec(x, sharding), tuple(args))
         key = None
         if (description is not None and sharding is None and jax.process_count() == 1
-                and program_cache.enabled()):
-            program_cache.limit_bytes()  # a bad size limit fails now, not after compiling
+                and program_store.enabled()):
+            program_store.limit_bytes()  # a bad size limit fails now, not after compiling
             t = time.perf_counter()
             self._phase(f"loading the {name} from the program cache")
             try:
-                key = program_cache.key(name, description, specs)
-                hit = program_cache.load(key, specs, name)
+                key = program_store.key(name, description, specs)
+                hit = program_store.load(key, specs, name)
             finally:
                 self._phase("")
             if hit is not None:
@@ -171,18 +172,18 @@ class Compiler:
                 return prog
         t = time.perf_counter()
         self._phase(f"tracing the {name}")
-        lowered = distributed.jit(fn, sharding).lower(*specs)
+        lowered = hosts.jit(fn, sharding).lower(*specs)
         t1 = time.perf_counter()
         self._phase(f"compiling the {name}")
         try:
-            with program_cache.fresh_compile() if key else contextlib.nullcontext():
+            with program_store.fresh_compile() if key else contextlib.nullcontext():
                 compiled = lowered.compile()
         finally:
             self._phase("")
         t2 = time.perf_counter()
         out_shapes = _shapes(lowered.out_info)
         if key is not None:
-            program_cache.store(key, compiled, out_shapes, name)
+            program_store.store(key, compiled, out_shapes, name)
         prog = Program(name=name, out_shapes=out_shapes, trace_s=t1 - t,
                        compile_s=t2 - t1, _compiled=compiled)
         self.programs.append(prog)

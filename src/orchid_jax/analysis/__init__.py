@@ -1,0 +1,1 @@
+"""Analysis of an estimator: the design-gradient check against finite differences."""

@@ -1,0 +1,755 @@
+"""Design-gradient check: does an estimator point uphill on this robot?
+
+Compares each design-gradient estimator of :class:`orchid_jax.learn.objective.Objective` with a
+finite-difference ground truth, on any system, controller and design (docs/design.md section 2).
+
+**The quantity.** ``J(w) = E[sum_t r_t]``, the expected *undiscounted* return of one episode of
+the stochastic policy ``a_t = mu(s_t) + sigma eps_t`` (the environment receives
+``tanh(a_t)``), on the design ``v = bound(w)``, from the env's initial-state distribution, for
+the env's full episode length or ``horizon`` steps (the episode is then truncated there, and the
+estimators bootstrap from the critic there, as the trainer does at the env's time limit). The
+gradient is taken with respect to the raw design ``w`` the optimiser updates; ``bound`` is the
+identity well inside the bounds, so there ``dJ/dw = dJ/dv``.
+
+**The episodes.** Episode ``i`` is driven entirely by the key ``fold_in(PRNGKey(seed), i)``:
+its initial state and, window after window, the key that :meth:`Objective.loss` turns into
+the action noise. The ground truth and every estimator of the same window length K see the
+same episodes (common random numbers). The action noise inside a window depends on K (the
+loss splits the window's key into K step keys), so each K has its own ground truth, computed
+on its own episodes.
+
+**The ground truth.** Central differences ``(R_i(w + h e_j) - R_i(w - h e_j)) / (2 h)`` of each
+episode's return, averaged over episodes, for two or three step sizes h (fractions of each
+parameter's range). The middle step is the reference; the truth is flagged *unstable* when
+another step size disagrees with it by more than 10 % of its norm and by more than three
+standard errors (a bias of the step, or noise from terminations).
+
+**The estimators.** Per episode and per window, ``jax.grad`` of :meth:`Objective.loss` with
+respect to ``params["design"]`` on a batch of one environment, the :class:`EnvCarry` handed
+from window to window as the trainer does, with ``normalize_advantages=False``, no entropy
+bonus and the given critic. The loss of one window is a per-step mean (``(1/K) sum`` over the
+window, see :mod:`orchid_jax.learn.objective`) and is minimised, so an episode's estimate of
+``dJ/dw`` is ``-K sum_windows dloss_window/dw``. ``gamma`` defaults to 1 (the truth is
+undiscounted); the trainer uses its own gamma (0.99 by default), and ``gamma`` may be set to it.
+Each estimator then sees the critic where the trainer does: as a baseline, at window ends and on
+truncation (the last step of the horizon). ``critic="zero"`` (``V = 0``) removes critic error:
+with one window over the whole episode, "analytic" and "complete" are then unbiased.
+
+**One episode per slot.** The trainer's rollout resets a finished episode and runs on. Here the
+env is wrapped so that the reset state is inert: after the episode ends (terminated, or
+truncated at the horizon) the slot holds a constant state that is independent of the design
+and earns no reward, so the windows after it add exactly zero to every estimate and the
+returns are single-episode returns. K need not divide the horizon.
+
+**The statistics.** Cosine of the mean estimate with the mean truth, the norm ratio
+``|g| / |truth|``, and percentile bootstrap intervals over episodes (estimate and truth
+resampled together, so both sampling errors are in the interval); ``P(uphill)`` is the share of
+bootstrap resamples with a positive cosine, and ``|z|`` the largest over the parameters of
+``|mean(estimate - truth)| / se`` (paired by episode): below about 3 the estimator agrees with
+the truth within the sampling error. With one design parameter the cosine is the sign.
+
+Cost: one compiled program per (estimator, K) plus one for the returns per K; the programs
+take the parameters as arguments, so checks of the same setup in one process share them
+(``--untrained`` checks a fresh controller beside a run's at no extra compile).
+
+Command line: ``python -m orchid_jax.gradcheck --help``, e.g.
+``python -m orchid_jax.gradcheck --run runs/cartpole --untrained --windows 16,64``. Library::
+
+    check = DesignGradientCheck.from_run("runs/cartpole", seed_index=0)
+    result = check.run(estimators=("orchid", "analytic"), windows=(16, 64), episodes=1024)
+    print(format_table(result))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import time
+from typing import Any, Callable, Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
+
+#: the estimators a check covers by default: "hybrid"'s design gradient is exactly "analytic"'s
+#: (tested in tests/test_train.py), so checking it again would only repeat "analytic"
+DEFAULT_ESTIMATORS = ("orchid", "analytic", "complete")
+
+__all__ = ["DesignGradientCheck", "ZeroCritic", "SingleEpisode", "load_run", "format_table",
+           "format_markdown", "DEFAULT_FD_STEPS"]
+
+#: Finite-difference step sizes, as fractions of each design parameter's range.
+DEFAULT_FD_STEPS = (0.003, 0.01, 0.03)
+#: The truth is unstable when another step size differs from the reference by more than this
+#: fraction of the reference's norm and by more than STABLE_SIGMAS standard errors.
+STABLE_RELATIVE = 0.1
+STABLE_SIGMAS = 3.0
+CRITIC_MODES = ("run", "fresh", "zero")
+
+
+# ----------------------------------------------------------------------------- pieces
+
+
+@dataclasses.dataclass(frozen=True)
+class ZeroCritic:
+    """``V(s, v) = 0``: advantages become plain (window) returns, with no critic error."""
+
+    def init(self, key):
+        return {}
+
+    def apply(self, params, obs, v):
+        return jnp.zeros((), obs.dtype)
+
+
+class SingleEpisode:
+    """An env whose episodes end for good: one episode per slot, the rest inert.
+
+    The first state of a slot comes from :meth:`start`. When that episode terminates or
+    reaches ``horizon`` steps (``truncated``), the trainer's rollout swaps in a state from
+    :meth:`reset`, which here is *dead*: every later step returns it unchanged with zero
+    reward and never ends, so it neither earns reward nor depends on the design.
+
+    Args:
+      env: the wrapped :class:`orchid_jax.envs.base.Env`.
+      horizon: steps after which the episode is truncated (at most ``env.episode_length``).
+    """
+
+    def __init__(self, env, horizon: int):
+        self.env = env
+        self.horizon = int(horizon)
+        self.name = env.name
+        self.dt = env.dt
+        self.design_space = env.design_space
+        self.action_size = env.action_size
+        self.observation_size = env.observation_size
+        self.episode_length = self.horizon
+
+    __hash__ = object.__hash__
+
+    def system(self, v):
+        return self.env.system(v)
+
+    def step_system(self, v):
+        return self.env.step_system(v)
+
+    def _with_alive(self, state, alive: bool):
+        return state.replace(info=dict(state.info, alive=jnp.asarray(alive)))
+
+    def start(self, sys, key, **kwargs):
+        """A live initial state (the episode that is measured); kwargs go to ``env.reset``."""
+        return self._with_alive(self.env.reset(sys, key, **kwargs), True)
+
+    def reset(self, sys, key, **kwargs):
+        """A dead state (what the rollout resets to after the measured episode)."""
+        return self._with_alive(self.env.reset(sys, key, **kwargs), False)
+
+    def step(self, sys, state, action):
+        nxt = self.env.step(sys, state, action)
+        truncated = jnp.logical_and(nxt.info["t"] >= self.horizon,
+                                    jnp.logical_not(nxt.terminated))
+        nxt = nxt.replace(truncated=truncated)
+        frozen = state.replace(reward=jnp.zeros_like(nxt.reward),
+                               terminated=jnp.zeros_like(nxt.terminated),
+                               truncated=jnp.zeros_like(truncated))
+        alive = state.info["alive"]
+        return jax.tree.map(lambda a, b: jnp.where(alive, a, b), nxt, frozen)
+
+
+def _episode_keys(seed: int, start: int, count: int):
+    root = jax.random.PRNGKey(seed)
+    return jax.vmap(lambda i: jax.random.fold_in(root, i))(
+        jnp.arange(start, start + count, dtype=jnp.uint32))
+
+
+# ----------------------------------------------------------------------------- the check
+
+
+class DesignGradientCheck:
+    """A system, a controller with its parameters, a critic and a design to check at.
+
+    Args:
+      env: the environment (``orchid_jax.make(name)`` or a user's :class:`Env`).
+      policy: the controller object (``MLPPolicy``, ``PIDPolicy`` or anything with ``init``,
+        ``init_carry`` and ``apply``).
+      actor_params: the controller's parameters.
+      critic: a ``Critic`` (or :class:`ZeroCritic`).
+      critic_params: its parameters.
+      w: the raw design (``v = env.design_space.bound(w)``).
+      horizon: episode length in steps (default: ``env.episode_length``).
+      gamma: discount inside the estimators (default 1: the truth is undiscounted).
+      label: free text describing the policy (goes into the report).
+      critic_label: free text describing the critic (default: its class name).
+
+    Example:
+      >>> env = orchid_jax.make("pendulum")
+      >>> check = DesignGradientCheck.fresh(env, key=jax.random.PRNGKey(0))
+      >>> result = check.run(estimators=("analytic",), windows=(64,), episodes=256)
+    """
+
+    def __init__(self, env, policy, actor_params, critic, critic_params, w, *,
+                 horizon: Optional[int] = None, gamma: float = 1.0, label: str = "",
+                 critic_label: str = ""):
+        self.env = env
+        self.space = env.design_space
+        horizon = env.episode_length if horizon is None else int(horizon)
+        if not 1 <= horizon <= env.episode_length:
+            raise ValueError(f"horizon must be in [1, {env.episode_length}] for {env.name}, "
+                             f"got {horizon}")
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        self.horizon = horizon
+        self.gamma = float(gamma)
+        self.wrapped = SingleEpisode(env, horizon)
+        self.policy = policy
+        self.critic = critic
+        self.params = {"actor": actor_params, "critic": critic_params,
+                       "design": jnp.asarray(w, jnp.float32)}
+        self.label = label
+        self.critic_label = critic_label or type(critic).__name__
+
+    # -- constructors ------------------------------------------------------------------
+
+    @classmethod
+    def fresh(cls, env, key, *, controller: str = "mlp", design=None, critic: str = "fresh",
+              config=None, **kwargs) -> "DesignGradientCheck":
+        """Freshly initialised controller and critic (as the trainer initialises them).
+
+        Args:
+          env: an env from :func:`orchid_jax.make`.
+          key: PRNG key of the initialisation.
+          controller: "mlp" or "pid".
+          design: design v in SI units (default: the env's default design).
+          critic: "fresh" (a random critic, as at the start of training) or "zero".
+          config: the ``TrainConfig`` whose controller and critic to initialise (default:
+            the system's defaults for ``controller``).
+        """
+        from orchid_jax.learn.trainer import TrainConfig, make_objective
+
+        if critic not in ("fresh", "zero"):
+            raise ValueError(f"a fresh check has no run critic; use critic='fresh' or 'zero', "
+                             f"got {critic!r}")
+        cfg = config or TrainConfig.for_env(env.name, controller)
+        controller = cfg.controller
+        obj = make_objective(cfg)
+        k_actor, k_critic = jax.random.split(key)
+        cr = ZeroCritic() if critic == "zero" else obj.critic
+        space = env.design_space
+        v = space.default if design is None else space.check(design)
+        label = kwargs.pop("label", f"untrained {controller} (fresh init)")
+        return cls(env, obj.policy, obj.policy.init(k_actor), cr, cr.init(k_critic),
+                   space.unbound(jnp.asarray(v, jnp.float32)), label=label,
+                   critic_label="V = 0" if critic == "zero" else "fresh (untrained)", **kwargs)
+
+    @classmethod
+    def from_run(cls, run_dir, seed_index: int = 0, *, design="default", critic: str = "run",
+                 **kwargs) -> "DesignGradientCheck":
+        """The controller (and critic) of a finished training run.
+
+        Args:
+          run_dir: a run directory with ``config.json`` and ``checkpoint.msgpack``.
+          seed_index: which seed of the run.
+          design: "default" (the env's default design), "run" (the run's final design of
+            that seed) or a design v in SI units.
+          critic: "run" (the run's critic), "fresh" or "zero".
+
+        Raises:
+          orchid_jax.runs.rundir.CheckpointError: missing or corrupt run files.
+        """
+        from orchid_jax.learn.trainer import make_objective
+
+        cfg, params, _ = load_run(run_dir, seed_index)
+        obj = make_objective(cfg)
+        env = obj.env
+        space = env.design_space
+        if critic not in CRITIC_MODES:
+            raise ValueError(f"critic must be one of {', '.join(CRITIC_MODES)}, got {critic!r}")
+        if critic == "run":
+            cr, cp = obj.critic, params["critic"]
+        elif critic == "fresh":
+            cr = obj.critic
+            cp = cr.init(jax.random.PRNGKey(0))
+        else:
+            cr, cp = ZeroCritic(), {}
+        if isinstance(design, str) and design == "run":
+            w = jnp.asarray(params["design"], jnp.float32)
+        else:
+            v = space.default if (isinstance(design, str) and design == "default") \
+                else space.check(design)
+            w = space.unbound(jnp.asarray(v, jnp.float32))
+        label = kwargs.pop("label", f"trained {cfg.controller} ({run_dir}, seed {seed_index}, "
+                                    f"estimator {cfg.estimator})")
+        critic_label = {"run": "the run's", "fresh": "fresh (untrained)", "zero": "V = 0"}[critic]
+        check = cls(env, obj.policy, params["actor"], cr, cp, w, label=label,
+                    critic_label=critic_label, **kwargs)
+        check.run_config = cfg
+        return check
+
+    # -- compiled pieces -----------------------------------------------------------------
+
+    @property
+    def design(self) -> np.ndarray:
+        """The design v (SI units) the check is made at."""
+        return np.asarray(self.space.bound(self.params["design"]), np.float64)
+
+    def objective(self, estimator: str, window: int) -> Objective:
+        """The trainer's loss for one estimator and window, on the single-episode env."""
+        return _objective(self.wrapped, self.policy, self.critic, self.gamma, estimator, window)
+
+    def _grad_fn(self, estimator: str, window: int):
+        return _compiled("grad", self.env, self.horizon, self.policy, self.critic, self.gamma,
+                         estimator, int(window))
+
+    def _return_fn(self, window: int):
+        return _compiled("return", self.env, self.horizon, self.policy, self.critic,
+                         self.gamma, "orchid", int(window))
+
+    # -- public measurements -----------------------------------------------------------
+
+    def fd_steps(self, fractions: Sequence[float]) -> np.ndarray:
+        """Step sizes h, shape (len(fractions), d): fractions of each parameter's range."""
+        rng = np.asarray(self.space.upper - self.space.lower, np.float64)
+        return np.asarray(fractions, np.float64)[:, None] * rng[None, :]
+
+    def estimator_gradients(self, estimator: str, window: int, keys) -> tuple:
+        """Per-episode estimates of dJ/dw and the episodes' returns at w.
+
+        Args:
+          estimator: "orchid", "analytic", "complete" or "hybrid".
+          window: K.
+          keys: episode keys, shape (n, 2).
+
+        Returns:
+          (grads (n, d), returns (n,)) as numpy arrays.
+        """
+        g, r = self._grad_fn(estimator, window)(self.params, keys)
+        return np.asarray(g, np.float64), np.asarray(r, np.float64)
+
+    def finite_differences(self, window: int, keys, steps: np.ndarray) -> np.ndarray:
+        """Per-episode central differences of the return, shape (n, len(steps), d).
+
+        Args:
+          window: K (selects the episodes' noise, see the module docstring).
+          keys: episode keys, shape (n, 2).
+          steps: step sizes, shape (s, d) (see :meth:`fd_steps`).
+        """
+        steps = np.asarray(steps, np.float64)
+        s, d = steps.shape
+        w = np.asarray(self.params["design"], np.float64)
+        designs = []
+        for i in range(s):
+            for j in range(d):
+                e = np.zeros(d)
+                e[j] = steps[i, j]
+                designs += [w + e, w - e]
+        designs = jnp.asarray(np.stack(designs), jnp.float32)
+        # The step actually taken in float32 (w +- h rounded), for an exact divisor.
+        dw = np.asarray(designs, np.float64)[0::2] - np.asarray(designs, np.float64)[1::2]
+        dw = dw.reshape(s, d, d)[:, np.arange(d), np.arange(d)]           # (s, d)
+        ret = np.asarray(self._return_fn(window)(self.params, designs, keys), np.float64)
+        diff = ret[:, 0::2] - ret[:, 1::2]                                 # (n, s*d)
+        return diff.reshape(-1, s, d) / dw[None]
+
+    def run(self, estimators: Sequence[str] = DEFAULT_ESTIMATORS,
+            windows: Sequence[int] = (16,), *, episodes: int = 1024, batch_size: int = 256,
+            fd_fractions: Sequence[float] = DEFAULT_FD_STEPS, seed: int = 0,
+            bootstrap: int = 2000, confidence: float = 0.95,
+            progress: Optional[Callable[[str], None]] = print) -> dict:
+        """The whole check: truth and estimates for every estimator and K, with statistics.
+
+        Args:
+          estimators: estimator names.
+          windows: window lengths K.
+          episodes: episodes per K (the same ones for the truth and every estimator).
+          batch_size: episodes per compiled batch (memory grows with batch_size x K).
+          fd_fractions: finite-difference steps as fractions of each parameter's range (the
+            middle one is the reference truth).
+          seed: episode keys are ``fold_in(PRNGKey(seed), i)``; also seeds the bootstrap.
+          bootstrap: bootstrap resamples.
+          confidence: level of the intervals.
+          progress: called with one line per batch (None: silent).
+
+        Returns:
+          a JSON-able dict (see :func:`format_table`).
+        """
+        estimators, windows = _validate(estimators, windows)
+        if episodes < 2:
+            raise ValueError(f"episodes must be >= 2, got {episodes}")
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        fd_fractions = tuple(float(f) for f in fd_fractions)
+        if not fd_fractions or any(not 0 < f < 0.5 for f in fd_fractions):
+            raise ValueError(f"fd steps must be fractions in (0, 0.5) of the design range, got "
+                             f"{fd_fractions}")
+        say = progress or (lambda _: None)
+        t0 = time.perf_counter()
+        batch_size = min(batch_size, episodes)
+        n_batches = -(-episodes // batch_size)
+        steps = self.fd_steps(fd_fractions)
+        ref = len(fd_fractions) // 2
+        names = list(self.space.names)
+        say(f"[gradcheck {self.env.name}] design "
+            + ", ".join(f"{n}={x:.4g} {u}" for n, x, u in
+                        zip(names, self.design, self.space.units))
+            + f"; horizon {self.horizon}; {episodes} episodes per K in {n_batches} batch(es); "
+            f"gamma {self.gamma:g}; first batch of each K includes compilation")
+        per_k = []
+        for K in windows:
+            fd_parts, g_parts = [], {e: [] for e in estimators}
+            ret_parts = []
+            tk = time.perf_counter()
+            for b in range(n_batches):
+                keys = _episode_keys(seed, b * batch_size, batch_size)
+                fd_parts.append(self.finite_differences(K, keys, steps))
+                for e in estimators:
+                    g, r = self.estimator_gradients(e, K, keys)
+                    g_parts[e].append(g)
+                ret_parts.append(r)
+                done = min((b + 1) * batch_size, episodes)
+                say(f"  K={K:<4d} batch {b + 1}/{n_batches}: {done}/{episodes} episodes, "
+                    f"mean return {np.mean(np.concatenate(ret_parts)[:done]):.4g} "
+                    f"({time.perf_counter() - tk:.1f} s)")
+            fd = np.concatenate(fd_parts)[:episodes]
+            grads = {e: np.concatenate(g_parts[e])[:episodes] for e in estimators}
+            returns = np.concatenate(ret_parts)[:episodes]
+            per_k.append(_statistics(K, fd, grads, returns, steps, ref, fd_fractions,
+                                     bootstrap, confidence, seed))
+            per_k[-1]["seconds"] = time.perf_counter() - tk
+        rows = [dict(estimator=e, window=pk["window"], **pk["estimators"][e])
+                for e in estimators for pk in per_k]
+        return dict(
+            env=self.env.name, design=self.space.as_dict(self.design),
+            design_units=dict(zip(names, self.space.units)),
+            design_raw=np.asarray(self.params["design"], np.float64),
+            policy=self.label, critic=self.critic_label, horizon=self.horizon,
+            episode_length=self.env.episode_length, gamma=self.gamma, episodes=episodes,
+            seed=seed, confidence=confidence, bootstrap=bootstrap,
+            fd_fractions=list(fd_fractions), estimators=list(estimators),
+            windows=list(windows), per_window=per_k, rows=rows,
+            seconds=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- programs
+
+
+def _objective(wrapped, policy, critic, gamma, estimator, window) -> Objective:
+    return Objective(env=wrapped, policy=policy, critic=critic, estimator=estimator,
+                     window=int(window), gamma=gamma, entropy_coef=0.0, value_coef=0.0,
+                     design_trainable=True, normalize_advantages=False)
+
+
+def _compiled(kind, env, horizon, policy, critic, gamma, estimator, window):
+    """The jitted program of one (kind, estimator, K), shared by checks of the same setup.
+
+    Parameters are arguments of the programs, so a trained and an untrained controller (or
+    several runs) reuse one compilation within a process.
+    """
+    key = (kind, env, horizon, policy, critic, gamma, estimator, window)
+    try:
+        hash(key)
+    except TypeError:  # an unhashable user policy or critic: build without sharing
+        return _build(*key)
+    if key not in _PROGRAMS:
+        _PROGRAMS[key] = _build(*key)
+    return _PROGRAMS[key]
+
+
+_PROGRAMS: dict = {}
+
+
+def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
+    wrapped = SingleEpisode(env, horizon)
+    obj = _objective(wrapped, policy, critic, gamma, estimator, window)
+    bound = env.design_space.bound
+    n_win = -(-horizon // window)
+
+    def start(w, key):
+        sys = env.step_system(bound(w))
+        # As Objective.init_carry: step() recomputes the derived fields from qpos and qvel.
+        state = wrapped.start(sys, key, forward=False)
+        carry = EnvCarry(state=state, policy_carry=policy.init_carry(state.obs.dtype),
+                         episode_return=jnp.zeros((), state.obs.dtype))
+        return jax.tree.map(lambda x: x[None], carry)  # a batch of one environment
+
+    if kind == "grad":
+        def episode(params, key):
+            """(dJ/dw estimate, return) of one episode: window after window."""
+            k_init, k_win = jax.random.split(key)
+            carry0 = start(params["design"], k_init)
+
+            def body(carry, j):
+                def loss_w(w):
+                    return obj.loss(dict(params, design=w), carry, jax.random.fold_in(k_win, j),
+                                    bound)
+                g, aux = jax.grad(loss_w, has_aux=True)(params["design"])
+                return aux["carries"], (g, aux["finished_return_sum"])
+
+            _, (g, ret) = jax.lax.scan(body, carry0, jnp.arange(n_win))
+            # loss = (1/K) sum over the window, minimised: dJ/dw ~ -K sum_windows dloss/dw.
+            return -float(window) * jnp.sum(g, axis=0), jnp.sum(ret)
+
+        return jax.jit(jax.vmap(episode, in_axes=(None, 0)))
+
+    def episode_return(params, w, key):
+        """Return of one episode on design w (the same episode for every w and estimator)."""
+        k_init, k_win = jax.random.split(key)
+        carry0 = start(w, k_init)
+        p = dict(params, design=w)
+
+        def body(carry, j):
+            _, aux = obj.loss(p, carry, jax.random.fold_in(k_win, j), bound)
+            return aux["carries"], aux["finished_return_sum"]
+
+        _, ret = jax.lax.scan(body, carry0, jnp.arange(n_win))
+        return jnp.sum(ret)
+
+    per_design = jax.vmap(episode_return, in_axes=(None, 0, None))     # over designs
+    return jax.jit(jax.vmap(per_design, in_axes=(None, None, 0)))      # over episodes
+
+
+# ----------------------------------------------------------------------------- statistics
+
+
+def _validate(estimators, windows):
+    estimators = tuple(estimators)
+    if not estimators:
+        raise ValueError("give at least one estimator")
+    for e in estimators:
+        if e not in ESTIMATORS:
+            raise ValueError(f"unknown estimator {e!r}; choose from {', '.join(ESTIMATORS)}")
+    windows = tuple(windows)
+    if not windows:
+        raise ValueError("give at least one window length K")
+    for K in windows:
+        if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or K < 1:
+            raise ValueError(f"window lengths K must be integers >= 1, got {K!r}")
+    return tuple(dict.fromkeys(estimators)), tuple(dict.fromkeys(int(K) for K in windows))
+
+
+def _cos(a, b):
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sum(a * b, axis=-1) / (na * nb)
+
+
+def _bootstrap_means(x, idx_chunks):
+    return np.concatenate([x[idx].mean(axis=1) for idx in idx_chunks])
+
+
+def _statistics(K, fd, grads, returns, steps, ref, fractions, bootstrap, confidence, seed):
+    n, s, d = fd.shape
+    rng = np.random.default_rng(seed)
+    chunk = max(1, 4_000_000 // max(n, 1))
+    idx_chunks = [rng.integers(0, n, (min(chunk, bootstrap - i), n))
+                  for i in range(0, bootstrap, chunk)]
+    lo_q, hi_q = 100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2
+
+    def mean_se(x):
+        ok = np.all(np.isfinite(x), axis=-1)
+        xf = x[ok]
+        return xf.mean(axis=0), xf.std(axis=0, ddof=1) / math.sqrt(max(len(xf), 1)), int((~ok).sum())
+
+    truth_all = [mean_se(fd[:, i]) for i in range(s)]
+    truth, truth_se, bad_truth = truth_all[ref]
+    tnorm = float(np.linalg.norm(truth))
+    rel_diff, stable = [], True
+    for i in range(s):
+        if i == ref:
+            rel_diff.append(0.0)
+            continue
+        diff = fd[:, i] - fd[:, ref]
+        m, se, _ = mean_se(diff)
+        rel = float(np.linalg.norm(m) / tnorm) if tnorm > 0 else float("inf")
+        rel_diff.append(rel)
+        if rel > STABLE_RELATIVE and np.any(np.abs(m) > STABLE_SIGMAS * se):
+            stable = False
+    fd_ref = np.where(np.isfinite(fd[:, ref]), fd[:, ref], 0.0)
+    t_boot = _bootstrap_means(fd_ref, idx_chunks)
+    out = {}
+    for e, g in grads.items():
+        m, se, bad = mean_se(g)
+        g0 = np.where(np.isfinite(g), g, 0.0)
+        b = _bootstrap_means(g0, idx_chunks)
+        cb = _cos(b, t_boot)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rb = np.linalg.norm(b, axis=-1) / np.linalg.norm(t_boot, axis=-1)
+        dm, dse, _ = mean_se(g - fd[:, ref])   # paired: the same episodes
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z = np.abs(dm) / dse
+        out[e] = dict(
+            gradient=m, gradient_se=se, nonfinite_episodes=bad,
+            # Largest |mean(estimate - truth)| / its standard error over the parameters:
+            # below ~3 the estimator agrees with the truth within the sampling error.
+            max_abs_z=float(np.nanmax(z)) if np.isfinite(z).any() else None,
+            cosine=float(_cos(m, truth)) if tnorm > 0 else None,
+            cosine_interval=[float(np.nanpercentile(cb, lo_q)), float(np.nanpercentile(cb, hi_q))],
+            norm_ratio=float(np.linalg.norm(m) / tnorm) if tnorm > 0 else None,
+            norm_ratio_interval=[float(np.nanpercentile(rb, lo_q)),
+                                 float(np.nanpercentile(rb, hi_q))],
+            # Probability mass of the bootstrap on the uphill side (cosine > 0).
+            uphill_fraction=float(np.mean(cb > 0)))
+    # A reference for how well the truth itself is determined: the cosine of the truth with
+    # its own bootstrap resamples.
+    self_cos = _cos(t_boot, truth[None])
+    return dict(
+        window=K,
+        truth=dict(gradient=truth, gradient_se=truth_se, nonfinite_episodes=bad_truth,
+                   steps=steps, fractions=list(fractions), reference=ref,
+                   by_step=[dict(fraction=f, step=steps[i], gradient=truth_all[i][0],
+                                 gradient_se=truth_all[i][1], relative_difference=rel_diff[i])
+                            for i, f in enumerate(fractions)],
+                   stable=bool(stable),
+                   self_cosine_interval=[float(np.nanpercentile(self_cos, lo_q)), 1.0]),
+        mean_return=float(np.mean(returns)),
+        mean_return_se=float(np.std(returns, ddof=1) / math.sqrt(len(returns))),
+        estimators=out)
+
+
+# ----------------------------------------------------------------------------- reports
+
+
+def _vec(x, se=None):
+    x = np.atleast_1d(np.asarray(x, np.float64))
+    if se is None:
+        return "[" + ", ".join(f"{v:+.3g}" for v in x) + "]"
+    se = np.atleast_1d(np.asarray(se, np.float64))
+    return "[" + ", ".join(f"{v:+.3g}±{s:.2g}" for v, s in zip(x, se)) + "]"
+
+
+def _f(x, fmt="+.2f"):
+    return "n/a" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
+def _header_lines(result) -> list[str]:
+    design = ", ".join(f"{n}={v:.4g} {result['design_units'][n]}"
+                       for n, v in result["design"].items())
+    return [f"{result['env']} at {design}; policy: {result['policy']}; critic: "
+            f"{result['critic']}; horizon {result['horizon']} of {result['episode_length']} "
+            f"steps; gamma {result['gamma']:g}; {result['episodes']} episodes per K; "
+            f"seed {result['seed']}"]
+
+
+def _truth_line(pk, names) -> str:
+    t = pk["truth"]
+    steps = "/".join(f"{100 * f:g}%" for f in t["fractions"])
+    diffs = ", ".join(f"{100 * b['fraction']:g}%: {100 * b['relative_difference']:.0f}%"
+                      for b in t["by_step"] if b["relative_difference"])
+    return (f"K={pk['window']}: truth dJ/d({', '.join(names)}) = "
+            f"{_vec(t['gradient'], t['gradient_se'])} (h = {steps} of range, reference "
+            f"{100 * t['fractions'][t['reference']]:g}%; differences {diffs or 'none'}; "
+            f"{'stable' if t['stable'] else 'UNSTABLE'}); mean return "
+            f"{pk['mean_return']:.4g} ± {pk['mean_return_se']:.2g}")
+
+
+def format_table(result: dict) -> str:
+    """The check as plain text: the truth per K, then estimator x K rows."""
+    names = list(result["design"])
+    pct = f"{100 * result['confidence']:g}%"
+    lines = _header_lines(result)
+    lines += [_truth_line(pk, names) for pk in result["per_window"]]
+    head = ["estimator", "K", "cosine", f"{pct} interval", "P(uphill)", "norm ratio",
+            f"{pct} interval", "|z| vs truth", "gradient ± se"]
+    rows = [[r["estimator"], str(r["window"]), _f(r["cosine"]),
+             f"[{_f(r['cosine_interval'][0])}, {_f(r['cosine_interval'][1])}]",
+             _f(r["uphill_fraction"], ".2f"), _f(r["norm_ratio"], ".3g"),
+             f"[{_f(r['norm_ratio_interval'][0], '.3g')}, "
+             f"{_f(r['norm_ratio_interval'][1], '.3g')}]", _f(r["max_abs_z"], ".1f"),
+             _vec(r["gradient"], r["gradient_se"])] for r in result["rows"]]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths)))
+    lines.append("-" * len(lines[-1]))
+    lines += ["  ".join(x.ljust(w) for x, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines)
+
+
+def format_markdown(result: dict, title: Optional[str] = None) -> str:
+    """The check as a markdown section (header, truth per K, table)."""
+    names = list(result["design"])
+    pct = f"{100 * result['confidence']:g}%"
+    out = [f"### {title or 'Design-gradient check: ' + result['env']}", ""]
+    out += [f"{line}" for line in _header_lines(result)]
+    out.append("")
+    out += [f"- {_truth_line(pk, names)}" for pk in result["per_window"]]
+    out += ["", f"| estimator | K | cosine | {pct} interval | P(uphill) | norm ratio | "
+                f"{pct} interval | \\|z\\| vs truth | gradient ± se ({', '.join(names)}) |",
+            "|---|---:|---:|---|---:|---:|---|---:|---|"]
+    for r in result["rows"]:
+        out.append(f"| {r['estimator']} | {r['window']} | {_f(r['cosine'])} | "
+                   f"[{_f(r['cosine_interval'][0])}, {_f(r['cosine_interval'][1])}] | "
+                   f"{_f(r['uphill_fraction'], '.2f')} | {_f(r['norm_ratio'], '.3g')} | [{_f(r['norm_ratio_interval'][0], '.3g')}, "
+                   f"{_f(r['norm_ratio_interval'][1], '.3g')}] | {_f(r['max_abs_z'], '.1f')} | "
+                   f"{_vec(r['gradient'], r['gradient_se'])} |")
+    return "\n".join(out) + "\n"
+
+
+# ----------------------------------------------------------------------------- run files
+
+
+def load_run(run_dir, seed_index: int = 0):
+    """The configuration and one seed's parameters of a finished training run.
+
+    Args:
+      run_dir: directory with ``config.json`` and ``checkpoint.msgpack`` (as written by
+        ``python -m orchid_jax.train``).
+      seed_index: which seed (the checkpoint has a leading seed axis).
+
+    Returns:
+      (TrainConfig, params of that seed ``{"actor", "critic", "design"}``, config dict).
+
+    Raises:
+      orchid_jax.runs.rundir.CheckpointError: missing, corrupt or mismatching run files.
+    """
+    from flax import serialization
+
+    from orchid_jax.runs import rundir
+    from orchid_jax.learn.trainer import TrainConfig, Trainer
+
+    run_dir = pathlib.Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not run_dir.is_dir():
+        raise rundir.CheckpointError(f"run directory {run_dir} does not exist")
+    try:
+        raw = json.loads(cfg_path.read_text())
+    except OSError as e:
+        raise rundir.CheckpointError(f"cannot read {cfg_path}: {e.strerror}") from None
+    except ValueError:
+        raise rundir.CheckpointError(f"{cfg_path} is not valid JSON; rerun the training") from None
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    if not isinstance(raw, dict) or "env" not in raw:
+        raise rundir.CheckpointError(f"{cfg_path} is not a training run's config")
+    kw = {k: v for k, v in raw.items() if k in fields}
+    if "pid_init_gains" in kw:
+        kw["pid_init_gains"] = tuple(kw["pid_init_gains"])
+    try:
+        cfg = TrainConfig(**kw)
+    except (TypeError, ValueError) as e:
+        raise rundir.CheckpointError(f"{cfg_path} does not describe a valid run: {e}") from None
+    seeds = int(raw.get("seeds", 1))
+    if not 0 <= seed_index < seeds:
+        raise ValueError(f"seed index {seed_index} is out of range: the run has {seeds} "
+                         f"seed(s) (0..{seeds - 1})")
+    ckpt = run_dir / "checkpoint.msgpack"
+    # Only the parameters are needed (not the optimizer state, whose layout may change
+    # between versions of the trainer): restore them against this configuration's shapes.
+    state, _ = rundir.load_checkpoint(ckpt)  # missing, corrupt or foreign files fail here
+    if not isinstance(state, dict) or "params" not in state:
+        raise rundir.CheckpointError(f"checkpoint {ckpt} holds no parameters")
+    trainer = Trainer(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    v0 = jnp.broadcast_to(jnp.asarray(trainer.space.default, jnp.float32),
+                          (seeds, trainer.space.size))
+    target = jax.eval_shape(jax.vmap(trainer.init), keys, v0).params
+    try:
+        tree = serialization.from_state_dict(target, state["params"])
+    except Exception as e:
+        raise rundir.CheckpointError(f"checkpoint {ckpt} does not match its config.json ({e})") \
+            from None
+    for a, b in zip(jax.tree.leaves(target), jax.tree.leaves(tree)):
+        if tuple(a.shape) != tuple(np.shape(b)):
+            raise rundir.CheckpointError(f"checkpoint {ckpt} has arrays of other shapes than its "
+                                     f"config.json describes ({np.shape(b)} vs {a.shape})")
+    params = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), tree)
+    return cfg, params, raw

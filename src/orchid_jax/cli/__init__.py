@@ -1,0 +1,1 @@
+"""The command lines. Nothing in the library imports this package."""

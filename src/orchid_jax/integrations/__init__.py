@@ -1,0 +1,1 @@
+"""Other libraries as clients of our systems: Brax (``brax``; public as :mod:`orchid_jax.brax`)."""

@@ -1,0 +1,335 @@
+"""ORCHID training: controller, critic and design updated together in one jitted program.
+
+``make_train(cfg)`` returns a pure ``train(key, design_init=None) -> TrainResult``; a seed
+sweep is ``jax.jit(jax.vmap(train))(keys)`` (and ``design_init`` may be batched too).
+The same pieces (``init``, ``update``, ``evaluate``) are exposed on the :class:`Trainer`
+so the command line can run the loop in chunks, print progress and write files between
+them; both paths run the identical update, so their results agree.
+
+Run ``python -m orchid_jax.train --help`` for the command line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from orchid_jax.envs import Env, make
+from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
+from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
+
+__all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "TrainConfig",
+           "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
+           "Trainer", "make_train"]
+
+CONTROLLERS = ("mlp", "pid")
+#: The default design-gradient estimator (see README and results/gradient_check.md for the
+#: measurement behind the choice).
+RECOMMENDED_ESTIMATOR = "analytic"
+METHODS = ("orchid", "fixed")
+LR_SCHEDULES = ("constant", "linear")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static configuration of a training run (what the command line fills).
+
+    Attributes:
+      env: system name (``orchid_jax.list_envs()``) or ``"module:Class"`` of a user's
+        :class:`orchid_jax.Env` subclass.
+      controller: "mlp" or "pid".
+      method: "orchid" (design trained) or "fixed" (design frozen at its initial value).
+      estimator: design-gradient estimator, "orchid", "analytic", "complete" or "hybrid"
+        (see :mod:`orchid_jax.learn.objective`).
+      num_envs: parallel environments per seed.
+      window: K, steps per gradient window (and per update).
+      total_steps: environment steps per seed (rounded down to whole updates).
+      gamma: discount.
+      entropy_coef: entropy bonus weight.
+      value_coef: critic loss weight.
+      lr_actor, lr_critic, lr_design: Adam learning rates (design in SI units per update).
+      lr_schedule: "constant", or "linear": every group's step is scaled by a factor that
+        falls linearly from 1 at the first update to 0 after the last (PPO's annealing).
+      clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
+      critic_conditioning: feed the design to the critic (False: ablation).
+      normalize_advantages: standardise advantages per update (A2C practice).
+      eval_episodes: episodes of the deterministic final evaluation.
+      init_log_std: initial log std of the Gaussian exploration.
+      pid_init_gains: initial (Kp, Ki, Kd) of the PID controller.
+    """
+
+    env: str = "cartpole"
+    controller: str = "mlp"
+    method: str = "orchid"
+    estimator: str = RECOMMENDED_ESTIMATOR
+    num_envs: int = 64
+    window: int = 16
+    total_steps: int = 500_000
+    gamma: float = 0.99
+    entropy_coef: float = 0.0
+    value_coef: float = 0.5
+    lr_actor: float = 1e-3
+    lr_critic: float = 1e-3
+    lr_design: float = 3e-3
+    lr_schedule: str = "constant"
+    clip_actor: float = 1.0
+    clip_critic: float = 10.0
+    clip_design: float = 1.0
+    critic_conditioning: bool = True
+    normalize_advantages: bool = True
+    eval_episodes: int = 16
+    init_log_std: float = -0.5
+    pid_init_gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        from orchid_jax.envs import env_class
+        system = env_class(self.env)  # ValueError naming the valid systems
+        for field, allowed in (("controller", CONTROLLERS), ("method", METHODS),
+                               ("estimator", ESTIMATORS), ("lr_schedule", LR_SCHEDULES)):
+            if getattr(self, field) not in allowed:
+                raise ValueError(f"{field} must be one of {', '.join(allowed)}; "
+                                 f"got {getattr(self, field)!r}")
+        system.check_controller(self.controller)
+        for field in ("num_envs", "window", "eval_episodes"):
+            if getattr(self, field) < 1:
+                raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
+        if self.total_steps < self.num_envs * self.window:
+            raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
+                             f"of num_envs x window = {self.num_envs * self.window} steps")
+
+    @property
+    def num_updates(self) -> int:
+        return self.total_steps // (self.num_envs * self.window)
+
+    @property
+    def steps_per_update(self) -> int:
+        return self.num_envs * self.window
+
+    # Each system's tuned defaults live on its class (``Env.train_defaults``, with the
+    # measurements behind them). The design update of every default is "analytic"'s, the one
+    # results/gradient_check.md finds uphill.
+    @classmethod
+    def for_env(cls, env: str, controller: str = "mlp", **overrides) -> "TrainConfig":
+        """The tuned defaults of one system and controller (its class's ``train_defaults``),
+        with overrides.
+
+        Raises:
+          ValueError: for an unknown system or a controller it does not support.
+        """
+        from orchid_jax.envs import env_class
+
+        base = env_class(env).tuned_defaults(controller)
+        base.update(overrides)
+        return cls(env=env, controller=controller, **base)
+
+
+@struct.dataclass
+class TrainState:
+    """The carry of the training loop.
+
+    Attributes:
+      params: ``{"actor": theta, "critic": phi, "design": w}`` (w raw, v = bound(w)).
+      opt_state: the single optax state of all three groups.
+      carries: per-environment :class:`EnvCarry` (leading axis: environments).
+      key: PRNG key.
+      update: number of updates done.
+    """
+
+    params: Any
+    opt_state: Any
+    carries: EnvCarry
+    key: jax.Array
+    update: jax.Array
+
+
+@struct.dataclass
+class TrainResult:
+    """What a run returns (leading axis of the per-update arrays: updates).
+
+    Attributes:
+      params: final actor, critic and raw design.
+      design: final design v (SI units).
+      design_history: v after every update, shape (num_updates, n).
+      metrics: per-update dict: ``env_steps``, ``episode_return`` (mean over episodes that
+        finished during the update; NaN if none did), ``episodes``, losses, gradient norms.
+      eval_return: mean return of the deterministic final policy on the final design.
+      eval_returns: per-episode returns of that evaluation.
+    """
+
+    params: Any
+    design: jax.Array
+    design_history: jax.Array
+    metrics: dict
+    eval_return: jax.Array
+    eval_returns: jax.Array
+
+
+def _group(clip: float, lr: float) -> optax.GradientTransformation:
+    # Hyperparameters live in the optimizer state (traced), so runs that differ only in
+    # learning rates or clipping share one compiled program.
+    return optax.chain(optax.inject_hyperparams(optax.clip_by_global_norm)(max_norm=clip),
+                       optax.inject_hyperparams(optax.adam)(learning_rate=lr))
+
+
+def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
+    """One optax transformation for actor, critic and design, each with its own lr and clip.
+
+    Method "fixed" gives the design ``optax.set_to_zero()``: it never moves. With
+    ``lr_schedule="linear"`` each group's update is scaled by ``1 - u / num_updates`` at update
+    u (the constant schedule adds nothing to the state, so its checkpoints stay as they were).
+    """
+    def group(clip, lr):
+        g = _group(clip, lr)
+        if cfg.lr_schedule == "linear":
+            g = optax.chain(g, optax.scale_by_schedule(
+                optax.linear_schedule(1.0, 0.0, cfg.num_updates)))
+        return g
+
+    design = optax.set_to_zero() if cfg.method == "fixed" else group(cfg.clip_design,
+                                                                     cfg.lr_design)
+    return optax.partition(
+        {"actor": group(cfg.clip_actor, cfg.lr_actor),
+         "critic": group(cfg.clip_critic, cfg.lr_critic),
+         "design": design},
+        {"actor": "actor", "critic": "critic", "design": "design"})
+
+
+def make_policy(cfg: TrainConfig, env: Env):
+    if cfg.controller == "pid":
+        return PIDPolicy(env.action_size, env.pid_error, tuple(cfg.pid_init_gains),
+                         cfg.init_log_std)
+    return MLPPolicy(env.observation_size, env.action_size, tuple(env.obs_scale),
+                     init_log_std=cfg.init_log_std)
+
+
+def make_objective(cfg: TrainConfig) -> Objective:
+    env = make(cfg.env)
+    ds = env.design_space
+    critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
+                    tuple(map(float, ds.lower)), tuple(map(float, ds.upper)),
+                    conditioned=cfg.critic_conditioning)
+    return Objective(env=env, policy=make_policy(cfg, env), critic=critic,
+                     estimator=cfg.estimator, window=cfg.window, gamma=cfg.gamma,
+                     entropy_coef=cfg.entropy_coef, value_coef=cfg.value_coef,
+                     design_trainable=cfg.method != "fixed",
+                     normalize_advantages=cfg.normalize_advantages)
+
+
+class Trainer:
+    """The pure pieces of a run: ``init``, ``update``, ``run``, ``evaluate``, ``train``.
+
+    Args:
+      cfg: the run's configuration.
+    """
+
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        self.objective = make_objective(cfg)
+        self.env = self.objective.env
+        self.space = self.env.design_space
+        self.tx = make_optimizer(cfg)
+
+    def init(self, key, design_init=None) -> TrainState:
+        """Fresh parameters, optimizer state and environments.
+
+        Args:
+          key: PRNG key.
+          design_init: initial design v (SI units); the default design when None.
+        """
+        obj = self.objective
+        k_actor, k_critic, k_env, key = jax.random.split(key, 4)
+        v0 = jnp.asarray(self.space.default if design_init is None else design_init)
+        params = {"actor": obj.policy.init(k_actor), "critic": obj.critic.init(k_critic),
+                  "design": self.space.unbound(v0)}
+        sys = self.env.step_system(self.space.bound(params["design"]))
+        carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(
+            sys, jax.random.split(k_env, self.cfg.num_envs))
+        return TrainState(params=params, opt_state=self.tx.init(params), carries=carries,
+                          key=key, update=jnp.zeros((), jnp.int32))
+
+    def update(self, ts: TrainState):
+        """One window and one optax update; returns (new state, metrics of this update)."""
+        key, k = jax.random.split(ts.key)
+        (loss, aux), grads = self.objective.value_and_grad(ts.params, ts.carries, k,
+                                                           self.space.bound)
+        updates, opt_state = self.tx.update(grads, ts.opt_state, ts.params)
+        params = optax.apply_updates(ts.params, updates)
+        count = aux["finished_count"]
+        metrics = dict(
+            env_steps=(ts.update + 1) * self.cfg.steps_per_update,
+            episode_return=jnp.where(count > 0, aux["finished_return_sum"] / jnp.maximum(count, 1),
+                                     jnp.nan),
+            episodes=count,
+            loss=loss, actor_loss=aux["actor_loss"], critic_loss=aux["critic_loss"],
+            entropy=aux["entropy"], mean_reward=aux["mean_reward"],
+            grad_norm_actor=optax.tree.norm(grads["actor"]),
+            grad_norm_critic=optax.tree.norm(grads["critic"]),
+            grad_norm_design=optax.tree.norm(grads["design"]),
+            design=self.space.bound(params["design"]),
+            finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x))
+                                      for x in jax.tree.leaves((loss, params))])),
+        )
+        ts = TrainState(params=params, opt_state=opt_state, carries=aux["carries"], key=key,
+                        update=ts.update + 1)
+        return ts, metrics
+
+    def run(self, ts: TrainState, num_updates: int):
+        """``num_updates`` updates in one scan; returns (state, stacked metrics)."""
+        return jax.lax.scan(lambda s, _: self.update(s), ts, None, length=num_updates)
+
+    def evaluate(self, params, key, episodes: Optional[int] = None):
+        """Deterministic policy (a = tanh(mu)) on the design of ``params`` for full episodes.
+
+        Returns:
+          per-episode undiscounted returns, shape (episodes,).
+        """
+        env, policy = self.env, self.objective.policy
+        n = episodes or self.cfg.eval_episodes
+        v = self.space.bound(params["design"])
+        sys = env.step_system(v)
+
+        def episode(k):
+            c0 = self.objective.init_carry(sys, k)
+
+            def step(c, _):
+                carry, ret, alive = c
+                mean, _, pc = policy.apply(params["actor"], carry.state.obs, carry.policy_carry,
+                                           env.dt)
+                nxt = env.step(sys, carry.state, jnp.tanh(mean))
+                ret = ret + jnp.where(alive, nxt.reward, 0.0)
+                alive = jnp.logical_and(alive, jnp.logical_not(nxt.done))
+                return (EnvCarry(nxt, pc, carry.episode_return), ret, alive), None
+
+            (_, ret, _), _ = jax.lax.scan(step, (c0, jnp.zeros((), c0.state.obs.dtype),
+                                                 jnp.ones((), bool)), None,
+                                          length=env.episode_length)
+            return ret
+
+        return jax.vmap(episode)(jax.random.split(key, n))
+
+    def train(self, key, design_init=None) -> TrainResult:
+        """The whole run, pure and jittable (vmap it over keys for a seed sweep)."""
+        k_init, k_eval = jax.random.split(key)
+        ts = self.init(k_init, design_init)
+        ts, metrics = self.run(ts, self.cfg.num_updates)
+        returns = self.evaluate(ts.params, k_eval)
+        design = self.space.bound(ts.params["design"])
+        return TrainResult(params=ts.params, design=design, design_history=metrics["design"],
+                           metrics=metrics, eval_return=jnp.mean(returns), eval_returns=returns)
+
+
+def make_train(cfg: TrainConfig):
+    """A pure ``train(key, design_init=None) -> TrainResult`` for ``cfg``.
+
+    Example:
+      >>> train = make_train(TrainConfig.for_env("cartpole"))
+      >>> results = jax.jit(jax.vmap(train))(jax.random.split(jax.random.PRNGKey(0), 10))
+    """
+    return Trainer(cfg).train
+
