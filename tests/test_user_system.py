@@ -1,6 +1,7 @@
 """A user's own system: ``orchid_jax.register``, ``make("module:Class")``, and what the system
 says about itself (controllers, tuned defaults) reaching TrainConfig and the command line.
-No compilation: these check names, classes and configs only."""
+Only the command-line run of the smallest system compiles; the rest check names, classes and
+configs."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from orchid_jax import Env, Length, Mass
 from orchid_jax.cli.train import build_parser, config_from_args
 from orchid_jax.envs import env_class
 from orchid_jax.train import TrainConfig
+
+from _cli import run_cli
 
 ARM = """
 <mujoco>
@@ -108,3 +111,64 @@ def test_command_line_accepts_module_class():
     args = build_parser().parse_args(["--env", SPEC, "--steps", "500"])
     cfg = config_from_args(args)
     assert cfg.env == SPEC and cfg.total_steps == 500 and cfg.window == 5
+
+
+class SmallestArm(Env):
+    """The least a user writes: MJCF, one primitive, ``_init_q``, ``_obs``, ``_reward``;
+    every other attribute takes its default."""
+
+    design_params = (Length("link_length", "link", 0.1, 0.6),)
+
+    def mjcf(self):
+        return ARM
+
+    def _init_q(self, key, sys):
+        return jnp.zeros(1), jnp.zeros(1)
+
+    def _obs(self, data):
+        return jnp.stack([data.qpos[0], data.qvel[0]])
+
+    def _reward(self, prev_obs, obs, action, terminated):
+        return -obs[0] ** 2
+
+
+def test_the_smallest_user_system_trains_from_the_command_line(tmp_path):
+    env = orchid_jax.make(f"{__name__}:SmallestArm")
+    assert env.obs_scale == (1.0, 1.0)
+    out = tmp_path / "run"
+    code, stdout, stderr = run_cli(["--env", f"{__name__}:SmallestArm", "--steps", "64",
+                                    "--num-envs", "2", "--window", "4", "--eval-episodes", "1",
+                                    "--out", str(out)])
+    assert code == 0, stderr
+    assert (out / "summary.json").is_file() and (out / "design_seed0.xml").is_file()
+
+
+def _variant(**attrs):
+    return type("Variant", (SmallestArm,), attrs)
+
+
+@pytest.mark.parametrize("attrs, needle", [
+    (dict(mjcf=Env.mjcf), "set xml_file .* or override mjcf()"),
+    (dict(_obs=Env._obs), "must define _obs\\(data\\) -> observation"),
+    (dict(_init_q=Env._init_q, _reward=Env._reward),
+     "must define _init_q\\(key, sys\\) -> \\(qpos, qvel\\), _reward"),
+    (dict(design_params=()), "design_params is empty"),
+    (dict(obs_scale=(1.0, 2.0, 3.0)), "obs_scale has 3 entries but _obs returns 2"),
+    (dict(pid_obs_index=(0,)), "pid_obs_index and pid_reference must have the same length"),
+])
+def test_a_missing_or_wrong_attribute_is_one_error_naming_it(attrs, needle):
+    with pytest.raises(ValueError, match=needle):
+        _variant(**attrs)()
+
+
+def test_pid_without_its_wiring_says_what_to_set():
+    with pytest.raises(ValueError, match="sets no pid_obs_index and pid_reference"):
+        TrainConfig.for_env(f"{__name__}:SmallestArm", "pid")
+    # the same class with the wiring set has a PID controller
+    wired = f"{__name__}:WiredArm"
+    assert TrainConfig.for_env(wired, "pid").controller == "pid"
+
+
+class WiredArm(SmallestArm):
+    pid_obs_index = (0,)
+    pid_reference = (0.0,)

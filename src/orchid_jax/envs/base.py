@@ -51,6 +51,12 @@ class State:
         return jnp.logical_or(self.terminated, self.truncated)
 
 
+#: the hooks every system defines, with their signatures for the error that names them
+_REQUIRED = {"_init_q": "_init_q(key, sys) -> (qpos, qvel)",
+             "_obs": "_obs(data) -> observation",
+             "_reward": "_reward(prev_obs, obs, action, terminated) -> reward"}
+
+
 class Env:
     """A co-designable MJX environment.
 
@@ -61,6 +67,12 @@ class Env:
     ``train_defaults``. A user's own system is a subclass in their own module, run with
     ``python -m orchid_jax.train --env my_module:MyRobot`` or registered with
     :func:`orchid_jax.register`.
+
+    The least a subclass defines is its MJCF (``xml_file`` or :meth:`mjcf`), one design
+    primitive and ``_init_q``, ``_obs`` and ``_reward``; every other attribute has a default
+    (no observation scaling, no termination, 1000-step episodes, the MLP controller only
+    until ``pid_obs_index`` and ``pid_reference`` are set). A definition that leaves out
+    something without a default is refused with one error naming it.
     """
 
     name: str = ""
@@ -74,7 +86,7 @@ class Env:
     pid_reference: Sequence[float] = ()
     #: episode return that counts as solved, with the reason (see each module docstring).
     solved_threshold: float = 0.0
-    #: per-entry scale that brings observations to O(1) for the networks.
+    #: per-entry scale that brings observations to O(1) for the networks (unset: all ones).
     obs_scale: Sequence[float] = ()
     #: the controllers the system supports ("pid" needs ``pid_error``: ``pid_obs_index`` and
     #: ``pid_reference``, or an override).
@@ -92,6 +104,12 @@ class Env:
     @classmethod
     def check_controller(cls, controller: str) -> None:
         """Raise ValueError (saying what to use instead) when ``controller`` is unsupported."""
+        if (controller == "pid" and "pid" in cls.controllers and not cls.pid_obs_index
+                and cls.pid_error is Env.pid_error):
+            raise ValueError(f"{cls.name or cls.__name__} has no PID controller: it sets no "
+                             f"pid_obs_index and pid_reference (which observation entries the "
+                             f"PID drives to which set points); set both, or use --controller "
+                             f"mlp")
         if controller not in cls.controllers:
             why = f" ({cls.no_pid_reason})" if controller == "pid" and cls.no_pid_reason else ""
             raise ValueError(f"{cls.name or cls.__name__} has no {controller.upper()} "
@@ -109,12 +127,42 @@ class Env:
         return _assets.read_mjcf(self.xml_file)
 
     def __init__(self):
+        self._check_definition()
         self.model = DesignableModel(self.mjcf(), self.design_params)
         self.design_space: DesignSpace = self.model.space
         self.action_size: int = self.model.mj_model.nu
         self.dt: float = float(self.model.mj_model.opt.timestep)
         self.observation_size: int = int(
             jax.eval_shape(self._obs, self._dummy_data()).shape[-1])
+        self.obs_scale = self._checked_obs_scale()
+
+    def _check_definition(self) -> None:
+        """Raise ValueError naming what a subclass left out that has no default."""
+        cls, who = type(self), self.name or type(self).__name__
+        if not self.xml_file and cls.mjcf is Env.mjcf:
+            raise ValueError(f"{who}: set xml_file (an MJCF file in orchid_jax's assets) or "
+                             f"override mjcf() to return the MJCF text")
+        missing = [f for f in _REQUIRED if getattr(cls, f) is getattr(Env, f)]
+        if missing:
+            raise ValueError(f"{who} must define {', '.join(_REQUIRED[f] for f in missing)}")
+        if not self.design_params:
+            raise ValueError(f"{who}: design_params is empty; name at least one designable "
+                             f"primitive (Mass, Length, Radius, Gear or Mount)")
+        if len(self.pid_obs_index) != len(self.pid_reference):
+            raise ValueError(f"{who}: pid_obs_index and pid_reference must have the same "
+                             f"length, got {len(self.pid_obs_index)} and "
+                             f"{len(self.pid_reference)}")
+
+    def _checked_obs_scale(self) -> tuple[float, ...]:
+        """``obs_scale`` as a tuple, all ones where the system leaves it unset."""
+        if not len(self.obs_scale):
+            return (1.0,) * self.observation_size
+        if len(self.obs_scale) != self.observation_size:
+            raise ValueError(f"{self.name or type(self).__name__}: obs_scale has "
+                             f"{len(self.obs_scale)} entries but _obs returns "
+                             f"{self.observation_size}; give one scale per observation entry "
+                             f"or leave obs_scale unset (no scaling)")
+        return tuple(float(x) for x in self.obs_scale)
 
     def __repr__(self):
         return f"orchid_jax.make({self.name!r})"
