@@ -61,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr-actor", type=_positive_float, default=None, help="actor learning rate")
     p.add_argument("--lr-critic", type=_positive_float, default=None, help="critic learning rate")
     p.add_argument("--lr-design", type=_positive_float, default=None,
-                   help="design learning rate (SI units per update, Adam)")
+                   help="design learning rate (Adam; per update, in the units of --design-units)")
+    p.add_argument("--design-units", choices=("si", "range"), default=None,
+                   help="units of the design steps: 'range' (--lr-design is a fraction of "
+                        "each parameter's bounds per update) or 'si' (SI units per update); "
+                        "default: the system's")
     p.add_argument("--lr-schedule", choices=("constant", "linear"), default=None,
                    help="learning rates of every group: constant, or annealed linearly to 0 "
                         "at the last update")
@@ -153,7 +157,7 @@ def config_from_args(args):
     for flag, field in (("steps", "total_steps"), ("num_envs", "num_envs"),
                         ("window", "window"), ("lr_actor", "lr_actor"),
                         ("lr_critic", "lr_critic"), ("lr_design", "lr_design"),
-                        ("lr_schedule", "lr_schedule"),
+                        ("lr_schedule", "lr_schedule"), ("design_units", "design_units"),
                         ("entropy_coef", "entropy_coef"), ("gamma", "gamma"),
                         ("eval_episodes", "eval_episodes")):
         val = getattr(args, flag)

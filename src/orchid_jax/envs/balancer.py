@@ -73,6 +73,8 @@ class Balancer(Env):
     obs_scale = (1 / 2.0, 1.0, 1 / 0.4, 1 / 4.0)
     #: Measured (benchmarks/RESULTS.md): mlp "analytic" 989 at 500k steps ("orchid" collapsed
     #: to 13); over 10 seeds (results/ablation.md) median 570, seeds 73-990 ("orchid": 50).
+    #: its tuned lr_design is in SI units per update (the results cells ran so)
+    design_units = "si"
     train_defaults = {"common": dict(num_envs=64, window=16, total_steps=500_000),
                       "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)}
 

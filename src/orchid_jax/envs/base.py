@@ -93,6 +93,9 @@ class Env:
     controllers: tuple[str, ...] = ("mlp", "pid")
     #: why the system has no PID controller, when ``controllers`` leaves it out.
     no_pid_reason: str = ""
+    #: the units of the design optimizer's steps (``TrainConfig.design_units``): "range",
+    #: a fraction of each parameter's bounds, moves parameters of every unit alike.
+    design_units: str = "range"
     #: tuned :class:`orchid_jax.train.TrainConfig` fields: ``{"common": {...}, "mlp": {...},
     #: "pid": {...}}`` (controller entries override common ones; read, never written).
     train_defaults: Mapping[str, Mapping[str, Any]] = {}
@@ -118,7 +121,8 @@ class Env:
     @classmethod
     def tuned_defaults(cls, controller: str) -> dict[str, Any]:
         """The system's tuned training settings for ``controller`` (a fresh dict)."""
-        out = dict(cls.train_defaults.get("common", {}))
+        out = {"design_units": cls.design_units}
+        out.update(cls.train_defaults.get("common", {}))
         out.update(cls.train_defaults.get(controller, {}))
         return out
 

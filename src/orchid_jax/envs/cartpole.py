@@ -60,6 +60,8 @@ class CartPole(Env):
     #: ("orchid": 294). pid: window 32 (results/tuning.md, 10 seeds each): median 496.7
     #: [494.9-497.1] against 492.2 [488.6-493.3] with window 16; lr_actor 1e-1, lr_design 1e-3
     #: or 1e-2, "analytic" and a linear learning-rate schedule all scored lower.
+    #: its tuned lr_design is in SI units per update (the results cells ran so)
+    design_units = "si"
     train_defaults = {"common": dict(num_envs=64, window=16, total_steps=300_000,
                                      estimator="hybrid"),
                       "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2, window=32)}

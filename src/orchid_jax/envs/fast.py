@@ -59,6 +59,8 @@ class Fast(Env):
     solved_threshold = -10.0
     obs_scale = (1.0, 1.0)
     # seconds of compute: what the plumbing tests and a first try of the CLI need
+    #: its tuned lr_design is in SI units per update (the results cells ran so)
+    design_units = "si"
     train_defaults = {"common": dict(num_envs=16, window=8, total_steps=16 * 8 * 150,
                                      eval_episodes=8)}
 

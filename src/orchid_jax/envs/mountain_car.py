@@ -44,6 +44,8 @@ class MountainCar(Env):
     #: Measured (benchmarks/RESULTS.md): mlp "analytic" 97 at 300k steps ("orchid" and
     #: "complete" never reached the goal); over 10 seeds (results/ablation.md) median 98
     #: ("orchid": 0).
+    #: its tuned lr_design is in SI units per update (the results cells ran so)
+    design_units = "si"
     train_defaults = {"common": dict(num_envs=64, window=32, total_steps=300_000),
                       "mlp": dict(lr_actor=1e-3)}
 

@@ -49,6 +49,8 @@ class Pendulum(Env):
     obs_scale = (1.0, 1.0, 1 / 8.0)
     #: Measured (benchmarks/RESULTS.md): mlp "analytic" -35 at 500k steps ("orchid" -1024 at
     #: 1M); over 10 seeds (results/ablation.md) median -42 ("orchid": -1130).
+    #: its tuned lr_design is in SI units per update (the results cells ran so)
+    design_units = "si"
     train_defaults = {"common": dict(num_envs=64, window=16, total_steps=500_000),
                       "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)}
 

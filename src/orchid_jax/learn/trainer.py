@@ -24,7 +24,7 @@ from orchid_jax.envs import Env, make
 from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
 from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
 
-__all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "TrainConfig",
+__all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS", "TrainConfig",
            "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
            "Trainer", "make_train"]
 
@@ -34,6 +34,7 @@ CONTROLLERS = ("mlp", "pid")
 RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
 LR_SCHEDULES = ("constant", "linear")
+DESIGN_UNITS = ("si", "range")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +54,16 @@ class TrainConfig:
       gamma: discount.
       entropy_coef: entropy bonus weight.
       value_coef: critic loss weight.
-      lr_actor, lr_critic, lr_design: Adam learning rates (design in SI units per update).
+      lr_actor, lr_critic, lr_design: Adam learning rates (the design's in the units
+        ``design_units`` names, per update).
+      design_units: what the design optimizer works in. "si": Adam on the parameters in
+        their SI units, so each parameter moves about ``lr_design`` SI units per update
+        whatever its range (a 20-300 gear as far as a 0.05-0.2 m length). "range": Adam on
+        each parameter divided by the width of its bounds, so each moves about
+        ``lr_design`` times its range per update and its gradient is clipped in those units
+        (docs/design.md section 2, "Design units"). :meth:`for_env` takes the system's
+        choice (``Env.design_units``); a config built directly defaults to "si", which every
+        run before the option had.
       lr_schedule: "constant", or "linear": every group's step is scaled by a factor that
         falls linearly from 1 at the first update to 0 after the last (PPO's annealing).
       clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
@@ -78,6 +88,7 @@ class TrainConfig:
     lr_critic: float = 1e-3
     lr_design: float = 3e-3
     lr_schedule: str = "constant"
+    design_units: str = "si"
     clip_actor: float = 1.0
     clip_critic: float = 10.0
     clip_design: float = 1.0
@@ -91,7 +102,8 @@ class TrainConfig:
         from orchid_jax.envs import env_class
         system = env_class(self.env)  # ValueError naming the valid systems
         for field, allowed in (("controller", CONTROLLERS), ("method", METHODS),
-                               ("estimator", ESTIMATORS), ("lr_schedule", LR_SCHEDULES)):
+                               ("estimator", ESTIMATORS), ("lr_schedule", LR_SCHEDULES),
+                               ("design_units", DESIGN_UNITS)):
             if getattr(self, field) not in allowed:
                 raise ValueError(f"{field} must be one of {', '.join(allowed)}; "
                                  f"got {getattr(self, field)!r}")
@@ -177,10 +189,18 @@ def _group(clip: float, lr: float) -> optax.GradientTransformation:
                        optax.inject_hyperparams(optax.adam)(learning_rate=lr))
 
 
+def _scale_by(factor: jax.Array) -> optax.GradientTransformation:
+    """Multiply updates elementwise by a constant array (no state)."""
+    return optax.stateless(lambda updates, params=None: jax.tree.map(
+        lambda u: u * factor.astype(u.dtype), updates))
+
+
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     """One optax transformation for actor, critic and design, each with its own lr and clip.
 
     Method "fixed" gives the design ``optax.set_to_zero()``: it never moves. With
+    ``design_units="range"`` the design's gradient is scaled by each parameter's range
+    before clipping and Adam, and its update by the range after them. With
     ``lr_schedule="linear"`` each group's update is scaled by ``1 - u / num_updates`` at update
     u (the constant schedule adds nothing to the state, so its checkpoints stay as they were).
     """
@@ -191,8 +211,17 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
                 optax.linear_schedule(1.0, 0.0, cfg.num_updates)))
         return g
 
-    design = optax.set_to_zero() if cfg.method == "fixed" else group(cfg.clip_design,
-                                                                     cfg.lr_design)
+    if cfg.method == "fixed":
+        design = optax.set_to_zero()
+    elif cfg.design_units == "range":
+        space = make(cfg.env).design_space
+        width = jnp.asarray(space.upper - space.lower, jnp.float32)
+        # Adam on w / width: the gradient in those units is g * width, and a step of the
+        # normalised parameter is a step of width times as many SI units.
+        design = optax.chain(_scale_by(width), group(cfg.clip_design, cfg.lr_design),
+                             _scale_by(width))
+    else:
+        design = group(cfg.clip_design, cfg.lr_design)
     return optax.partition(
         {"actor": group(cfg.clip_actor, cfg.lr_actor),
          "critic": group(cfg.clip_critic, cfg.lr_critic),
