@@ -33,7 +33,8 @@ first) for workers on one or many machines, under ``<study-name>seed<k>``. ``--r
 continues: trials that finished are kept (never re-run); a trial whose worker died (by pid
 for the journal, by Optuna's heartbeat for a database) is failed (``outcome=abandoned``)
 and queued again by Optuna's ``RetryHeartbeatStaleTrialCallback``, so the next ask re-runs
-the same design with the same key; an interrupted worker (Ctrl-C) fails its own running
+the same design with the same key (a trial lost inside ask, before its design was sampled,
+is retried with a freshly sampled one); an interrupted worker (Ctrl-C) fails its own running
 trials before it exits. A trial counts toward the budget when it is COMPLETE, or FAIL
 because its score was not finite (``outcome=nonfinite``). Several workers share the
 studies (the first with ``--out DIR``, later ones with ``--resume DIR``, or with a database

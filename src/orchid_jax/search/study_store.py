@@ -12,9 +12,23 @@ Two kinds of storage:
   inside ``Study.optimize``; the search uses ask/tell, so :meth:`Storage.beating` records
   them for the trials being trained.
 
-Either way a failed-and-retried trial is re-run with the same design (Optuna copies its
-parameters into a WAITING trial, which the next ``ask`` takes) and its original number
-(:func:`key_number`), so the retry trains exactly what the lost trial would have.
+Either way a lost trial is failed (``outcome=abandoned``) and queued again exactly once per
+loss, as a WAITING trial that the next ``ask`` takes, with its original's number
+(:func:`key_number`, which picks the training key). What the retry trains depends on the
+instant the worker died, and the promise is:
+
+* **killed after its design was sampled** (``ask`` had returned and :meth:`Storage.asked`
+  marked the trial ``DESIGN_RECORDED``: the normal case, a worker dying while it trains):
+  the retry re-runs the same design with the same key, exactly what the lost trial would
+  have trained (Optuna copies the parameters into the retry).
+* **killed before its design was sampled** (inside Optuna's ``ask``: the trial exists,
+  RUNNING, but none or only some of its parameters are written): there is no design to
+  re-run, so the retry gets none, and the sampler draws a whole fresh design when the retry
+  is asked (with the original's key number). Optuna's own retry would copy a partial
+  design and sample only the missing parameters, a mix no sampler proposed; the retry
+  callback here (:func:`_retry`) drops the parameters of an unmarked trial instead.
+
+Either way the study ends with exactly its budget of complete trials.
 
 What Optuna cannot do at all is ask a *budget* atomically: two workers that count the
 finished trials and ask at the same moment would ask too many. Asking is serialised by
@@ -28,6 +42,7 @@ hide it, and errors that name the URL are re-raised with it hidden.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import datetime
 import fcntl
@@ -51,6 +66,10 @@ HEARTBEAT_S = 10
 GRACE_FACTOR = 3
 #: what a lost trial is failed with (``outcome`` user attribute) where it can be set.
 ABANDONED = "abandoned"
+#: system attribute of a trial whose design was completely sampled and written (set by
+#: :meth:`Storage.asked` once Optuna's ``ask`` has returned); a lost trial without it is
+#: retried with a freshly sampled design.
+DESIGN_RECORDED = "orchid_jax:design_recorded"
 
 def redact(url: str) -> str:
     """``url`` with its password (if any) replaced by ``***``."""
@@ -252,9 +271,11 @@ class Storage:
             self.optuna.record_heartbeat(trial_id)
 
     def asked(self, trials) -> None:
-        """Record the first heartbeat of freshly asked trials (lock still held)."""
-        if self.is_database:
-            for t in trials:
+        """Mark freshly asked trials ``DESIGN_RECORDED`` (their design is complete: a retry
+        re-runs it) and record their first heartbeat (lock still held)."""
+        for t in trials:
+            t.storage.set_trial_system_attr(t._trial_id, DESIGN_RECORDED, True)
+            if self.is_database:
                 self.optuna.record_heartbeat(t._trial_id)
 
     @contextlib.contextmanager
@@ -288,12 +309,21 @@ class Storage:
 
 
 def _retry():
-    """Optuna's callback that queues a lost trial again (same parameters, WAITING)."""
+    """The callback that queues a lost trial again (WAITING): Optuna's, which copies the
+    trial's parameters, except that a trial not marked ``DESIGN_RECORDED`` (its worker died
+    inside ``ask``) is queued without parameters, so that its retry samples a whole design."""
     from optuna.storages import RetryHeartbeatStaleTrialCallback
+
+    class Retry(RetryHeartbeatStaleTrialCallback):
+        def __call__(self, study, trial) -> None:
+            if not trial.system_attrs.get(DESIGN_RECORDED):
+                trial = copy.deepcopy(trial)
+                trial.params, trial.distributions = {}, {}
+            super().__call__(study, trial)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return RetryHeartbeatStaleTrialCallback(max_retry=None)
+        return Retry(max_retry=None)
 
 
 def _first_line(e: BaseException) -> str:
