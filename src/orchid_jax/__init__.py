@@ -20,7 +20,7 @@ True
 
 Your own system is a subclass of :class:`Env` in your module: ``orchid_jax.make(
 "my_module:MyRobot")`` (``--env my_module:MyRobot`` on the command line), or name it with
-``orchid_jax.register("my_robot", MyRobot)`` (README, "Co-design your own robot").
+``orchid_jax.register("my_robot", MyRobot)`` (docs/own-robot.md).
 
 Training is a pure function of a key; ``jax.jit(train)(key)`` compiles and runs it, and
 ``jax.jit(jax.vmap(train))(keys)`` is a seed sweep:

@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "search over designs (default: orchid)")
     p.add_argument("--estimator", default=None, choices=ESTIMATORS,
                    help="design-gradient estimator (default: the system's tuned default, "
-                        "see README)")
+                        "see docs/library.md)")
     p.add_argument("--seeds", type=_positive_int, default=1,
                    help="number of seeds, trained together in one vmapped program (default: 1)")
     p.add_argument("--seed", type=int, default=0, help="base seed; seed k uses "

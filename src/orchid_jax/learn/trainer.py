@@ -29,7 +29,7 @@ __all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "T
            "Trainer", "make_train"]
 
 CONTROLLERS = ("mlp", "pid")
-#: The default design-gradient estimator (see README and results/gradient_check.md for the
+#: The default design-gradient estimator (see docs/library.md and results/gradient_check.md for the
 #: measurement behind the choice).
 RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
