@@ -28,33 +28,57 @@ TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
+    """The tiny run's directory, its argv, and the frame count of each video it wrote."""
     out = tmp_path_factory.mktemp("run")
     argv = [*TINY, "--out", str(out), "--render", "--quiet"]
-    with pytest.raises(SystemExit) as e:
+    frames, real = {}, render._write_video
+
+    def counting(images, path, fps):
+        written = real(images, path, fps)
+        frames[written.name] = len(images)
+        return written
+
+    with pytest.MonkeyPatch.context() as mp, pytest.raises(SystemExit) as e:
+        mp.setattr(render, "_write_video", counting)
         train_cli.main(argv)
     assert e.value.code == 0
-    return out, argv
+    return out, argv, frames
 
 
 def test_main_records_the_argv_it_was_given(run):
-    out, argv = run
+    out, argv, _ = run
     assert json.loads((out / "config.json").read_text())["argv"] == argv
 
 
-def test_render_flag_writes_pictures_and_videos(run):
-    out, _ = run
+def test_render_flag_writes_pictures_and_mp4_videos(run):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the render extra "
+                                         "(pip install 'orchid_jax[render]') writes MP4")
+    out, _, frames = run
     r = out / "render"
     pngs = [mpimg.imread(r / n) for n in ("default.png", "design_seed0.png", "design_seed1.png")]
     assert len({p.shape for p in pngs}) == 1  # same camera, same size
     for s in (0, 1):
-        videos = [p for p in r.glob(f"rollout_seed{s}.*") if p.suffix in (".mp4", ".gif")]
-        assert len(videos) == 1 and videos[0].stat().st_size > 1000
-    gif = r / "rollout_seed0.gif"
-    if gif.exists():
-        from PIL import Image
-        with Image.open(gif) as im:
-            frames = [np.asarray(im.seek(i) or im.convert("RGB")) for i in range(im.n_frames)]
-        assert len(frames) >= 2 and np.abs(frames[0].astype(int) - frames[-1]).max() > 0
+        assert [p.name for p in r.glob(f"rollout_seed{s}.*")] == [f"rollout_seed{s}.mp4"]
+        video = r / f"rollout_seed{s}.mp4"
+        assert frames[video.name] >= 2
+        assert imageio_ffmpeg.count_frames_and_secs(str(video))[0] == frames[video.name]
+    reader = imageio_ffmpeg.read_frames(str(r / "rollout_seed0.mp4"))
+    meta = next(reader)
+    w, h = meta["size"]
+    images = [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
+    assert (w, h) == (320, 240) and len(images) == frames["rollout_seed0.mp4"]
+    assert np.abs(images[0].astype(int) - images[-1]).max() > 0  # it moves
+
+
+def test_gif_where_no_ffmpeg_is_found(tmp_path, monkeypatch):
+    from PIL import Image
+
+    monkeypatch.setattr(render, "_ffmpeg", lambda: None)
+    images = [np.full((24, 32, 3), 40 * i, np.uint8) for i in range(3)]
+    path = render._write_video(images, tmp_path / "v.mp4", fps=10)
+    assert path.name == "v.gif"
+    with Image.open(path) as im:
+        assert im.n_frames == 3
 
 
 def _pole_height(image):
@@ -77,7 +101,7 @@ def test_pictures_show_the_pole_length_at_one_scale():
 
 
 def test_curves_plot_every_seed_and_design_parameter(run):
-    out, _ = run
+    out, _, _ = run
     assert mpimg.imread(out / "curves.png").ndim == 3
     fig = plots.curves_figure(out)
     ret_ax, *design_axes = fig.axes

@@ -10,6 +10,8 @@ progress line, from which ``--resume DIR`` continues a killed run; see
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import pathlib
 import sys
 
@@ -80,6 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--render", action="store_true",
                    help="at the end, write pictures of the designs and videos of the final "
                         "policies into <out>/render/ (as python -m orchid_jax.render)")
+    w = p.add_argument_group("watching a run (see orchid_jax.runs.watch)")
+    w.add_argument("--logdir", default=None, metavar="DIR",
+                   help="also write TensorBoard event files into DIR/seed<k>/ (returns, "
+                        "design, gradient norms, losses, env steps/s; a search: each trial); "
+                        "open with `tensorboard --logdir DIR`. Needs pip install "
+                        "'orchid_jax[tensorboard]'")
+    w.add_argument("--wandb", default=None, metavar="PROJECT",
+                   help="also log to the Weights & Biases project PROJECT (WANDB_MODE=offline: "
+                        "into <out>/wandb/ for `wandb sync`). Needs pip install "
+                        "'orchid_jax[wandb]'")
     d = p.add_argument_group("devices and hosts (see orchid_jax.runs.hosts)")
     d.add_argument("--devices", type=_positive_int, default=None,
                    help="split the seeds (for cmaes/random: each batch of candidates) over N "
@@ -205,12 +217,18 @@ def _main(parser, run, argv, interrupted: str):
 def _run(args, argv) -> int:
     from orchid_jax.runs import hosts
 
+    _require_watch_extras(args)
     hosts.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.resume:
         from orchid_jax.runs import checkpoint
 
         setup_compilation_cache()
-        code = checkpoint.resume_cli(args, argv)
+        saved = checkpoint.read_config(args.resume)
+        with _watching(args, args.resume, True, "search" in saved, saved) as watch:
+            code = checkpoint.resume_cli(args, argv, progress_fn=watch,
+                                         trial_fn=watch and watch.trial)
+            if watch is not None:
+                watch.exit_code = code
         if code == 0 and args.render:
             from orchid_jax.viz.render import render_run
 
@@ -233,21 +251,61 @@ def _run(args, argv) -> int:
         from orchid_jax.viz.render import gl_backend
 
         gl_backend()  # no OpenGL: say so before training, not after
-    if args.method in ("cmaes", "random"):
-        from orchid_jax.search import baselines
+    search = args.method in ("cmaes", "random")
+    with _watching(args, out, False, search, dict(
+            dataclasses.asdict(cfg), method=args.method, argv=list(argv))) as watch:
+        if search:
+            from orchid_jax.search import baselines
 
-        code = baselines.run_cli(args, cfg, out, argv)
-    else:
-        from orchid_jax.runs.runner import run_training
+            code = baselines.run_cli(args, cfg, out, argv, trial_fn=watch and watch.trial)
+        else:
+            from orchid_jax.runs.runner import run_training
 
-        code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
-                            design_init=design_init, progress_every=args.progress_every,
-                            quiet=args.quiet, argv=argv, devices=args.devices)
+            code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
+                                design_init=design_init, progress_every=args.progress_every,
+                                quiet=args.quiet, argv=argv, devices=args.devices,
+                                progress_fn=watch)
+        if watch is not None:
+            watch.exit_code = code
     if code == 0 and args.render:
         from orchid_jax.viz.render import render_run
 
         render_run(out, quiet=args.quiet)
     return code
+
+
+def _require_watch_extras(args) -> None:
+    """--logdir/--wandb without their package: one line, before anything is made."""
+    from orchid_jax.runs import watch
+
+    for flag, extra in (("--logdir", "tensorboard"), ("--wandb", "wandb")):
+        if getattr(args, flag[2:]) is not None:
+            try:
+                watch.require(extra)
+            except watch.MissingExtra as e:
+                raise ValueError(f"{flag}: {e}") from None
+
+
+@contextlib.contextmanager
+def _watching(args, out, resume: bool, search: bool, config: dict):
+    """The run's TensorBoard/W&B sinks (None without any; process 0 only), closed after."""
+    from orchid_jax.runs import hosts, watch
+
+    if not hosts.is_writer():
+        yield None
+        return
+    try:
+        w = watch.open_watch(out, args.logdir, args.wandb, resume=resume, search=search,
+                             config=config)
+    except watch.MissingExtra as e:  # named by the watch.json of the run resumed
+        raise ValueError(f"--resume {out}: {e}") from None
+    if w is None:
+        yield None
+        return
+    try:
+        yield w
+    finally:
+        w.close()
 
 
 # ----------------------------------------------------------------------------- gradient check

@@ -152,14 +152,15 @@ def read_config(out) -> dict:
         raise ValueError(f"--resume {out}: {path} is corrupt") from None
 
 
-def resume_cli(args, argv=()) -> int:
-    """``--resume DIR``: continue the run in DIR, of whichever method its config.json names."""
+def resume_cli(args, argv=(), progress_fn=None, trial_fn=None) -> int:
+    """``--resume DIR``: continue the run in DIR, of whichever method its config.json names
+    (``progress_fn``/``trial_fn``: the callbacks of a training run/a search)."""
     out = pathlib.Path(args.resume)
     saved = read_config(out)
     if "search" in saved:
         from orchid_jax.search import baselines
 
-        return baselines.run_cli(args, None, out, argv)
+        return baselines.run_cli(args, None, out, argv, trial_fn=trial_fn)
     from orchid_jax.runs.runner import run_training
 
     try:
@@ -174,4 +175,4 @@ def resume_cli(args, argv=()) -> int:
     return run_training(cfg, out, seeds=seeds, base_seed=base_seed, design_init=design_init,
                         progress_every=int(saved.get("progress_every", 20)), quiet=args.quiet,
                         argv=saved.get("argv", []), resume=True,
-                        devices=getattr(args, "devices", None))
+                        devices=getattr(args, "devices", None), progress_fn=progress_fn)

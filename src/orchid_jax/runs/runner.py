@@ -18,6 +18,8 @@ import numpy as np
 
 from orchid_jax.runs import checkpoint
 from orchid_jax.runs import hosts
+from orchid_jax.runs import metrics_log
+from orchid_jax.runs import progress
 from orchid_jax.runs import rundir
 from orchid_jax.viz import plots
 from orchid_jax.compile import program_store
@@ -54,7 +56,8 @@ def first_solved(curve: np.ndarray, threshold: float):
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                  design_init=None, progress_every: int = 20, quiet: bool = False,
                  argv=(), extra_summary=None, resume: bool = False,
-                 devices: Optional[int] = None) -> int:
+                 devices: Optional[int] = None,
+                 progress_fn: Optional[progress.ProgressFn] = None) -> int:
     """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
 
     Args:
@@ -63,6 +66,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
       devices: split the seeds over this many devices (None: all JAX sees, see
         :func:`orchid_jax.runs.hosts.device_count`); with several processes, each trains
         its share and process 0 writes the files.
+      progress_fn: called as ``progress_fn(env_steps, metrics, designs)`` for every update
+        and after the final evaluation (see :mod:`orchid_jax.runs.progress`), before the
+        chunk's checkpoint is saved; on process 0 only.
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
@@ -137,8 +143,11 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     names = list(space.names)
     header = ["seed", "update", "env_steps", "episode_return", "episodes", *names,
               *LOSS_COLUMNS]
-    rows: list[list] = checkpoint.metrics_rows(out / "metrics.csv", header, done) \
-        if resume else []
+    rows: list[list] = []
+    if writer and resume:  # drop what a killed run appended after its checkpoint
+        rows = metrics_log.cut(out / "metrics.csv", header, done)
+    elif writer:
+        metrics_log.start(out / "metrics.csv", header)
     curves = np.full((seeds, n_up), np.nan)
     for r in rows:
         curves[r[0], r[1] - 1] = float(r[3] or "nan")
@@ -157,6 +166,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         stop_at = clen
         if bad.any():
             stop_at = int(np.nonzero(bad.any(axis=0))[0][0])
+        rows = []
         for s in range(seeds):
             for i in range(stop_at):
                 u = c * clen + i
@@ -166,8 +176,10 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                              *map(float, m["design"][s, i]),
                              *(float(m[k][s, i]) for k in LOSS_COLUMNS)])
         if writer:
-            rundir.atomic_write_csv(out / "metrics.csv", header,
-                                sorted(rows, key=lambda r: (r[1], r[0])))
+            metrics_log.append(out / "metrics.csv", sorted(rows, key=lambda r: (r[1], r[0])))
+            if progress_fn is not None:
+                progress.report_updates(progress_fn, m, c * clen, stop_at, names, LOSS_COLUMNS,
+                                        seeds * clen * cfg.steps_per_update / chunk_times[-1])
         save(good_ts if bad.any() else ts)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
@@ -205,6 +217,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         rundir.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
+    if progress_fn is not None:
+        progress.report_eval(progress_fn, n_up * cfg.steps_per_update, returns.mean(axis=1),
+                             final, names)
     solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
     wall = time.perf_counter() - t_start
     summary = dict(

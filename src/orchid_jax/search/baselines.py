@@ -277,6 +277,7 @@ class _Search:
         self.c0 = compile_seconds()
         self.batches = 0
         self.extra_summary: dict = {}
+        self.trial_fn = None  # called for each trial this worker tells (run_search's)
         self.extra_env_steps = np.zeros(search.seeds, np.int64)
         self.studies = []
         for k in range(search.seeds):
@@ -427,6 +428,9 @@ class _Search:
                     t.set_user_attr("outcome", "nonfinite")
                     self.studies[k].tell(t, state=TrialState.FAIL)
                 told.add((k, t.number))
+                if self.trial_fn is not None:
+                    self.trial_fn(k, t.number, dict(score=score, env_steps=self.steps_per_trial),
+                                  dict(zip(self.space.names, res.design[i].astype(float))))
         except BaseException:
             for k, trials in enumerate(asked):
                 _fail_mine(self.studies[k], [t for t in trials if (k, t.number) not in told],
@@ -741,7 +745,7 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
                extra_summary: Optional[dict] = None, storage: Optional[str] = None,
                study_name: Optional[str] = None,
                heartbeat_s: int = study_store.HEARTBEAT_S,
-               devices: Optional[int] = None) -> int:
+               devices: Optional[int] = None, trial_fn=None) -> int:
     """Run (or continue, or join) a CMA-ES / random design search and write its files.
 
     Args:
@@ -764,6 +768,8 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
         the journal, ``<out's name>/`` for a database.
       heartbeat_s: seconds between heartbeats of running trials (database storage only).
       devices: split each batch of candidates over this many devices (None: all JAX sees).
+      trial_fn: called as ``trial_fn(study, trial, metrics, design)`` for each trial this
+        worker finishes (see :mod:`orchid_jax.runs.progress`).
 
     Returns:
       the exit code: 0 when this worker finished (or another worker will write the final
@@ -794,6 +800,7 @@ def run_search(cfg: TrainConfig, search: SearchConfig, out, *, resume: bool = Fa
     s = _Search(cfg, search, out, quiet=quiet, storage=store, study_name=study_name, run=run,
                 devices=devices)
     s.extra_summary = dict(extra_summary or {})
+    s.trial_fn = trial_fn
     s.log(f"[{cfg.env}/{cfg.controller}/{search.method}] {search.seeds} stud"
           f"{'y' if search.seeds == 1 else 'ies'} x {search.trials_per_study} trials "
           f"({search.generations} batches of {search.population}); each candidate trains "
@@ -826,7 +833,7 @@ def config_from_saved(out) -> tuple[TrainConfig, SearchConfig, dict]:
     return inner, SearchConfig(**saved["search"]), saved
 
 
-def run_cli(args, cfg: TrainConfig, out, argv=()) -> int:
+def run_cli(args, cfg: TrainConfig, out, argv=(), trial_fn=None) -> int:
     """``python -m orchid_jax.train --method cmaes|random`` (and ``--resume DIR``).
 
     Inner budget: ``--steps`` per candidate, default the system's tuned budget / 8;
@@ -850,7 +857,7 @@ def run_cli(args, cfg: TrainConfig, out, argv=()) -> int:
                           storage=url, study_name=saved.get("study_name"),
                           heartbeat_s=int(saved.get("heartbeat_s",
                                                     study_store.HEARTBEAT_S)),
-                          devices=getattr(args, "devices", None))
+                          devices=getattr(args, "devices", None), trial_fn=trial_fn)
     if args.method not in BASELINES:
         raise ValueError(f"--method {args.method} is not a search baseline")
     if args.design_init:
@@ -871,4 +878,4 @@ def run_cli(args, cfg: TrainConfig, out, argv=()) -> int:
     return run_search(cfg, search, out, quiet=args.quiet, argv=argv, storage=url,
                       study_name=getattr(args, "study_name", None),
                       heartbeat_s=getattr(args, "heartbeat", study_store.HEARTBEAT_S),
-                      devices=getattr(args, "devices", None))
+                      devices=getattr(args, "devices", None), trial_fn=trial_fn)
