@@ -49,7 +49,8 @@ def _rows(out):
 @pytest.fixture(scope="module", params=baselines.BASELINES)
 def finished_run(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(request.param) / "run"
-    code = _cli([*TINY, "--method", request.param, "--generations", "2", "--out", str(out)])
+    code = _cli([*TINY, "--method", request.param, "--generations", "2", "--out", str(out),
+                 "--logdir", str(out / "tb")])
     return request.param, out, code
 
 
@@ -83,6 +84,21 @@ def test_baseline_end_to_end_writes_the_documented_files(finished_run):
     tree, meta = rundir.load_checkpoint(out / "checkpoint.msgpack")
     assert meta["best_trial"] == [s["best_trial"][0]]
     assert "0" in tree["best"] and "refit" in tree
+
+
+def test_logdir_holds_each_trial_once(finished_run):
+    """--logdir: study k's TensorBoard run has each trial's score and design at its number."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    _, out, _ = finished_run
+    acc = EventAccumulator(str(out / "tb" / "seed0"))
+    acc.Reload()
+    rows = _rows(out)
+    for tag, col in (("search/score", "score"), ("design/mass", "mass")):
+        got = [(e.step, e.value) for e in acc.Scalars(tag)]
+        assert [st for st, _ in got] == [int(r["trial"]) for r in rows], tag
+        np.testing.assert_allclose([v for _, v in got], [float(r[col]) for r in rows],
+                                   rtol=1e-6, err_msg=tag)
 
 
 def test_batch_of_candidates_matches_separate_runs():
