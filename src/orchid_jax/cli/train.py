@@ -1,10 +1,12 @@
 """Command line of ``python -m orchid_jax.train``: run, show progress, write the run files.
 
 Files in ``--out`` (each written atomically): ``config.json``, ``metrics.csv`` (one row per
-update and seed), ``summary.json``, ``design_seed<k>.xml`` (the final design of seed k as
-MJCF) and ``checkpoint.msgpack`` (the whole training state of every seed, rewritten at every
-progress line, from which ``--resume DIR`` continues a killed run; see
-:mod:`orchid_jax.runs.checkpoint`).
+update and seed, appended at every progress line; see :mod:`orchid_jax.runs.metrics_log`),
+``summary.json``, ``design_seed<k>.xml`` (the final design of seed k as MJCF) and
+``checkpoint.msgpack`` (the whole training state of every seed, rewritten at every progress
+line, from which ``--resume DIR`` continues a killed run; see
+:mod:`orchid_jax.runs.checkpoint`); with ``--logdir``/``--wandb``, ``watch.json`` (the
+sinks a resume continues; see :mod:`orchid_jax.runs.watch`).
 """
 
 from __future__ import annotations
