@@ -42,8 +42,8 @@ def _eps(dtype):
     return float(jnp.finfo(dtype).eps)
 
 
-def test_list_envs_names_the_four_systems_and_the_test_system():
-    assert set(orchid_jax.list_envs()) == set(ENVS) | {"fast"}
+def test_list_envs_names_the_built_in_systems():
+    assert set(orchid_jax.list_envs()) == set(ENVS) | {"fast", "hopper", "half_cheetah"}
     for name in ENVS:
         assert orchid_jax.make(name) is orchid_jax.make(name)
 

@@ -1,4 +1,5 @@
-"""The four systems of the ORCHID paper, the trivial ``fast`` test system, and the registry
+"""The four systems of the ORCHID paper, two legged ones (Gymnasium's ``hopper`` and
+``half_cheetah``), the trivial ``fast`` test system, and the registry
 behind ``orchid_jax.make``.
 
 A system is named either by its registered name (:func:`register`; the built-in ones
@@ -15,6 +16,8 @@ from orchid_jax.envs.balancer import Balancer
 from orchid_jax.envs.base import Env, State
 from orchid_jax.envs.cartpole import CartPole
 from orchid_jax.envs.fast import Fast
+from orchid_jax.envs.half_cheetah import HalfCheetah
+from orchid_jax.envs.hopper import Hopper
 from orchid_jax.envs.mountain_car import MountainCar
 from orchid_jax.envs.pendulum import Pendulum
 
@@ -94,5 +97,5 @@ def make(name: str) -> Env:
     return _CACHE[name]
 
 
-for _cls in (CartPole, Pendulum, MountainCar, Balancer, Fast):
+for _cls in (CartPole, Pendulum, MountainCar, Balancer, Hopper, HalfCheetah, Fast):
     register(_cls.name, _cls)

@@ -1,0 +1,197 @@
+"""What the legged systems (``hopper``, ``half_cheetah``) share: Gymnasium's MuJoCo-env
+conventions, written once for any design.
+
+- **Frame skip.** One control step is ``frame_skip`` physics steps with the action held
+  (Gymnasium's ``do_simulation``); ``dt`` is ``frame_skip`` times the MJCF's timestep.
+- **Reward and termination read the physics state**, not only the observation: the forward
+  reward is the torso's x displacement over the control step divided by ``dt`` (x is not
+  observed), and the hopper's health checks the unclipped velocities. :meth:`Legged.step`
+  therefore calls :meth:`Legged.outcome` ``(prev_data, data, action)`` where the base class
+  calls ``_reward(prev_obs, obs, ...)`` and ``_terminated(obs)``; everything else (action
+  check, truncation, info) is as in :meth:`Env.step`.
+- **Reset at Gymnasium's clearance for every design.** Gymnasium starts each robot at a fixed
+  torso height, a few centimetres above the floor. Longer legs would start inside the floor
+  (the contact would throw the robot) and shorter ones in the air, so the reset adds to the
+  torso's height the change, against the default design, of the lowest point of the robot in
+  its reference pose (``qpos0``): the lowest geom starts at the default design's clearance
+  (hopper 0.04 m, half_cheetah 0.076 m). At the default design this is Gymnasium's reset.
+  The lowest point is computed in closed form from the traced model (body positions summed
+  down the tree, the geoms' fixed orientations; the models have no body rotations), so it
+  follows the design map exactly and costs a few operations.
+
+Physics. Both MJCFs set the Euler integrator, ``iterations="1"`` and ``ls_iterations="50"``:
+with more than one solver iteration MJX's constraint solver is a ``while_loop``, which reverse
+mode cannot differentiate (mujoco #2259); with one Newton iteration the constraint forces of
+a step are those of one Newton step from the warm start, and MuJoCo C and MJX compute the same
+step only when its line search has converged (with 4 line-search iterations MJX left MuJoCo C
+by up to 0.94 rad/s once a joint limit engaged; with 50, MuJoCo's default, written out here,
+they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` steps that do
+nothing once converged; under ``vmap`` every step runs, so the line search is most of a
+step's cost (benchmarks/RESULTS.md). The models have contacts, so ``Env.step`` takes
+``mjx.step`` (the lean step of ``envs/tree_step.py`` refuses contacts).
+
+Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
+ground (mujoco #1517), and they are exact only within the one-iteration solver above.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from orchid_jax.envs.base import Env, State
+
+__all__ = ["Legged", "lowest_point"]
+
+_ROUND = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE))
+
+
+def _quat_to_mat(q) -> np.ndarray:
+    m = np.zeros(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q, np.float64))
+    return m.reshape(3, 3)
+
+
+def lowest_point(sys, mj_model: mujoco.MjModel) -> jax.Array:
+    """Height [m] of the robot's lowest point in its reference pose ``qpos0``.
+
+    Args:
+      sys: the ``mjx.Model`` of a design (``env.system(v)``); its ``body_pos``, ``geom_pos``
+        and ``geom_size`` are read (traced).
+      mj_model: the compiled default model, for the static tree (parents, geom types and
+        orientations, which no design primitive changes).
+
+    Raises:
+      ValueError: when a body is rotated against its parent, a joint is away from its
+        reference at ``qpos0`` (free or ball joints) or a geom of a moving body is not a
+        capsule or sphere; the closed form covers only such models.
+    """
+    m = mj_model
+    if not np.allclose(m.body_quat, [1, 0, 0, 0], atol=0) or (m.jnt_type < 2).any():
+        raise ValueError("lowest_point needs bodies without rotations and only hinge and "
+                         "slide joints")
+    body_pos = sys.body_pos
+    world = [jnp.zeros(3, body_pos.dtype)]
+    for b in range(1, m.nbody):  # parents come before their children
+        world.append(world[int(m.body_parentid[b])] + body_pos[b])
+    lows = []
+    for g in range(m.ngeom):
+        b = int(m.geom_bodyid[g])
+        if b == 0:
+            continue  # the floor
+        if int(m.geom_type[g]) not in _ROUND:
+            raise ValueError(f"lowest_point: geom {g} is not a capsule or sphere")
+        axis_z = abs(_quat_to_mat(m.geom_quat[g])[2, 2])
+        half = sys.geom_size[g, 1] if int(m.geom_type[g]) == _ROUND[0] else 0.0
+        lows.append(world[b][2] + sys.geom_pos[g, 2] - axis_z * half - sys.geom_size[g, 0])
+    return jnp.min(jnp.stack(lows))
+
+
+class Legged(Env):
+    """A Gymnasium MuJoCo locomotion task (v5) as a co-designable system.
+
+    Subclasses set the :class:`Env` attributes, the Gymnasium constants below, ``_obs``,
+    ``_healthy`` and ``_reset_noise``.
+    """
+
+    #: physics steps per control step (Gymnasium's ``frame_skip``).
+    frame_skip: int = 1
+    forward_reward_weight: float = 1.0
+    ctrl_cost_weight: float = 0.0
+    #: reward per step while healthy (0: no health term).
+    healthy_reward: float = 0.0
+    terminate_when_unhealthy: bool = False
+    reset_noise_scale: float = 0.0
+    controllers = ("mlp",)
+    no_pid_reason = ("a legged robot's reference is a gait, not a set point; Gymnasium's "
+                     "task defines none")
+
+    def __init__(self):
+        super().__init__()
+        self.dt = float(self.model.mj_model.opt.timestep) * self.frame_skip
+        self._qpos0 = np.array(self.model.mj_model.qpos0, copy=True)
+        with jax.enable_x64(True):  # the default's clearance at full precision
+            self._lowest0 = float(lowest_point(self.model.mj_model, self.model.mj_model))
+        z = [j for j in range(self.model.mj_model.njnt) if
+             mujoco.mj_id2name(self.model.mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) == "rootz"]
+        self._rootz = int(self.model.mj_model.jnt_qposadr[z[0]])
+
+    # -- reset ----------------------------------------------------------------------------
+
+    def initial_qpos(self, sys) -> jax.Array:
+        """``qpos0`` with the torso raised (or lowered) so that the robot's lowest point is at
+        the default design's clearance (see the module docstring).
+
+        Args:
+          sys: ``env.system(v)``.
+
+        Returns:
+          shape (nq,), in the model's dtype.
+        """
+        lift = self._lowest0 - lowest_point(sys, self.model.mj_model)
+        qpos0 = jnp.asarray(self._qpos0, sys.body_pos.dtype)
+        return qpos0.at[self._rootz].add(lift)
+
+    def _reset_noise(self, key, nq, nv):
+        """(qpos noise, qvel) of Gymnasium's ``reset_model``."""
+        raise NotImplementedError
+
+    def _init_q(self, key, sys):
+        m = self.model.mj_model
+        dq, qvel = self._reset_noise(key, m.nq, m.nv)
+        return self.initial_qpos(sys) + dq, qvel
+
+    # -- step -----------------------------------------------------------------------------
+
+    def _healthy(self, data) -> jax.Array:
+        return jnp.ones((), bool)
+
+    def outcome(self, prev_data, data, action):
+        """Observation, reward and termination of one control step (Gymnasium's ``step``).
+
+        Args:
+          prev_data: the state before the step (anything with ``qpos``, ``qvel``).
+          data: the state after it.
+          action: the action, shape (action_size,) (the control cost uses it as given).
+
+        Returns:
+          (observation, reward, terminated). The reward is
+          ``forward_reward_weight * dx / dt + healthy_reward * healthy
+          - ctrl_cost_weight * |action|^2`` with dx the torso's x displacement [m] and dt
+          the control step [s].
+        """
+        obs = self._obs(data)
+        healthy = self._healthy(data)
+        x_velocity = (data.qpos[0] - prev_data.qpos[0]) / self.dt
+        reward = (self.forward_reward_weight * x_velocity
+                  + self.healthy_reward * healthy.astype(obs.dtype)
+                  - self.ctrl_cost_weight * jnp.sum(jnp.square(action)))
+        terminated = jnp.logical_and(jnp.logical_not(healthy), self.terminate_when_unhealthy)
+        return obs, reward.astype(obs.dtype), terminated
+
+    def step(self, sys, state: State, action) -> State:
+        """Advance one control step (``frame_skip`` physics steps); see :meth:`Env.step`.
+
+        Raises:
+          ValueError: when the action has the wrong shape.
+        """
+        action = jnp.asarray(action)
+        if action.shape != (self.action_size,):
+            raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
+                             f"got {action.shape}")
+        data = self._advance(sys, state.data, action)
+        obs, reward, terminated = self.outcome(state.data, data, action)
+        t = state.info["t"] + 1
+        truncated = jnp.logical_and(t >= self.episode_length, jnp.logical_not(terminated))
+        info = dict(state.info, t=t, prev_obs=state.obs)
+        return State(data=data, obs=obs, reward=reward, terminated=terminated,
+                     truncated=truncated, info=info)
+
+    def _advance(self, sys, data, action):
+        one = super()._advance
+        return jax.lax.fori_loop(0, self.frame_skip, lambda _, d: one(sys, d, action), data)
+
+    def _reward(self, prev_obs, obs, action, terminated):
+        raise NotImplementedError("legged systems compute the reward in outcome()")

@@ -1,0 +1,379 @@
+"""Gymnasium's ``Hopper-v5`` and ``HalfCheetah-v5`` and MuJoCo's compiler as the oracles of the
+legged systems, in float64 (x64 for this module only).
+
+- The MJCF is Gymnasium's: every float and integer field of our compiled default model
+  equals that of Gymnasium's env model, except the options we set (integrator, iterations,
+  ls_iterations), which are then set on Gymnasium's model for the comparisons below.
+- The task is Gymnasium's: Gymnasium's env (its ``step``: frame skip, observation, reward,
+  termination, and MuJoCo C stepping its model) and our definitions (``env.frame_skip``
+  ``mj_step`` calls of our compiled MJCF, then ``env.outcome``) agree over 300 steps of random
+  actions from Gymnasium's reset state, before and after the hopper falls; the hopper's health
+  rule agrees on states at each of its borders; our reset noise has Gymnasium's distribution
+  (two-sample Kolmogorov-Smirnov against Gymnasium's resets).
+- ``system(v)`` equals MuJoCo's compile of ``to_mjcf(v)`` and ``to_spec(v)`` field by field at
+  random designs and the box's corners; the legs stay connected (read off MuJoCo's
+  kinematics of the compiled models, not our code); our reset puts the lowest point at the
+  default's clearance at every design.
+- ``-m slow``: ``env.step`` (MJX, frame skip in a ``fori_loop``) follows MuJoCo C on
+  ``to_mjcf(v)`` at random designs, from the data ``env.reset`` builds.
+
+Tolerances. The trajectory comparisons need identical models: contact makes these robots
+chaotic (a last-bit difference in one mass grew to 1e-3 in qpos within 40 half-cheetah steps,
+and to 5e-8 in 300 hopper steps). The hopper's model equals Gymnasium's bit for bit. The
+half-cheetah's masses come from a density here and from ``settotalmass`` in Gymnasium; they,
+its inertias and centres of mass agree to 1e-15 relative (checked), and for the comparison
+Gymnasium's model takes ours (then ``mj_setConst``), after which every float field is equal.
+Both sides then run the same C arithmetic and the same float64 formulas (measured error 0);
+OBS_TOL = 1e-12 relative to max(1, |x|) leaves room for operation order in the JAX
+definitions, 20 OBS_TOL for rewards (a displacement divided by dt). Fields: 1e-10 relative,
+as in test_mujoco_oracle.py. MJX against C: 1e-8 over 100 control steps.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from typing import NamedTuple
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+import scipy.stats
+
+import orchid_jax
+from _rollout import FIELDS
+
+pytestmark = pytest.mark.usefixtures("x64_module")
+
+GYM_ID = {"hopper": "Hopper-v5", "half_cheetah": "HalfCheetah-v5"}
+STEPS = 300
+OBS_TOL = 1e-12
+FIELD_RTOL = 1e-10
+MJX_TOL = 1e-8
+MJX_STEPS = 100
+# the options our MJCFs set for reverse mode (envs/legged.py); Gymnasium's model gets them
+OPTIONS = ("integrator", "iterations", "ls_iterations")
+# the half-cheetah's masses come from a density here and from settotalmass in Gymnasium: the
+# same to the last bit or two, which contact amplifies to 1e-3 within 40 steps
+INERTIAL = ("body_mass", "body_inertia", "body_ipos", "body_iquat")
+
+
+@functools.lru_cache(maxsize=None)
+def _system(name):
+    """``jit(env.system)``, one compile per system for this module's tests."""
+    return jax.jit(orchid_jax.make(name).system)
+
+
+def legged(default=("hopper",)):
+    return [pytest.param(n, marks=() if n in default else pytest.mark.slow)
+            for n in GYM_ID]
+
+
+class Snap(NamedTuple):
+    qpos: np.ndarray
+    qvel: np.ndarray
+
+
+def _snap(d) -> Snap:
+    # copies: MuJoCo overwrites its buffers in place at the next mj_step
+    return Snap(np.array(d.qpos, copy=True), np.array(d.qvel, copy=True))
+
+
+def _gym(name, mj_model):
+    """Gymnasium's env, its model given our physics options, and our bodies' inertial
+    fields where they differ from its own by rounding only (see the module docstring)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # MuJoCo's settotalmass deprecation (half_cheetah)
+        g = gym.make(GYM_ID[name]).unwrapped
+    for k in OPTIONS:
+        setattr(g.model.opt, k, getattr(mj_model.opt, k))
+    for f in INERTIAL:
+        ours, theirs = getattr(mj_model, f), getattr(g.model, f)
+        err = (np.abs(ours - theirs) / np.maximum(1.0, np.abs(theirs))).max()
+        assert err <= 1e-15, f"{name}: {f} differs from Gymnasium's by {err:.3g}"
+        theirs[:] = ours
+    mujoco.mj_setConst(g.model, g.data)
+    return g
+
+
+def _fields(m: mujoco.MjModel, kinds="fiu") -> dict[str, np.ndarray]:
+    out = {}
+    for obj, prefix in ((m, ""), (m.opt, "opt."), (m.stat, "stat.")):
+        for k in dir(obj):
+            if k.startswith("_"):
+                continue
+            try:
+                x = getattr(obj, k)
+            except Exception:  # noqa: BLE001 (some properties raise)
+                continue
+            if isinstance(x, (int, float, np.number)) and not isinstance(x, bool):
+                x = np.asarray(x)
+            if isinstance(x, np.ndarray) and x.dtype.kind in kinds:
+                out[prefix + k] = x
+    return out
+
+
+@pytest.mark.parametrize("name", GYM_ID)
+def test_mjcf_is_gymnasiums_but_for_the_options(name):
+    env = orchid_jax.make(name)
+    ours = _fields(env.model.mj_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # MuJoCo's settotalmass deprecation (half_cheetah)
+        theirs_model = gym.make(GYM_ID[name]).unwrapped.model  # untouched
+    theirs = _fields(theirs_model)
+    changed = {"opt." + k for k in OPTIONS}
+    # Gymnasium's hopper integrates with RK4, the half-cheetah with Euler; both have MuJoCo's
+    # default 100 iterations and 50 line-search iterations
+    differ = {"opt.iterations"} | ({"opt.integrator"} if name == "hopper" else set())
+    assert {k for k in changed if not np.array_equal(ours[k], theirs[k])} == differ
+    assert ours.keys() == theirs.keys()
+    skip = changed | {"vis.global_.offwidth", "vis.global_.offheight"}
+    for k in sorted(ours.keys() - skip):
+        a, b = ours[k], theirs[k]
+        assert a.shape == b.shape, (k, a.shape, b.shape)
+        if a.size == 0:
+            continue
+        if a.dtype.kind == "f":
+            err = np.abs(a - b) / np.maximum(1.0, np.abs(b))
+            assert np.nanmax(err) <= 1e-13, f"{name}: {k} differs by {np.nanmax(err):.3g}"
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=f"{name}: {k}")
+
+
+def _actions(n, nu, seed):
+    """Random actions: uniform in [-1, 1] for the first half, then random full-torque signs
+    held for 5 steps (they drive joints into their limits and speeds past the hopper's
+    observation clip of 10, which uniform actions do not reach)."""
+    rng = np.random.default_rng(seed)
+    half = n // 2
+    signs = np.repeat(rng.choice([-1.0, 1.0], ((n - half) // 5 + 1, nu)), 5, axis=0)
+    return np.concatenate([rng.uniform(-1.0, 1.0, (half, nu)), signs[:n - half]])
+
+
+@pytest.mark.parametrize("name", legged())
+def test_task_equals_gymnasium_v5(name):
+    env = orchid_jax.make(name)
+    m = env.model.mj_model  # the default design, as MuJoCo compiles our MJCF
+    g = _gym(name, m)
+    assert g.frame_skip == env.frame_skip and g.dt == pytest.approx(env.dt, rel=1e-15)
+    obs_g, _ = g.reset(seed=3)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = g.data.qpos, g.data.qvel
+    mujoco.mj_forward(m, d)
+    outcome = jax.jit(env.outcome)
+    np.testing.assert_array_equal(np.asarray(env._obs(_snap(d))), obs_g)
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gym warns when stepping past its termination
+        for a in _actions(STEPS, env.action_size, seed=0):
+            obs_g, r_g, term_g, trunc_g, _ = g.step(a)
+            prev = _snap(d)
+            d.ctrl[:] = a
+            for _ in range(env.frame_skip):
+                mujoco.mj_step(m, d)
+            obs, r, term = outcome(prev, _snap(d), jnp.asarray(a))
+            rows.append((np.asarray(obs), obs_g, float(r), r_g, bool(term), term_g,
+                         np.abs(d.qvel).max()))
+            assert not trunc_g
+    obs, obs_g, r, r_g, term, term_g, vmax = (np.array(x) for x in zip(*rows))
+    err = (np.abs(obs - obs_g) / np.maximum(1.0, np.abs(obs_g))).max()
+    r_err = np.abs(r - r_g).max()
+    print(f"{name}: observation error {err:.3g}, reward error {r_err:.3g}")
+    assert err <= OBS_TOL, f"{name}: observation error {err:.3g}"
+    assert r_err <= 20 * OBS_TOL, f"{name}: reward error {r_err:.3g}"
+    np.testing.assert_array_equal(term, term_g)
+    # the comparison is not trivial: the robot moved, and the rules were exercised
+    assert np.abs(obs_g[:, 1]).max() > 0.3, "the torso barely turned"
+    if name == "hopper":
+        assert term_g.any() and not term_g.all(), "healthy and unhealthy steps both occur"
+        assert vmax.max() > 10.0, "no velocity reached the observation's clip"
+
+
+def test_hopper_health_rule_equals_gymnasium_at_its_borders():
+    env = orchid_jax.make("hopper")
+    g = _gym("hopper", env.model.mj_model)
+    g.reset(seed=0)
+    base_q, base_v = np.array(env.model.mj_model.qpos0), np.zeros(env.model.mj_model.nv)
+    cases = []
+    for eps in (-1e-9, 1e-9):
+        cases += [(1, 0.7 + eps, None), (2, 0.2 + eps, None), (2, -0.2 - eps, None),
+                  (4, 100 + eps, None), (3, -100 - eps, None), (None, None, (2, 100 + eps)),
+                  (None, None, (0, -100 - eps)), (None, None, (5, 100 + eps))]
+    healthy = jax.jit(env._healthy)
+    seen = set()
+    for qi, qval, vel in cases:
+        q, v = base_q.copy(), base_v.copy()
+        if qi is not None:
+            q[qi] = qval
+        if vel is not None:
+            v[vel[0]] = vel[1]
+        g.set_state(q, v)
+        ours = bool(healthy(Snap(q, v)))
+        assert ours == g.is_healthy, (qi, qval, vel, ours)
+        seen.add(ours)
+    assert seen == {True, False}
+
+
+@pytest.mark.parametrize("name", legged())
+def test_reset_distribution_equals_gymnasium(name):
+    env = orchid_jax.make(name)
+    g = gym.make(GYM_ID[name]).unwrapped
+    n = 2000
+    theirs = []
+    for seed in range(n):
+        g.reset(seed=seed)
+        theirs.append(np.concatenate([g.data.qpos, g.data.qvel]))
+    theirs = np.array(theirs)
+    sys = _system(name)(jnp.asarray(env.design_space.default))
+    q, v = jax.jit(jax.vmap(env._init_q, in_axes=(0, None)))(
+        jax.random.split(jax.random.PRNGKey(0), n), sys)
+    ours = np.concatenate([np.asarray(q), np.asarray(v)], axis=1)
+    for k in range(ours.shape[1]):
+        p = scipy.stats.ks_2samp(ours[:, k], theirs[:, k]).pvalue
+        assert p > 1e-4, f"{name}: state entry {k}: KS p-value {p:.2g}"
+    # the test can tell: noise 50 % wider, in a position and in a velocity, is refused
+    for k in (0, ours.shape[1] - 1):
+        wide = ours[:, k] + 0.5 * (ours[:, k] - theirs[:, k].mean())
+        assert scipy.stats.ks_2samp(wide, theirs[:, k]).pvalue < 1e-4
+
+
+def _designs(space, n_random, seed):
+    rng = np.random.default_rng(seed)
+    return [space.lower, space.upper] + [rng.uniform(space.lower, space.upper)
+                                         for _ in range(n_random)]
+
+
+@pytest.mark.parametrize("name", legged())
+def test_system_equals_mujoco_compile_of_to_mjcf(name):
+    env = orchid_jax.make(name)
+    system = _system(name)
+    for v in _designs(env.design_space, 3, seed=1):
+        sys = system(jnp.asarray(v))
+        for label, mj in (("to_mjcf", mujoco.MjModel.from_xml_string(env.to_mjcf(v))),
+                          ("to_spec", env.model.to_spec(v).compile())):
+            for f in FIELDS:
+                a, b = np.asarray(getattr(sys, f), np.float64), np.asarray(getattr(mj, f))
+                assert a.shape == b.shape, (f, a.shape, b.shape)
+                if a.size:
+                    err = (np.abs(a - b) / np.maximum(1.0, np.abs(b))).max()
+                    assert err <= FIELD_RTOL, f"{name} v={v} ({label}): {f} off by {err:.3g}"
+    lo, hi = (mujoco.MjModel.from_xml_string(env.to_mjcf(x))
+              for x in (env.design_space.lower, env.design_space.upper))
+    assert (hi.body_mass[2:] > 1.2 * lo.body_mass[2:]).sum() >= 3, "masses follow lengths"
+
+
+def _segments(m):
+    """(body, its joint, its capsule) of every body with one hinge and one capsule."""
+    out = []
+    for b in range(1, m.nbody):
+        j = np.nonzero(m.jnt_bodyid == b)[0]
+        gs = np.nonzero(m.geom_bodyid == b)[0]
+        if len(j) == 1 and len(gs) == 1 and m.jnt_type[j[0]] == mujoco.mjtJoint.mjJNT_HINGE:
+            out.append((b, int(j[0]), int(gs[0])))
+    return out
+
+
+def _child_offsets(m, qpos):
+    """Per segment with a child segment: the child's joint anchor minus the far end (from
+    the segment's own joint) of the segment's capsule axis, world frame, at ``qpos``."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    out = []
+    for b, j, g in _segments(m):
+        axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+        ends = np.array([d.geom_xpos[g] + axis, d.geom_xpos[g] - axis])
+        far = ends[np.argmax(np.linalg.norm(ends - d.xanchor[j], axis=1))]
+        out += [d.xanchor[jc] - far for c, jc, _ in _segments(m) if m.body_parentid[c] == b]
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", GYM_ID)
+def test_legs_stay_connected(name):
+    """Read off MuJoCo's kinematics of the compiled designs in random poses: the next
+    segment's joint keeps its place against the end of the segment above (no design rotates
+    a body, so at equal joint angles the world-frame offset is design-independent); for the
+    hopper the offset is zero: each joint sits on the end of the capsule above."""
+    env = orchid_jax.make(name)
+    rng = np.random.default_rng(2)
+    m0 = env.model.mj_model
+    qpos = m0.qpos0 + rng.uniform(-0.5, 0.5, (3, m0.nq))
+    ref = [_child_offsets(m0, q) for q in qpos]
+    assert len(ref[0]) == (2 if name == "hopper" else 4)
+    if name == "hopper":
+        assert max(np.abs(r).max() for r in ref) < 1e-12
+    moved = 0.0
+    for v in _designs(env.design_space, 2, seed=5):
+        m = mujoco.MjModel.from_xml_string(env.to_mjcf(v))
+        for q, r0 in zip(qpos, ref):
+            np.testing.assert_allclose(_child_offsets(m, q), r0, rtol=0, atol=1e-12)
+        moved = max(moved, np.abs(m.body_pos - m0.body_pos).max())
+    assert moved > 0.05, "the designs did not move the joints"
+
+
+@pytest.mark.parametrize("name", legged())
+def test_reset_keeps_the_default_clearance(name):
+    """At every design the reset pose's lowest point (MuJoCo's kinematics of the compiled
+    design, capsules' lowest points from geom_xpos/xmat) is where the default design's is."""
+    env = orchid_jax.make(name)
+
+    def lowest(m, qpos):
+        d = mujoco.MjData(m)
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(m, d)
+        return min(d.geom_xpos[g][2] - abs(d.geom_xmat[g][8]) * m.geom_size[g, 1]
+                   - m.geom_size[g, 0] for g in range(m.ngeom) if m.geom_bodyid[g] > 0)
+
+    want = lowest(env.model.mj_model, env.model.mj_model.qpos0)
+    def initial(v):  # a few operations on the jitted system's fields, run eagerly
+        return env.initial_qpos(_system(name)(v))
+
+    heights = []
+    for v in [env.design_space.default] + _designs(env.design_space, 2, seed=6):
+        m = mujoco.MjModel.from_xml_string(env.to_mjcf(v))
+        q = np.asarray(initial(jnp.asarray(v)))
+        assert lowest(m, q) == pytest.approx(want, abs=1e-12)
+        assert lowest(m, m.qpos0) != pytest.approx(want, abs=1e-3) or v is env.design_space.default
+        heights.append(q)
+    np.testing.assert_allclose(heights[0], env.model.mj_model.qpos0, rtol=0, atol=1e-15)
+
+
+@pytest.mark.slow  # compiles an MJX rollout of a contact model (about a minute per system)
+@pytest.mark.parametrize("name", GYM_ID)
+def test_mjx_step_follows_mj_step(name):
+    env = orchid_jax.make(name)
+
+    @jax.jit
+    def rollout(v, key, actions):
+        sys = env.system(v)
+        state = env.reset(sys, key)
+
+        def body(s, a):
+            s = env.step(sys, s, a)
+            return s, (s.data.qpos, s.data.qvel, s.reward, s.terminated)
+
+        return state.data.qpos, state.data.qvel, jax.lax.scan(body, state, actions)[1]
+
+    rng = np.random.default_rng(4)
+    for i, v in enumerate(_designs(env.design_space, 1, seed=7)):
+        actions = _actions(MJX_STEPS, env.action_size, seed=i)
+        q0, v0, (q, qd, r, term) = rollout(jnp.asarray(v), jax.random.PRNGKey(i),
+                                           jnp.asarray(actions))
+        m = mujoco.MjModel.from_xml_string(env.to_mjcf(v))
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = np.asarray(q0), np.asarray(v0)
+        mujoco.mj_forward(m, d)
+        qs, vs = [], []
+        for a in actions:
+            d.ctrl[:] = a
+            for _ in range(env.frame_skip):
+                mujoco.mj_step(m, d)
+            qs.append(np.array(d.qpos, copy=True))
+            vs.append(np.array(d.qvel, copy=True))
+        err = max(np.abs(np.asarray(q) - np.array(qs)).max(),
+                  np.abs(np.asarray(qd) - np.array(vs)).max())
+        assert err <= MJX_TOL, f"{name} v={v}: MJX left MuJoCo C by {err:.3g}"
+        assert np.abs(np.array(qs) - np.asarray(q0)).max() > 0.1, "the robot barely moved"
