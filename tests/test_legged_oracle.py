@@ -26,7 +26,9 @@ Gymnasium's model takes ours (then ``mj_setConst``), after which every float fie
 Both sides then run the same C arithmetic and the same float64 formulas (measured error 0);
 OBS_TOL = 1e-12 relative to max(1, |x|) leaves room for operation order in the JAX
 definitions, 20 OBS_TOL for rewards (a displacement divided by dt). Fields: 1e-10 relative,
-as in test_mujoco_oracle.py. MJX against C: 1e-8 over 100 control steps.
+as in test_mujoco_oracle.py. MJX against C: 1e-8 plus CHAOS_GAIN times MuJoCo C's own spread
+(see there) over 100 control steps; the hopper stays within 1e-8 throughout (measured 3e-14
+to 3e-13).
 """
 
 from __future__ import annotations
@@ -54,6 +56,11 @@ OBS_TOL = 1e-12
 FIELD_RTOL = 1e-10
 MJX_TOL = 1e-8
 MJX_STEPS = 100
+# contact makes the half-cheetah chaotic: MuJoCo C run twice, one initial velocity changed by
+# 1e-14, parts by 1e-9 after 10 control steps and 1e-3 after 20 (measured), and MJX against C
+# tracks that spread within a factor of 4; 100 leaves room while a modelling error (a mass
+# off by 1e-6, a constant stale) shows within the first steps, while the spread is < 1e-12
+CHAOS_GAIN = 100.0
 # the options our MJCFs set for reverse mode (envs/legged.py); Gymnasium's model gets them
 OPTIONS = ("integrator", "iterations", "ls_iterations")
 # the half-cheetah's masses come from a density here and from settotalmass in Gymnasium: the
@@ -61,10 +68,23 @@ OPTIONS = ("integrator", "iterations", "ls_iterations")
 INERTIAL = ("body_mass", "body_inertia", "body_ipos", "body_iquat")
 
 
+@pytest.fixture(autouse=True)
+def _mujoco_log_elsewhere(tmp_path, monkeypatch):
+    """MuJoCo writes its warnings (settotalmass, in Gymnasium's half-cheetah) to
+    MUJOCO_LOG.TXT in the working directory; keep it out of the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 @functools.lru_cache(maxsize=None)
-def _system(name):
-    """``jit(env.system)``, one compile per system for this module's tests."""
-    return jax.jit(orchid_jax.make(name).system)
+def _system(name, constants=True):
+    """``jit(env.model.system)``, one compile per system and setting for this module.
+    Without the ``mj_setConst`` constants it compiles in ~3 s instead of ~25 s (cold, 2 shared
+    cores), so the default suite uses that where the constants are not read."""
+    env = orchid_jax.make(name)
+    return jax.jit(lambda v: env.model.system(v, constants=constants))
+
+
+CONSTANTS = ("dof_invweight0", "body_invweight0", "tendon_invweight0", "dof_M0", "actuator_acc0")
 
 
 def legged(default=("hopper",)):
@@ -198,7 +218,7 @@ def test_hopper_health_rule_equals_gymnasium_at_its_borders():
     g.reset(seed=0)
     base_q, base_v = np.array(env.model.mj_model.qpos0), np.zeros(env.model.mj_model.nv)
     cases = []
-    for eps in (-1e-9, 1e-9):
+    for eps in (-1e-9, 0.0, 1e-9):
         cases += [(1, 0.7 + eps, None), (2, 0.2 + eps, None), (2, -0.2 - eps, None),
                   (4, 100 + eps, None), (3, -100 - eps, None), (None, None, (2, 100 + eps)),
                   (None, None, (0, -100 - eps)), (None, None, (5, 100 + eps))]
@@ -227,7 +247,7 @@ def test_reset_distribution_equals_gymnasium(name):
         g.reset(seed=seed)
         theirs.append(np.concatenate([g.data.qpos, g.data.qvel]))
     theirs = np.array(theirs)
-    sys = _system(name)(jnp.asarray(env.design_space.default))
+    sys = _system(name, constants=False)(jnp.asarray(env.design_space.default))
     q, v = jax.jit(jax.vmap(env._init_q, in_axes=(0, None)))(
         jax.random.split(jax.random.PRNGKey(0), n), sys)
     ours = np.concatenate([np.asarray(q), np.asarray(v)], axis=1)
@@ -246,15 +266,20 @@ def _designs(space, n_random, seed):
                                          for _ in range(n_random)]
 
 
+@pytest.mark.parametrize("constants", [
+    pytest.param(False, id="geometry"), pytest.param(True, id="constants", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("name", legged())
-def test_system_equals_mujoco_compile_of_to_mjcf(name):
+def test_system_equals_mujoco_compile_of_to_mjcf(name, constants):
+    """Every design-dependent field; the default suite leaves out the ``mj_setConst``
+    constants (``-m slow`` checks them; the slow MJX trajectory test reads them too)."""
     env = orchid_jax.make(name)
-    system = _system(name)
+    system = _system(name, constants)
+    fields = FIELDS if constants else tuple(f for f in FIELDS if f not in CONSTANTS)
     for v in _designs(env.design_space, 3, seed=1):
         sys = system(jnp.asarray(v))
         for label, mj in (("to_mjcf", mujoco.MjModel.from_xml_string(env.to_mjcf(v))),
                           ("to_spec", env.model.to_spec(v).compile())):
-            for f in FIELDS:
+            for f in fields:
                 a, b = np.asarray(getattr(sys, f), np.float64), np.asarray(getattr(mj, f))
                 assert a.shape == b.shape, (f, a.shape, b.shape)
                 if a.size:
@@ -329,7 +354,7 @@ def test_reset_keeps_the_default_clearance(name):
 
     want = lowest(env.model.mj_model, env.model.mj_model.qpos0)
     def initial(v):  # a few operations on the jitted system's fields, run eagerly
-        return env.initial_qpos(_system(name)(v))
+        return env.initial_qpos(_system(name, constants=False)(v))
 
     heights = []
     for v in [env.design_space.default] + _designs(env.design_space, 2, seed=6):
@@ -341,9 +366,29 @@ def test_reset_keeps_the_default_clearance(name):
     np.testing.assert_allclose(heights[0], env.model.mj_model.qpos0, rtol=0, atol=1e-15)
 
 
+def _c_rollout(m, qpos, qvel, actions, frame_skip):
+    """MuJoCo C: per control step (qpos, qvel) after it, and the contacts and joint-limit
+    rows seen."""
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    mujoco.mj_forward(m, d)
+    out, contacts, limits = [], 0, 0
+    for a in actions:
+        d.ctrl[:] = a
+        for _ in range(frame_skip):
+            mujoco.mj_step(m, d)
+            contacts += d.ncon
+            limits += int((d.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT).sum())
+        out.append(np.concatenate([d.qpos, d.qvel]))
+    return np.array(out), contacts, limits
+
+
 @pytest.mark.slow  # compiles an MJX rollout of a contact model (about a minute per system)
 @pytest.mark.parametrize("name", GYM_ID)
 def test_mjx_step_follows_mj_step(name):
+    """``env.step`` against ``mj_step``, with chaos measured rather than assumed away: at
+    each control step the error may be CHAOS_GAIN times what MuJoCo C itself does after a
+    1e-14 m/s change of one initial velocity (running maximum), plus MJX_TOL."""
     env = orchid_jax.make(name)
 
     @jax.jit
@@ -353,27 +398,31 @@ def test_mjx_step_follows_mj_step(name):
 
         def body(s, a):
             s = env.step(sys, s, a)
-            return s, (s.data.qpos, s.data.qvel, s.reward, s.terminated)
+            return s, jnp.concatenate([s.data.qpos, s.data.qvel])
 
         return state.data.qpos, state.data.qvel, jax.lax.scan(body, state, actions)[1]
 
-    rng = np.random.default_rng(4)
+    contacts = limits = 0
     for i, v in enumerate(_designs(env.design_space, 1, seed=7)):
         actions = _actions(MJX_STEPS, env.action_size, seed=i)
-        q0, v0, (q, qd, r, term) = rollout(jnp.asarray(v), jax.random.PRNGKey(i),
-                                           jnp.asarray(actions))
+        q0, v0, ours = (np.asarray(x) for x in rollout(jnp.asarray(v), jax.random.PRNGKey(i),
+                                                       jnp.asarray(actions)))
         m = mujoco.MjModel.from_xml_string(env.to_mjcf(v))
-        d = mujoco.MjData(m)
-        d.qpos[:], d.qvel[:] = np.asarray(q0), np.asarray(v0)
-        mujoco.mj_forward(m, d)
-        qs, vs = [], []
-        for a in actions:
-            d.ctrl[:] = a
-            for _ in range(env.frame_skip):
-                mujoco.mj_step(m, d)
-            qs.append(np.array(d.qpos, copy=True))
-            vs.append(np.array(d.qvel, copy=True))
-        err = max(np.abs(np.asarray(q) - np.array(qs)).max(),
-                  np.abs(np.asarray(qd) - np.array(vs)).max())
-        assert err <= MJX_TOL, f"{name} v={v}: MJX left MuJoCo C by {err:.3g}"
-        assert np.abs(np.array(qs) - np.asarray(q0)).max() > 0.1, "the robot barely moved"
+        c, nc, nl = _c_rollout(m, q0, v0, actions, env.frame_skip)
+        contacts, limits = contacts + nc, limits + nl
+        kicked = v0.copy()
+        kicked[0] += 1e-14
+        spread = np.maximum.accumulate(
+            np.abs(_c_rollout(m, q0, kicked, actions, env.frame_skip)[0] - c).max(axis=1))
+        err = np.abs(ours - c).max(axis=1)
+        tol = MJX_TOL + CHAOS_GAIN * spread
+        early = int(np.argmax(tol > 1e-6)) if (tol > 1e-6).any() else MJX_STEPS
+        print(f"{name} v={np.round(v, 4)}: MJX - MuJoCo C {err[:early].max():.3g} over the "
+              f"first {early} steps (tolerance 1e-6 or less), {err.max():.3g} over "
+              f"{MJX_STEPS}")
+        bad = np.nonzero(err > tol)[0]
+        assert not bad.size, (f"{name} v={v}: step {bad[0]}: MJX left MuJoCo C by "
+                              f"{err[bad[0]]:.3g} > {tol[bad[0]]:.3g}")
+        assert early >= 15, "chaos leaves the comparison without power"
+        assert np.abs(c[:, :m.nq] - q0).max() > 0.1, "the robot barely moved"
+    assert contacts and limits, "no contact or no joint limit engaged: a weak test"

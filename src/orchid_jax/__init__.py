@@ -5,7 +5,7 @@ A system, its design space and one step of its physics at a design (SI units):
 >>> import jax, jax.numpy as jnp
 >>> import orchid_jax
 >>> orchid_jax.list_envs()
-('cartpole', 'pendulum', 'mountain_car', 'balancer', 'fast')
+('cartpole', 'pendulum', 'mountain_car', 'balancer', 'hopper', 'half_cheetah', 'fast')
 >>> env = orchid_jax.make("cartpole")
 >>> env.design_space.names, env.design_space.units
 (('cart_mass', 'pole_length'), ('kg', 'm'))
