@@ -8,9 +8,11 @@ real command on the real default system.
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from orchid_jax import io
@@ -97,6 +99,11 @@ def test_nonfinite_stops_with_update_and_quantity(tmp_path):
     assert proc.returncode == 1, proc.stderr
     assert "non-finite" in proc.stderr and "update" in proc.stderr
     assert "Traceback" not in proc.stderr
+    # one message, naming the steps and the design (a finite one: the design in use)
+    lines = [l for l in proc.stderr.splitlines() if l.startswith("error:")]
+    assert len(lines) == 1 and "env steps" in lines[0], proc.stderr
+    design = re.search(r"design mass=(\S+) kg", lines[0])
+    assert design and np.isfinite(float(design.group(1))), lines[0]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "nonfinite"
     assert (tmp_path / "metrics.csv").exists() and (tmp_path / "checkpoint.msgpack").exists()

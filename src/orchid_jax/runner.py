@@ -169,9 +169,16 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             what = next((k for k in CHECK_ORDER
                          if not np.all(np.isfinite(m[k][seed, stop_at]))), "parameters")
             update = c * clen + stop_at + 1
-            msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
-                   f"up to update {update - 1} are in {out}. Lower the learning rates "
-                   f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
+            # the design the failing update's rollouts ran at: the one before its step
+            used = (m["design"][seed, stop_at - 1] if stop_at else np.asarray(space.bound(
+                jnp.asarray(distributed.to_host(good_ts.params["design"])[seed]))))
+            design_txt = ", ".join(f"{n}={float(x):.6g} {u}" for n, x, u in
+                                   zip(names, used, space.units))
+            msg = (f"update {update} (seed {seed}, env steps {(update - 1) * cfg.steps_per_update:,}"
+                   f" to {update * cfg.steps_per_update:,}, design {design_txt}): non-finite "
+                   f"{what}; run stopped. Files up to update {update - 1} are in {out}. Lower "
+                   f"the learning rates (--lr-actor/--lr-critic/--lr-design) or the window "
+                   f"(--window).")
             if writer:
                 io.atomic_write_json(out / "summary.json", dict(
                     _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
