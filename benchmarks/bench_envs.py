@@ -1,4 +1,4 @@
-"""Throughput of the four systems as jitted, vmapped MJX rollouts (float32, CPU).
+"""Throughput of the systems as jitted, vmapped MJX rollouts (float32, CPU).
 
 For each system and N parallel environments (each with its own random design inside the
 bounds, its own random initial state and random actions), one program runs ``--steps``
@@ -9,7 +9,12 @@ control steps of ``env.step`` in a ``lax.scan``:
   with respect to the designs v and the action sequences.
 
 Each system runs with ``--physics``: "mjx" (``mjx.step``) and "lean" (the lean step of
-``orchid_jax/envs/tree_step.py``, what ``env.step`` uses for these systems). For cartpole
+``orchid_jax/envs/tree_step.py``, what ``env.step`` uses for the four contact-free systems).
+The legged systems (hopper, half_cheetah: contacts, ``frame_skip`` physics steps per control
+step) run only with ``--legged`` or when named in ``--systems``, so the default invocation
+costs what it did; the lean step refuses their contacts, so they run "mjx" only (said in
+the output). A rollout loss's gradient that is not finite (MJX's contact gradients can be
+NaN, mujoco #1517) is reported. For cartpole
 the same two programs run on a hand-written pure-JAX cart-pole with the same equations
 (``handwritten_cartpole.py``), after checking that both agree over the rollout, and the
 table gives each physics' time over the hand-written one's.
@@ -23,6 +28,8 @@ Usage:
     python benchmarks/bench_envs.py                     # all systems, N = 1 64 256 1024
     python benchmarks/bench_envs.py --systems cartpole --n 1 64 --repeats 2
     python benchmarks/bench_envs.py --markdown out.md --json out.json
+    python benchmarks/bench_envs.py --systems hopper half_cheetah --n 64 --steps 16
+    python benchmarks/bench_envs.py --legged                # the four, then the legged two
 """
 
 from __future__ import annotations
@@ -44,6 +51,9 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import handwritten_cartpole as hw  # noqa: E402
 
 import orchid_jax  # noqa: E402
+from orchid_jax.envs import tree_step  # noqa: E402
+
+LEGGED = ("hopper", "half_cheetah")
 
 AGREE_TOL = 2e-5  # float32 agreement of MJX and the hand-written cart-pole (see _check)
 
@@ -97,12 +107,15 @@ def inputs(env, n, steps, seed=0):
 # ----------------------------------------------------------------------------- timing
 
 
-def measure(f, args, repeats):
-    """(compile seconds, best run seconds) of jit(f) on args."""
+def measure(f, args, repeats, out=None):
+    """(compile seconds, best run seconds) of jit(f) on args; the warm-up call's result is
+    appended to ``out`` when given."""
     t0 = time.perf_counter()
     compiled = jax.jit(f).lower(*args).compile()
     t1 = time.perf_counter()
-    jax.block_until_ready(compiled(*args))  # warm-up
+    result = jax.block_until_ready(compiled(*args))  # warm-up
+    if out is not None:
+        out.append(result)
     best = float("inf")
     for _ in range(repeats):
         t = time.perf_counter()
@@ -138,7 +151,9 @@ def check_handwritten(steps, n=64):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--systems", nargs="+",
-                   default=[n for n in orchid_jax.list_envs() if n != "fast"])
+                   default=[n for n in orchid_jax.list_envs() if n not in ("fast",) + LEGGED])
+    p.add_argument("--legged", action="store_true",
+                   help=f"also run the legged systems ({', '.join(LEGGED)}; minutes each)")
     p.add_argument("--n", nargs="+", type=int, default=[1, 64, 256, 1024])
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--repeats", type=int, default=3, help="timed calls per program (best)")
@@ -146,6 +161,8 @@ def main(argv=None):
     p.add_argument("--json", type=pathlib.Path, help="also write raw numbers here")
     p.add_argument("--physics", nargs="+", choices=("mjx", "lean"), default=["mjx", "lean"])
     a = p.parse_args(argv)
+    if a.legged:
+        a.systems += [n for n in LEGGED if n not in a.systems]
 
     start = time.perf_counter()
     meta = {
@@ -167,14 +184,23 @@ def main(argv=None):
         hand = {}
         envs = {}
         for physics in a.physics:  # a fresh instance each: physics is read once per Env
-            envs[physics] = type(orchid_jax.make(name))()
-            envs[physics].physics = physics
+            env = type(orchid_jax.make(name))()
+            why = tree_step.unsupported(env.model.mj_model)
+            if physics == "lean" and why:
+                meta.setdefault("skipped", []).append(f"{name}: no lean step ({why})")
+                print(meta["skipped"][-1], flush=True)
+                continue
+            env.physics = physics
+            envs[physics] = env
         for n in a.n:
             for physics, env in envs.items():
                 forward, backward = mjx_programs(env)
                 args = inputs(env, n, a.steps)
                 c_f, t_f = measure(forward, args, a.repeats)
-                c_b, t_b = measure(backward, args, a.repeats)
+                grads = []
+                c_b, t_b = measure(backward, args, a.repeats, out=grads)
+                if not all(bool(jnp.isfinite(g).all()) for g in grads[0]):
+                    meta.setdefault("nonfinite", []).append(f"{name} {physics} N={n}")
                 row = dict(system=name, impl=physics, n=n, fwd_sps=n * a.steps / t_f,
                            bwd_sps=n * a.steps / t_b, fwd_compile=c_f, bwd_compile=c_b,
                            fwd_run=t_f, bwd_run=t_b)
@@ -222,6 +248,10 @@ def markdown(rows, meta):
     ]
     if "handwritten_check" in meta:
         lines.append(f"- hand-written cart-pole check: {meta['handwritten_check']}")
+    for note in meta.get("skipped", []):
+        lines.append(f"- not run: {note}")
+    if meta.get("nonfinite"):
+        lines.append("- gradient not finite (NaN/inf) in: " + ", ".join(meta["nonfinite"]))
     lines += [
         "",
         "| system | impl | N | forward steps/s | fwd+bwd steps/s | compile fwd (s) "
