@@ -33,6 +33,7 @@ to 3e-13).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 from typing import NamedTuple
@@ -426,3 +427,66 @@ def test_mjx_step_follows_mj_step(name):
         assert early >= 15, "chaos leaves the comparison without power"
         assert np.abs(c[:, :m.nq] - q0).max() > 0.1, "the robot barely moved"
     assert contacts and limits, "no contact or no joint limit engaged: a weak test"
+
+
+def _holding_ratio(m, joint):
+    """Torque to hold the limb below ``joint`` with its centre of mass straight out
+    horizontally (the worst orientation), over the joint's motor gear: read off MuJoCo's
+    compiled model and its kinematics in the reference pose."""
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)
+    b = m.jnt_bodyid[j]
+    sub = [k for k in range(1, m.nbody) if k == b or b in _ancestors(m, k)]
+    mass = m.body_mass[sub].sum()
+    com = (m.body_mass[sub, None] * d.xipos[sub]).sum(axis=0) / mass
+    gear = m.actuator_gear[list(m.actuator_trnid[:, 0]).index(j), 0]
+    return -m.opt.gravity[2] * mass * np.linalg.norm(com - d.xanchor[j]) / gear
+
+
+def _ancestors(m, k):
+    out = []
+    while k:
+        k = m.body_parentid[k]
+        out.append(k)
+    return out
+
+
+@pytest.mark.parametrize("name", legged())
+def test_bounds_follow_their_reasons(name):
+    """The numbers the modules' docstrings give for their bounds, recomputed with MuJoCo."""
+    env = orchid_jax.make(name)
+    space = env.design_space
+    # the same primitives with room beyond the bounds, to compile designs just outside them
+    wide = orchid_jax.DesignableModel(env.mjcf(), [
+        dataclasses.replace(p, upper=2 * p.upper) for p in env.design_params])
+
+    def compile_(v):
+        return wide.to_spec(v).compile()
+
+    if name == "hopper":
+        # standing straight at the lower bounds: the torso's centre 0.81 m up (> 0.7)
+        m = compile_(np.r_[space.lower[:2], space.default[2]])
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        lowest = min(d.geom_xpos[g][2] - abs(d.geom_xmat[g][8]) * m.geom_size[g, 1]
+                     - m.geom_size[g, 0] for g in range(1, m.ngeom))
+        assert d.xpos[1][2] - lowest == pytest.approx(0.81, abs=1e-9)
+        # each upper bound: where holding the straight leg out takes half the hip's motor
+        assert _holding_ratio(compile_(space.default), "thigh_joint") == pytest.approx(
+            0.388, abs=1e-3)
+        for i in range(space.size):
+            at, beyond = space.default.copy(), space.default.copy()
+            at[i], beyond[i] = space.upper[i], space.upper[i] + 0.02
+            assert _holding_ratio(compile_(at), "thigh_joint") <= 0.5
+            assert _holding_ratio(compile_(beyond), "thigh_joint") > 0.5
+    else:
+        joints = [p.body for p in env.design_params]
+        worst = 0.0
+        for i in range(space.size):
+            v = space.default.copy()
+            v[i] = space.upper[i]
+            m = compile_(v)
+            worst = max(worst, max(_holding_ratio(m, j) for j in joints))
+        assert 0.2 < worst <= 0.21
+        assert max(_holding_ratio(compile_(space.default), j) for j in joints) < 0.105

@@ -25,9 +25,10 @@ mode cannot differentiate (mujoco #2259); with one Newton iteration the constrai
 a step are those of one Newton step from the warm start, and MuJoCo C and MJX compute the same
 step only when its line search has converged (with 4 line-search iterations MJX left MuJoCo C
 by up to 0.94 rad/s once a joint limit engaged; with 50, MuJoCo's default, written out here,
-they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` steps that do
-nothing once converged; under ``vmap`` every step runs, so the line search is most of a
-step's cost (benchmarks/RESULTS.md). The models have contacts, so ``Env.step`` takes
+they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` steps, each a
+``lax.cond`` that does nothing once converged; under ``vmap`` a ``cond`` evaluates both
+branches, so a batch pays for all 50 (not measured apart; the step's rates are in
+benchmarks/RESULTS.md, "Legged systems"). The models have contacts, so ``Env.step`` takes
 ``mjx.step`` (the lean step of ``envs/tree_step.py`` refuses contacts).
 
 Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
