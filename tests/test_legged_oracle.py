@@ -13,17 +13,18 @@ legged systems, in float64 (x64 for this module only).
 - ``system(v)`` equals MuJoCo's compile of ``to_mjcf(v)`` and ``to_spec(v)`` field by field at
   random designs and the box's corners; the legs stay connected (read off MuJoCo's
   kinematics of the compiled models, not our code); our reset puts the lowest point at the
-  default's clearance at every design.
+  default's clearance at every design; the numbers behind the bounds' reasons hold.
 - ``-m slow``: ``env.step`` (MJX, frame skip in a ``fori_loop``) follows MuJoCo C on
   ``to_mjcf(v)`` at random designs, from the data ``env.reset`` builds.
 
 Tolerances. The trajectory comparisons need identical models: contact makes these robots
-chaotic (a last-bit difference in one mass grew to 1e-3 in qpos within 40 half-cheetah steps,
-and to 5e-8 in 300 hopper steps). The hopper's model equals Gymnasium's bit for bit. The
+chaotic (last-bit differences in the masses grew to 1e-3 in qpos within 40 half-cheetah
+steps, and to 5e-8 in 300 hopper steps). The hopper's model equals Gymnasium's bit for bit. The
 half-cheetah's masses come from a density here and from ``settotalmass`` in Gymnasium; they,
 its inertias and centres of mass agree to 1e-15 relative (checked), and for the comparison
 Gymnasium's model takes ours (then ``mj_setConst``), after which every float field is equal.
-Both sides then run the same C arithmetic and the same float64 formulas (measured error 0);
+Both sides then run the same C arithmetic and the same float64 formulas (measured:
+observations equal, rewards within 9e-16);
 OBS_TOL = 1e-12 relative to max(1, |x|) leaves room for operation order in the JAX
 definitions, 20 OBS_TOL for rewards (a displacement divided by dt). Fields: 1e-10 relative,
 as in test_mujoco_oracle.py. MJX against C: 1e-8 plus CHAOS_GAIN times MuJoCo C's own spread
