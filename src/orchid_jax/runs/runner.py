@@ -188,7 +188,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             update = c * clen + stop_at + 1
             # the design the failing update's rollouts ran at: the one before its step
             used = (m["design"][seed, stop_at - 1] if stop_at else np.asarray(space.bound(
-                jnp.asarray(distributed.to_host(good_ts.params["design"])[seed]))))
+                jnp.asarray(hosts.to_host(good_ts.params["design"])[seed]))))
             design_txt = ", ".join(f"{n}={float(x):.6g} {u}" for n, x, u in
                                    zip(names, used, space.units))
             msg = (f"update {update} (seed {seed}, env steps {(update - 1) * cfg.steps_per_update:,}"
