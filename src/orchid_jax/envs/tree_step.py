@@ -264,6 +264,36 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
       ``data`` with ``qpos``, ``qvel``, ``qacc`` and ``time`` advanced one step of
       ``sys.opt.timestep`` seconds.
     """
+    s = smooth(tree, sys, data)
+    return integrate(tree, sys, data, s.mass_matrix, s.force, s.force)
+
+
+@dataclasses.dataclass(frozen=True)
+class Smooth:
+    """What :func:`smooth` computes at the state (lists are per body or per DOF).
+
+    Attributes:
+      xpos, xmat: body frames in the world (m, rotation matrix).
+      com: per body, the centre of mass of its tree (m).
+      cdof: per DOF, its motion axis [angular, linear] at its tree's centre of mass.
+      mass_matrix: the joint-space inertia with armature, (nv, nv).
+      force: ``qfrc_smooth``, every force but the constraints', (nv,) (N or N m).
+    """
+
+    xpos: list
+    xmat: list
+    com: list
+    cdof: list
+    mass_matrix: jax.Array
+    force: jax.Array
+
+
+def smooth(tree: Tree, sys: mjx.Model, data: mjx.Data) -> Smooth:
+    """Kinematics, inertia and the smooth forces of :func:`step`'s steps 1-3.
+
+    Args:
+      tree, sys, data: as :func:`step`.
+    """
     dis = int(sys.opt.disableflags)
     off = lambda bit: bool(dis & int(bit))  # noqa: E731
     qpos, qvel = data.qpos, data.qvel
@@ -409,14 +439,34 @@ def step(tree: Tree, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
         per_dof.append(_dot(cdof[j][:3], moved[j] @ torque)
                        + _dot(cdof[j][3:], moved[j] @ xfrc[:, :3]))
     force = force + jnp.stack(per_dof)
+    return Smooth(xpos=xpos, xmat=xmat, com=com, cdof=cdof, mass_matrix=mass_matrix,
+                  force=force)
 
-    # 4. acceleration and the semi-implicit Euler step
+
+def integrate(tree: Tree, sys: mjx.Model, data: mjx.Data, mass_matrix, qacc_force,
+              total_force, qacc=None) -> mjx.Data:
+    """Step 4 of :func:`step`: MuJoCo's semi-implicit Euler step.
+
+    Args:
+      tree, sys, data: as :func:`step`.
+      mass_matrix: the joint-space inertia, (nv, nv).
+      qacc_force: the force whose ``M^-1`` is ``data.qacc`` when ``qacc`` is None.
+      total_force: every force on the DOFs, constraints' included (N or N m): what the
+        damped Euler step integrates.
+      qacc: the forward acceleration when it is known already (the constraint solver's).
+    """
+    dis = int(sys.opt.disableflags)
+    off = lambda bit: bool(dis & int(bit))  # noqa: E731
+    qpos, qvel = data.qpos, data.qvel
+    dtype = qpos.dtype
     # as MuJoCo, data.qacc is the forward acceleration; the damped solve only integrates
     h = jnp.asarray(sys.opt.timestep, dtype)
-    qacc = _spd_solve(mass_matrix, force)
+    if qacc is None:
+        qacc = _spd_solve(mass_matrix, qacc_force)
     acc = qacc
     if tree.damped and not off(_DSBL.mjDSBL_EULERDAMP):
-        acc = _spd_solve(mass_matrix + h * jnp.diag(f("dof_damping")), force)
+        acc = _spd_solve(mass_matrix + h * jnp.diag(_field(sys.dof_damping, dtype)),
+                         total_force)
     qvel = qvel + h * acc
     return data.replace(qpos=qpos + h * qvel, qvel=qvel, qacc=qacc, time=data.time + h)
 

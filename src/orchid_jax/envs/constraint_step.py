@@ -1,0 +1,617 @@
+"""The lean step with joint limits and contacts: MuJoCo's soft constraints and Newton solver.
+
+:func:`step` extends the contact-free lean step (``envs/tree_step.py``) to the models legged
+co-design uses: hinge and slide joint limits, and contacts between a plane fixed in the
+world and spheres, capsules and boxes (condim 1 or 3, pyramidal friction cone), with
+MuJoCo's soft constraint model and its Newton solver, exactly as ``mj_step`` defines them:
+
+1. the tree step's kinematics, inertia and smooth forces (``tree_step.smooth``), then
+   ``qacc_smooth = M^-1 qfrc_smooth``;
+2. the constraint rows, in MuJoCo's order (limits, then contacts): for each limited joint a
+   row per side (``J = +-1``, active when the distance is below the joint's margin), for
+   each plane-geom pair MuJoCo's contacts (MJX's plane-sphere and plane-capsule functions,
+   MuJoCo's ``mjc_PlaneBox`` rule for boxes: the first four corners below the centre and
+   within the margin); a pyramidal contact is ``2 (condim - 1)`` rows ``J_n +- mu_i J_ti``.
+   Each row gets ``efc_R``, ``efc_D = 1 / R`` and ``efc_aref`` from its solref, solimp,
+   distance and margin (``mj_makeImpedance``, ``mj_diagApprox`` with ``dof_invweight0`` and
+   ``body_invweight0``). Rows that MuJoCo would not create have zero Jacobian and distance,
+   so they never become active;
+3. MuJoCo's warm start (``qacc_warmstart`` when its cost is not above ``qacc_smooth``'s),
+   then ``opt.iterations`` Newton iterations with MuJoCo's exact line search
+   (``engine_solver.c``: ``mj_solCGNewton``, ``CGsearch``, ``CGeval``; at most
+   ``opt.ls_iterations`` evaluations), stopping where MuJoCo stops (no improvement,
+   ``improvement`` or ``gradient`` below ``opt.tolerance``). Both loops are fixed-count
+   ``lax.scan``s whose steps after MuJoCo's stop change nothing, so reverse mode
+   differentiates them at every iteration count;
+4. the tree step's Euler step with ``qfrc_smooth + qfrc_constraint``.
+
+It returns ``data`` with ``qpos``, ``qvel``, ``qacc``, ``qacc_warmstart``,
+``qfrc_constraint`` and ``time`` advanced. Every other derived field keeps the value it had
+(:func:`stale_fields` lists them; ``Env`` refuses an observation that reads one).
+
+:func:`unsupported` says why a model cannot use the lean step (``None`` when it can); it is
+the successor of ``tree_step.unsupported``. A model without rows steps exactly as
+``tree_step.step`` (the same function is called).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from orchid_jax.envs import _mjx_internals as mi
+from orchid_jax.envs import tree_step
+
+__all__ = ["Plan", "step", "unsupported", "written_fields", "stale_fields"]
+
+_DSBL = mujoco.mjtDisableBit
+_GEOM = mujoco.mjtGeom
+_MINVAL = mujoco.mjMINVAL
+_NAMES = {int(_GEOM.mjGEOM_PLANE): "plane", int(_GEOM.mjGEOM_SPHERE): "sphere",
+          int(_GEOM.mjGEOM_CAPSULE): "capsule", int(_GEOM.mjGEOM_BOX): "box"}
+_KINDS = ("plane-sphere", "plane-capsule", "plane-box", "sphere-sphere", "sphere-capsule",
+          "capsule-capsule")
+
+
+def _kind(t1: int, t2: int) -> Optional[str]:
+    """The collision function of a geom pair (lower type first), None when not built."""
+    kind = f"{_NAMES.get(t1)}-{_NAMES.get(t2)}"
+    return kind if kind in _KINDS else None
+
+#: the mjx.Data fields the lean step writes; the others keep their values (stale).
+_WRITTEN = ("qpos", "qvel", "qacc", "time", "ctrl", "act", "qfrc_applied", "xfrc_applied",
+            "mocap_pos", "mocap_quat", "qacc_warmstart", "qfrc_constraint")
+
+
+def written_fields() -> tuple:
+    """The ``mjx.Data`` fields a lean step's result holds at the new state (or as inputs)."""
+    return _WRITTEN
+
+
+def stale_fields(data: mjx.Data) -> tuple:
+    """The public ``mjx.Data`` fields the lean step leaves as they were."""
+    names = [f.name for f in dataclasses.fields(data) if not f.name.startswith("_")]
+    return tuple(n for n in names if n not in _WRITTEN)
+
+
+def _off(m, bit) -> bool:
+    return bool(int(m.opt.disableflags) & int(bit))
+
+
+def _constraint_free(m: mujoco.MjModel) -> mujoco.MjModel:
+    m0 = copy.copy(m)
+    m0.opt.disableflags = int(m0.opt.disableflags) | int(_DSBL.mjDSBL_CONSTRAINT)
+    return m0
+
+
+def _limits_on(m) -> bool:
+    return not _off(m, _DSBL.mjDSBL_CONSTRAINT) and not _off(m, _DSBL.mjDSBL_LIMIT)
+
+
+def _contacts_on(m) -> bool:
+    return not _off(m, _DSBL.mjDSBL_CONSTRAINT) and not _off(m, _DSBL.mjDSBL_CONTACT)
+
+
+def unsupported(m: mujoco.MjModel) -> Optional[str]:
+    """Why :func:`step` cannot step ``m``, or None when it can.
+
+    Args:
+      m: the compiled MuJoCo model.
+    """
+    why = tree_step.unsupported(_constraint_free(m))
+    if why:
+        return why
+    if _off(m, _DSBL.mjDSBL_CONSTRAINT):
+        return None
+    if not _off(m, _DSBL.mjDSBL_EQUALITY) and m.neq:
+        return "it has equality constraints"
+    if not _off(m, _DSBL.mjDSBL_FRICTIONLOSS) and (np.any(m.dof_frictionloss)
+                                                   or np.any(m.tendon_frictionloss)):
+        return "it has friction loss"
+    if _limits_on(m) and np.any(m.tendon_limited):
+        return "it has tendon limits"
+    pairs = []
+    if _contacts_on(m):
+        if m.npair:
+            return "it has explicit contact pairs"
+        pairs = mi.geom_pairs(m)
+        for g1, g2 in pairs:
+            t1, t2 = int(m.geom_type[g1]), int(m.geom_type[g2])
+            if _kind(t1, t2) is None:
+                return ("its geoms can collide other than a plane, sphere or capsule with a "
+                        f"sphere or capsule, or a plane with a box (geoms {g1} and {g2})")
+            if t1 == int(_GEOM.mjGEOM_PLANE) and m.geom_bodyid[g1] != 0:
+                return "its geoms can collide with a plane that moves"
+            if int(max(m.geom_condim[g1], m.geom_condim[g2])) not in (1, 3):
+                return "its contacts have condim other than 1 and 3"
+            if m.geom_gap[g1] or m.geom_gap[g2]:
+                return "its colliding geoms have a gap"
+            if m.geom_priority[g1] != m.geom_priority[g2]:
+                return "its colliding geoms have different priorities"
+    rows = bool(pairs) or (_limits_on(m) and np.any(m.jnt_limited))
+    if rows:
+        if m.opt.solver != mujoco.mjtSolver.mjSOL_NEWTON:
+            return "its constraint solver is not Newton (CG and PGS are not built)"
+        if pairs and m.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL \
+                and any(max(m.geom_condim[a], m.geom_condim[b]) > 1 for a, b in pairs):
+            return "its friction cone is elliptic (not built)"
+        if m.opt.noslip_iterations:
+            return "it uses the noslip solver"
+        if not _off(m, _DSBL.mjDSBL_ISLAND) and int(m.ntree) > 1:
+            return ("it has several kinematic trees, which MuJoCo solves as separate "
+                    "constraint islands (disable islands to use the lean step)")
+    return None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plan:
+    """The static structure :func:`step` follows, read once from the compiled model.
+
+    Attributes:
+      tree: the contact-free tree step's structure.
+      limits: per limited joint, (joint id, dof).
+      contacts: per colliding pair, (plane geom, geom, kind, condim) with kind "sphere",
+        "capsule" or "box".
+      islands: MuJoCo scales the solver's tolerances by the island's inertia (trace of M)
+        rather than ``meaninertia * nv``.
+      iterations, ls_iterations: the solver's iteration and line-search evaluation limits.
+    """
+
+    tree: tree_step.Tree
+    limits: tuple
+    contacts: tuple
+    islands: bool
+    iterations: int
+    ls_iterations: int
+
+    @property
+    def has_rows(self) -> bool:
+        return bool(self.limits or self.contacts)
+
+    @classmethod
+    def of(cls, m: mujoco.MjModel) -> "Plan":
+        """The structure of ``m`` (raises ValueError saying why when unsupported)."""
+        why = unsupported(m)
+        if why:
+            raise ValueError(f"the lean step cannot step this model: {why}")
+        tree = tree_step.Tree.of(_constraint_free(m))
+        limits = ()
+        if _limits_on(m):
+            limits = tuple((j, int(m.jnt_dofadr[j])) for j in range(m.njnt) if m.jnt_limited[j])
+        contacts = ()
+        if _contacts_on(m):
+            contacts = tuple((g1, g2, _kind(int(m.geom_type[g1]), int(m.geom_type[g2])),
+                              int(max(m.geom_condim[g1], m.geom_condim[g2])))
+                             for g1, g2 in mi.geom_pairs(m))
+        return cls(tree=tree, limits=limits, contacts=contacts,
+                   islands=not _off(m, _DSBL.mjDSBL_ISLAND),
+                   iterations=int(m.opt.iterations), ls_iterations=int(m.opt.ls_iterations))
+
+
+# -- contacts ------------------------------------------------------------------------------
+
+def _plane_box(plane_pos, plane_mat, pos, mat, size, margin):
+    """MuJoCo's ``mjc_PlaneBox``: the first four corners (in corner order) that lie below
+    the box centre and within ``margin`` of the plane; the other four of eight are masked."""
+    n = plane_mat[:, 2]
+    dist = jnp.dot(pos - plane_pos, n)
+    dists, points, valid = [], [], []
+    for i in range(8):
+        vec = jnp.stack([size[0] if i & 1 else -size[0], size[1] if i & 2 else -size[1],
+                         size[2] if i & 4 else -size[2]])
+        corner = mat @ vec
+        ldist = jnp.dot(n, corner)
+        valid.append((dist + ldist <= margin) & (ldist <= 0))
+        dists.append(dist + ldist)
+        points.append(corner + pos - n * (dist + ldist) / 2)
+    valid = jnp.stack(valid)
+    rank = jnp.cumsum(valid) - valid
+    keep = valid & (rank < 4)
+    frame = jnp.broadcast_to(mi.make_frame(n), (8, 3, 3))
+    return jnp.stack(dists), jnp.stack(points), frame, keep
+
+
+def _quat_mat(q):
+    return tree_step._quat_to_mat(q)
+
+
+def _geom_frame(sm, geom_pos, geom_quat, body, g):
+    return (sm.xpos[body] + sm.xmat[body] @ geom_pos[g],
+            sm.xmat[body] @ _quat_mat(geom_quat[g]))
+
+
+def _point_jac(tree, cdof, com, body, points):
+    """(n, nv, 3) translational Jacobians of points moving with ``body`` (None: the world).
+
+    Args:
+      cdof: (nv, 6) motion axes at each tree's centre of mass.
+      com: per body, its tree's centre of mass.
+      points: (n, 3) world points (m).
+    """
+    if body == 0:
+        return None
+    moved = np.asarray([tree.subtree[j][body] for j in range(cdof.shape[0])])
+    off = points - com[tree.root[body]]
+    jac = cdof[None, :, 3:] + jnp.cross(cdof[None, :, :3], off[:, None, :])
+    return jac * moved[None, :, None].astype(jac.dtype)
+
+
+@struct.dataclass
+class _Rows:
+    """Constraint rows before the impedance: Jacobian (rows, nv), distance less margin for
+    ``aref`` (zero where inactive) and for the impedance, solref (rows, 2), solimp (rows, 5)
+    and the diagonal approximation ``invweight`` of ``A = J M^-1 J'``."""
+
+    J: jax.Array  # noqa: N815
+    pos_aref: jax.Array
+    pos: jax.Array
+    solref: jax.Array
+    solimp: jax.Array
+    invweight: jax.Array
+
+
+def _cat_rows(parts):
+    return jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
+
+
+def _contact_rows(plan, sys, sm, dtype) -> list:
+    """The rows of every contact, one ``_Rows`` per geom pair."""
+    f = lambda name: tree_step._field(getattr(sys, name), dtype)  # noqa: E731
+    geom_pos, geom_quat, geom_size = f("geom_pos"), f("geom_quat"), f("geom_size")
+    geom_body = np.asarray(sys.geom_bodyid)
+    friction, solref, solimp = f("geom_friction"), f("geom_solref"), f("geom_solimp")
+    solmix, gmargin = f("geom_solmix"), f("geom_margin")
+    body_iw = f("body_invweight0")
+    impratio = tree_step._field(sys.opt.impratio, dtype)
+    tree = plan.tree
+    cdof = jnp.stack([jnp.asarray(c, dtype) for c in sm.cdof])
+    frames = {}
+    out = []
+    for g1, g2, kind, condim in plan.contacts:
+        b1, b2 = int(geom_body[g1]), int(geom_body[g2])
+        for g, b in ((g1, b1), (g2, b2)):
+            if g not in frames:
+                frames[g] = _geom_frame(sm, geom_pos, geom_quat, b, g)
+        (pos1, mat1), (pos2, mat2) = frames[g1], frames[g2]
+        margin = gmargin[g1] + gmargin[g2]
+        if kind == "plane-box":
+            dist, point, frame, keep = _plane_box(pos1, mat1, pos2, mat2, geom_size[g2], margin)
+        else:
+            dist, point, frame = mi.collide(kind, pos1, mat1, geom_size[g1], pos2, mat2,
+                                            geom_size[g2])
+            keep = True
+        # MuJoCo's contact parameters of a geom pair of equal priority (mj_contactParam)
+        s1, s2 = solmix[g1], solmix[g2]
+        mix = jnp.where((s1 < _MINVAL) & (s2 < _MINVAL), 0.5,
+                        jnp.where(s1 < _MINVAL, 0.0,
+                                  jnp.where(s2 < _MINVAL, 1.0, s1 / (s1 + s2))))
+        r1, r2 = solref[g1], solref[g2]
+        ref = jnp.where((r1[0] > 0) & (r2[0] > 0), mix * r1 + (1 - mix) * r2,
+                        jnp.minimum(r1, r2))
+        imp = mix * solimp[g1] + (1 - mix) * solimp[g2]
+        mu = jnp.maximum(friction[g1], friction[g2])[0]
+        iw = body_iw[b1, 0] + body_iw[b2, 0]
+        jac1 = _point_jac(tree, cdof, sm.com, b1, point)
+        jac2 = _point_jac(tree, cdof, sm.com, b2, point)
+        jacp = jac2 if jac1 is None else (-jac1 if jac2 is None else jac2 - jac1)
+        jn = jnp.einsum("nij,nvj->niv", frame, jacp)  # (n, normal and tangents, nv)
+        dpos = dist - margin
+        active = keep & (dpos < 0)
+        n = dist.shape[0]
+        if condim == 1:
+            jac, weight, per = jn[:, 0], iw, 1
+        else:
+            sign = np.asarray([1.0, -1.0, 1.0, -1.0], dtype)
+            jac = jn[:, :1] + (mu * sign)[None, :, None] * jn[:, [1, 1, 2, 2]]
+            jac, weight, per = jac.reshape(4 * n, -1), \
+                (iw + mu * mu * iw) * 2 * mu * mu / impratio, 4
+        rep = lambda x: jnp.repeat(x, per)  # noqa: E731
+        act = rep(active)
+        out.append(_Rows(J=jnp.where(act[:, None], jac, 0.0),
+                         pos_aref=jnp.where(act, rep(dpos), 0.0), pos=rep(dpos),
+                         solref=jnp.broadcast_to(ref, (n * per, 2)),
+                         solimp=jnp.broadcast_to(imp, (n * per, 5)),
+                         invweight=jnp.broadcast_to(weight, (n * per,))))
+    return out
+
+
+def _limit_rows(plan, sys, qpos, dtype) -> list:
+    """The rows of the joint limits (a lower and an upper row per limited joint)."""
+    if not plan.limits:
+        return []
+    f = lambda name: tree_step._field(getattr(sys, name), dtype)  # noqa: E731
+    jnt = np.asarray([j for j, _ in plan.limits])
+    dofs = np.asarray([dof for _, dof in plan.limits])
+    rng, margin = f("jnt_range")[jnt], f("jnt_margin")[jnt]
+    value = qpos[np.asarray(sys.jnt_qposadr)[jnt]]
+    dist = jnp.stack([value - rng[:, 0], rng[:, 1] - value], axis=1).reshape(-1)
+    dpos = dist - jnp.repeat(margin, 2)
+    active = dpos < 0
+    nv = len(plan.tree.dof_body)
+    unit = np.zeros((2 * len(dofs), nv), dtype)
+    unit[np.arange(0, 2 * len(dofs), 2), dofs] = 1.0
+    unit[np.arange(1, 2 * len(dofs), 2), dofs] = -1.0
+    rep = lambda x: jnp.repeat(x, 2, axis=0)  # noqa: E731
+    return [_Rows(J=jnp.where(active[:, None], unit, 0.0), pos_aref=jnp.where(active, dpos, 0.0),
+                  pos=dpos, solref=rep(f("jnt_solref")[jnt]), solimp=rep(f("jnt_solimp")[jnt]),
+                  invweight=rep(f("dof_invweight0")[dofs]))]
+
+
+# -- the solver ----------------------------------------------------------------------------
+
+@struct.dataclass
+class _Problem:
+    """The constraint problem of one step (MuJoCo's names)."""
+
+    M: jax.Array  # noqa: N815
+    J: jax.Array  # noqa: N815
+    D: jax.Array  # noqa: N815
+    aref: jax.Array
+    qfrc_smooth: jax.Array
+    qacc_smooth: jax.Array
+
+
+@struct.dataclass
+class _Point:
+    """A line-search point: step, cost and its first two derivatives along the search."""
+
+    alpha: jax.Array
+    cost: jax.Array
+    d0: jax.Array
+    d1: jax.Array
+
+
+@struct.dataclass
+class _Iterate:
+    """The Newton solver's carry (``mjCGContext``)."""
+
+    qacc: jax.Array
+    Ma: jax.Array  # noqa: N815
+    Jaref: jax.Array  # noqa: N815
+    cost: jax.Array
+    grad: jax.Array
+    search: jax.Array
+    done: jax.Array
+
+
+@struct.dataclass
+class _Search:
+    """The line search's carry: its points, phase and evaluation count (``CGsearch``)."""
+
+    p1: _Point
+    p2: _Point
+    p1next: _Point
+    p2next: _Point
+    phase: jax.Array
+    pending_p2: jax.Array
+    lsiter: jax.Array
+    alpha: jax.Array
+
+
+_ONE_SIDED, _BRACKET_START, _MID, _P1NEXT, _P2NEXT, _DONE = range(6)
+
+
+def _sg(x):
+    return jax.lax.stop_gradient(x)
+
+
+def _where(c, a, b):
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(c, x, y), a, b)
+
+
+def _constraint_update(pb: _Problem, jaref, qacc, ma):
+    """MuJoCo's ``CGupdateConstraint`` for inequality rows: force, active set and cost."""
+    active = jaref < 0
+    force = jnp.where(active, -pb.D * jaref, 0.0)
+    cost = 0.5 * jnp.sum(jnp.where(active, pb.D * jaref * jaref, 0.0))
+    gauss = 0.5 * jnp.dot(ma - pb.qfrc_smooth, qacc - pb.qacc_smooth)
+    return force, active, cost + gauss
+
+
+def _gradient(pb: _Problem, ma, force, active):
+    """MuJoCo's ``CGupdateGradient`` (Newton): ``grad`` and ``H^-1 grad``, ``H = M + J'DJ``."""
+    grad = ma - pb.qfrc_smooth - pb.J.T @ force
+    dj = jnp.where(active, pb.D, 0.0)[:, None] * pb.J
+    hess = pb.M + pb.J.T @ dj
+    return grad, tree_step._spd_solve(hess, grad)
+
+
+def _line_search(pb: _Problem, it: _Iterate, scale, opt, ls_iterations):
+    """MuJoCo's ``CGsearch``: the step along ``it.search`` (0 when nothing improves).
+
+    Returns (alpha, Mv, Jv). A fixed-count scan with one ``CGeval`` per step replaces C's
+    loops; its phases are C's one-sided search, bracket start and bracketed search.
+    """
+    search = it.search
+    snorm = jnp.sqrt(jnp.sum(_sg(search) ** 2))
+    gtol = _sg(opt.tolerance * opt.ls_tolerance * snorm / scale)
+    mv = pb.M @ search
+    jv = pb.J @ search
+    # CGprepare: quadratic in alpha of the Gauss term and of each row
+    q_gauss = jnp.stack([0.5 * jnp.dot(it.Ma - pb.qfrc_smooth, it.qacc - pb.qacc_smooth),
+                         jnp.dot(search, it.Ma) - jnp.dot(search, pb.qfrc_smooth),
+                         0.5 * jnp.dot(search, mv)])
+    q_rows = jnp.stack([0.5 * pb.D * it.Jaref * it.Jaref, pb.D * jv * it.Jaref,
+                        0.5 * pb.D * jv * jv])
+
+    def evaluate(alpha):
+        active = (it.Jaref + alpha * jv) < 0
+        q = q_gauss + jnp.sum(jnp.where(active[None], q_rows, 0.0), axis=1)
+        d1 = 2 * q[2]
+        return _Point(alpha=alpha, cost=alpha * alpha * q[2] + alpha * q[1] + q[0],
+                      d0=2 * alpha * q[2] + q[1], d1=jnp.where(d1 <= 0, _MINVAL, d1))
+
+    def newton(p):
+        return p.alpha - p.d0 / p.d1
+
+    p0 = evaluate(jnp.zeros((), search.dtype))
+    p1 = evaluate(newton(p0))
+    p1 = _where(p0.cost < p1.cost, p0, p1)
+    converged0 = jnp.abs(p1.d0) < gtol
+    direction = jnp.where(p1.d0 < 0, 1.0, -1.0)
+    enter = (p1.d0 * direction <= -gtol) & (2 < ls_iterations)
+    tiny = snorm < _MINVAL
+    finish0 = tiny | converged0 | ~enter
+    state = _Search(p1=p1, p2=p1, p1next=p1, p2next=p1,
+                    phase=jnp.where(finish0, _DONE, _ONE_SIDED),
+                    pending_p2=jnp.zeros((), bool), lsiter=jnp.asarray(2),
+                    alpha=jnp.where(tiny, 0.0, p1.alpha))
+
+    def choose(s):
+        a = jnp.where((s.p1.cost <= s.p2.cost) & (s.p1.cost < p0.cost), s.p1.alpha,
+                      jnp.where((s.p2.cost <= s.p1.cost) & (s.p2.cost < p0.cost),
+                                s.p2.alpha, 0.0))
+        return a
+
+    def update_bracket(p, cands):
+        moved = jnp.zeros((), bool)
+        for c in cands:
+            better = ((p.d0 < 0) & (c.d0 < 0) & (p.d0 < c.d0)) | \
+                     ((p.d0 > 0) & (c.d0 > 0) & (p.d0 > c.d0))
+            p = _where(better, c, p)
+            moved = moved | better
+        return p, moved
+
+    def body(s: _Search, _):
+        phase = s.phase
+        pmid_alpha = 0.5 * (s.p1.alpha + s.p2.alpha)
+        alpha = jnp.select([phase == _ONE_SIDED, phase == _BRACKET_START, phase == _MID,
+                            phase == _P1NEXT, phase == _P2NEXT],
+                           [newton(s.p1), newton(s.p1), pmid_alpha, newton(s.p1),
+                            newton(s.p2)], s.alpha)
+        pt = evaluate(alpha)
+        lsiter = s.lsiter + 1
+        head = lambda a: jnp.where(a < ls_iterations, _MID, -1)  # noqa: E731
+
+        # one-sided search
+        one_conv = jnp.abs(pt.d0) < gtol
+        one_more = (pt.d0 * direction <= -gtol) & (lsiter < ls_iterations)
+        one = s.replace(p2=s.p1, p1=pt, lsiter=lsiter,
+                        phase=jnp.where(one_conv | (~one_more & (lsiter >= ls_iterations)),
+                                        _DONE, jnp.where(one_more, _ONE_SIDED,
+                                                         _BRACKET_START)),
+                        alpha=pt.alpha)
+        one = one.replace(p2next=_where(one.phase == _BRACKET_START, pt, s.p2next))
+        # bracket start: p1next evaluated, then the loop head
+        bs_phase = head(lsiter)
+        start = s.replace(p1next=pt, lsiter=lsiter, phase=jnp.where(bs_phase < 0, _DONE, _MID),
+                          alpha=jnp.where(bs_phase < 0, choose(s), s.alpha))
+        # bracketed search: pmid evaluated
+        cands = (s.p1next, s.p2next, pt)
+        conv = jnp.stack([jnp.abs(c.d0) < gtol for c in cands])
+        costs = jnp.stack([c.cost for c in cands])
+        best = jnp.argmin(jnp.where(conv, costs, jnp.inf))
+        best_alpha = jnp.stack([c.alpha for c in cands])[best]
+        np1, b1 = update_bracket(s.p1, cands)
+        np2, b2 = update_bracket(s.p2, cands)
+        mid = s.replace(p1=np1, p2=np2, lsiter=lsiter, pending_p2=b1 & b2,
+                        phase=jnp.where(conv.any() | (~b1 & ~b2), _DONE,
+                                        jnp.where(b1, _P1NEXT, jnp.where(
+                                            b2, _P2NEXT, _DONE))),
+                        alpha=jnp.where(conv.any(), best_alpha, pt.alpha))
+        # p1next / p2next evaluated, then (p2next or) the loop head
+        after = head(lsiter)
+        p1n_phase = jnp.where(s.pending_p2, _P2NEXT, jnp.where(after < 0, _DONE, _MID))
+        p1n = s.replace(p1next=pt, lsiter=lsiter, phase=p1n_phase, pending_p2=False)
+        p1n = p1n.replace(alpha=jnp.where(p1n_phase == _DONE, choose(p1n), s.alpha))
+        p2n_phase = jnp.where(after < 0, _DONE, _MID)
+        p2n = s.replace(p2next=pt, lsiter=lsiter, phase=p2n_phase)
+        p2n = p2n.replace(alpha=jnp.where(p2n_phase == _DONE, choose(p2n), s.alpha))
+        out = s
+        for ph, cand in ((_ONE_SIDED, one), (_BRACKET_START, start), (_MID, mid),
+                         (_P1NEXT, p1n), (_P2NEXT, p2n)):
+            out = _where(phase == ph, cand, out)
+        return out, None
+
+    if ls_iterations > 2:
+        state = jax.lax.scan(body, state, None, length=ls_iterations)[0]
+    return state.alpha, mv, jv
+
+
+def _solve(pb: _Problem, qacc_warmstart, scale, opt, warmstart, iterations, ls_iterations):
+    """MuJoCo's warm start and Newton solver (``mj_solCGNewton``) for a fixed count."""
+    qacc = pb.qacc_smooth
+    if warmstart:
+        jar_w = pb.J @ qacc_warmstart - pb.aref
+        _, _, cost_w = _constraint_update(pb, jar_w, qacc_warmstart, pb.M @ qacc_warmstart)
+        jar_s = pb.J @ pb.qacc_smooth - pb.aref
+        cost_s = 0.5 * jnp.sum(jnp.where(jar_s < 0, pb.D * jar_s * jar_s, 0.0))
+        qacc = jnp.where(cost_w > cost_s, pb.qacc_smooth, qacc_warmstart)
+    ma = pb.M @ qacc
+    jaref = pb.J @ qacc - pb.aref
+    force, active, cost = _constraint_update(pb, jaref, qacc, ma)
+    grad, mgrad = _gradient(pb, ma, force, active)
+    it = _Iterate(qacc=qacc, Ma=ma, Jaref=jaref, cost=cost, grad=grad, search=-mgrad,
+                  done=jnp.zeros((), bool))
+
+    def body(it: _Iterate, _):
+        alpha, mv, jv = _line_search(pb, it, scale, opt, ls_iterations)
+        stop = it.done | (_sg(alpha) == 0)
+        alpha = jnp.where(stop, 0.0, alpha)
+        qacc = it.qacc + alpha * it.search
+        ma = it.Ma + alpha * mv
+        jaref = it.Jaref + alpha * jv
+        force, active, cost = _constraint_update(pb, jaref, qacc, ma)
+        grad, mgrad = _gradient(pb, ma, force, active)
+        improvement = _sg(scale * (it.cost - cost))
+        gnorm = _sg(scale * jnp.sqrt(jnp.sum(_sg(grad) ** 2)))
+        new = _Iterate(qacc=qacc, Ma=ma, Jaref=jaref, cost=cost, grad=grad, search=-mgrad,
+                       done=(improvement < opt.tolerance) | (gnorm < opt.tolerance))
+        return _where(stop, it.replace(done=True), new), None
+
+    it = jax.lax.scan(body, it, None, length=iterations)[0]
+    force, _, _ = _constraint_update(pb, it.Jaref, it.qacc, it.Ma)
+    return it.qacc, pb.J.T @ force
+
+
+# -- the step ------------------------------------------------------------------------------
+
+def step(plan: Plan, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
+    """One MuJoCo step of a supported model (module docstring).
+
+    Args:
+      plan: ``Plan.of(mj_model)`` of the model ``sys`` was built from.
+      sys: the MJX model (its floats may be traced: the design enters through them). It
+        must carry the design's ``dof_invweight0`` and ``body_invweight0`` (``mj_setConst``)
+        when the model has constraint rows.
+      data: the state; reads ``qpos``, ``qvel``, ``ctrl``, ``qfrc_applied``,
+        ``xfrc_applied``, ``qacc_warmstart`` and ``time``.
+
+    Returns:
+      ``data`` with ``qpos``, ``qvel``, ``qacc``, ``qacc_warmstart``, ``qfrc_constraint``
+      and ``time`` advanced one step of ``sys.opt.timestep`` seconds.
+    """
+    if not plan.has_rows:
+        return tree_step.step(plan.tree, sys, data)
+    tree = plan.tree
+    dtype = data.qpos.dtype
+    sm = tree_step.smooth(tree, sys, data)
+    qacc_smooth = tree_step._spd_solve(sm.mass_matrix, sm.force)
+    rows = _cat_rows(_limit_rows(plan, sys, data.qpos, dtype)
+                     + _contact_rows(plan, sys, sm, dtype))
+    k, b, imp = jax.vmap(lambda ref, im, pos: mi.kbi(sys, ref, im, pos))(
+        rows.solref, rows.solimp, rows.pos)
+    r_reg = jnp.maximum(rows.invweight * (1 - imp) / imp, _MINVAL)
+    aref = -b * (rows.J @ data.qvel) - k * imp * rows.pos_aref
+    jac = rows.J
+    pb = _Problem(M=sm.mass_matrix, J=jac, D=1 / r_reg, aref=aref, qfrc_smooth=sm.force,
+                  qacc_smooth=qacc_smooth)
+    nv = data.qvel.shape[0]
+    if plan.islands:
+        scale = 1 / jnp.maximum(_MINVAL, jnp.trace(_sg(sm.mass_matrix)))
+    else:
+        scale = 1 / (_sg(jnp.asarray(sys.stat.meaninertia, dtype)) * max(1, nv))
+    warm = not (int(sys.opt.disableflags) & int(_DSBL.mjDSBL_WARMSTART))
+    qacc, qfrc_constraint = _solve(pb, data.qacc_warmstart, scale, sys.opt, warm,
+                                   plan.iterations, plan.ls_iterations)
+    out = tree_step.integrate(tree, sys, data, sm.mass_matrix, None,
+                              sm.force + qfrc_constraint, qacc=qacc)
+    return out.replace(qacc_warmstart=qacc, qfrc_constraint=qfrc_constraint)
