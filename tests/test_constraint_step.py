@@ -319,3 +319,60 @@ def test_islands_disabled_allows_several_trees():
                       '<geom type="sphere" size="0.1" contype="0" conaffinity="0"/></body></worldbody>')
     m = mujoco.MjModel.from_xml_string(xml)
     assert constraint_step.unsupported(m) is None
+
+
+class _Hopper(orchid_jax.Env):
+    """gymnasium's hopper (Euler, one solver iteration) as a co-designable Env."""
+
+    name = "test_hopper"
+    design_params = (Mass("torso_mass", "torso", 2.0, 6.0),)
+    episode_length = 50
+
+    def mjcf(self):
+        return _xml("hopper").replace('integrator="RK4"', 'integrator="Euler" iterations="1"')
+
+    def _init_q(self, key, sys):
+        return sys.qpos0, jnp.zeros(sys.nv)
+
+    def _obs(self, data):
+        return jnp.concatenate([data.qpos, data.qvel])
+
+    def _reward(self, prev_obs, obs, action, terminated):
+        return obs[0]
+
+
+class _HopperSites(_Hopper):
+    """Observes a body frame, which the lean step does not compute."""
+
+    def _obs(self, data):
+        return jnp.concatenate([data.qpos, data.xpos[1]])
+
+
+def test_env_with_contacts_and_limits_takes_the_lean_step():
+    env = _Hopper()
+    assert isinstance(env.lean_tree, constraint_step.Plan) and env.lean_tree.has_rows
+    assert env.lean_reason is None
+    m = mujoco.MjModel.from_xml_string(env.mjcf())
+    v = jnp.asarray(env.design_space.default)
+    sys = env.step_system(v)
+    state = env.reset(sys, jax.random.PRNGKey(0), forward=False)
+    step = jax.jit(lambda s, a: env.step(sys, s, a))
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        a = rng.uniform(-1, 1, m.nu)
+        state = step(state, jnp.asarray(a))
+        d.ctrl[:] = a
+        mujoco.mj_step(m, d)
+    assert d.ncon > 0 or d.nefc > 0
+    np.testing.assert_allclose(np.asarray(state.obs), np.concatenate([d.qpos, d.qvel]),
+                               rtol=1e-8, atol=1e-8)
+
+
+def test_env_observing_a_stale_field_falls_back_or_refuses():
+    env = _HopperSites()
+    assert env.lean_tree is None and "xpos" in env.lean_reason
+    env = _HopperSites()
+    env.physics = "lean"
+    with pytest.raises(ValueError, match="observation reads xpos"):
+        env.lean_tree  # noqa: B018

@@ -184,7 +184,7 @@ def test_systems_step_as_mj_step_at_random_designs(name):
     space = env.design_space
     rng = np.random.default_rng(3)
     lo, hi = np.asarray(space.lower), np.asarray(space.upper)
-    step = jax.jit(lambda sys, d: tree_step.step(env.lean_tree, sys, d))
+    step = jax.jit(lambda sys, d: tree_step.step(env.lean_tree.tree, sys, d))
     for trial in range(3):
         v = lo + (hi - lo) * rng.random(lo.shape)
         m = mujoco.MjModel.from_xml_string(env.to_mjcf(v))

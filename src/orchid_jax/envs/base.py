@@ -19,7 +19,7 @@ from mujoco import mjx
 
 from orchid_jax import _assets
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
-from orchid_jax.envs import tree_step
+from orchid_jax.envs import constraint_step
 from orchid_jax.envs.step_flags import exact_disable_flags, with_flags
 
 __all__ = ["Env", "State"]
@@ -85,7 +85,8 @@ class Env:
     #: "pid": {...}}`` (controller entries override common ones; read, never written).
     train_defaults: Mapping[str, Mapping[str, Any]] = {}
     #: how :meth:`step` advances the physics: "auto" takes the lean step of
-    #: ``envs/tree_step.py`` when the model allows it (``tree_step.unsupported``) and
+    #: ``envs/constraint_step.py`` when the model allows it (``constraint_step.unsupported``,
+    #: and an observation that reads only what the lean step computes) and
     #: ``mjx.step`` otherwise; "mjx" always ``mjx.step``; "lean" the lean step or an error.
     physics: str = "auto"
 
@@ -126,19 +127,40 @@ class Env:
         return exact_disable_flags(self.model.mj_model)
 
     @functools.cached_property
-    def lean_tree(self) -> "tree_step.Tree | None":
+    def lean_tree(self) -> "constraint_step.Plan | None":
         """The model's structure for the lean step, or None when :meth:`step` uses
-        ``mjx.step`` (see ``physics``)."""
+        ``mjx.step`` (see ``physics``; ``lean_reason`` says why)."""
         if self.physics not in ("auto", "mjx", "lean"):
             raise ValueError(f"{self.name}: physics must be 'auto', 'mjx' or 'lean', "
                              f"got {self.physics!r}")
         if self.physics == "mjx":
             return None
-        why = tree_step.unsupported(self.model.mj_model)
+        why = constraint_step.unsupported(self.model.mj_model) or self._stale_reads()
         if why and self.physics == "lean":
             raise ValueError(f"{self.name}: the lean step cannot step this model ({why}); "
                              f"use physics='auto' or 'mjx'")
-        return None if why else tree_step.Tree.of(self.model.mj_model)
+        return None if why else constraint_step.Plan.of(self.model.mj_model)
+
+    @property
+    def lean_reason(self) -> str | None:
+        """Why :meth:`step` uses ``mjx.step`` (None when it takes the lean step)."""
+        if self.physics == "mjx":
+            return "physics is 'mjx'"
+        return None if self.lean_tree is not None else (
+            constraint_step.unsupported(self.model.mj_model) or self._stale_reads())
+
+    def _stale_reads(self) -> str | None:
+        """Which derived fields the observation reads that the lean step leaves stale."""
+        data = self._dummy_data()
+        names = [n for n in constraint_step.stale_fields(data) if np.size(getattr(data, n))]
+        fields = {n: getattr(data, n) for n in names}
+        jaxpr = jax.make_jaxpr(lambda f: self._obs(data.replace(**f)))(fields).jaxpr
+        used = {id(v) for e in jaxpr.eqns for v in e.invars} | {id(v) for v in jaxpr.outvars}
+        read = [n for n, v in zip(sorted(fields), jaxpr.invars) if id(v) in used]
+        if not read:
+            return None
+        return (f"its observation reads {', '.join(read)}, which the lean step does not "
+                "compute (it advances qpos, qvel, qacc, qacc_warmstart, qfrc_constraint)")
 
     # Env objects are static configuration: hash by identity so they can be jit-static.
     __hash__ = object.__hash__
@@ -157,7 +179,8 @@ class Env:
         less the ``mj_setConst`` constants when the lean step advances the physics (it
         never reads them; see ``DesignableModel.system``). The trainer's windows use it; a
         system that overrides :meth:`system` overrides this too."""
-        return self.model.system(v, constants=self.lean_tree is None)
+        plan = self.lean_tree
+        return self.model.system(v, constants=plan is None or plan.has_rows)
 
     def to_mjcf(self, v) -> str:
         """MJCF text of design v (checked first), ready for MuJoCo and for the workshop."""
@@ -221,7 +244,8 @@ class Env:
         data = data.replace(ctrl=action.astype(data.ctrl.dtype))
         data = self._apply_forces(sys, data)
         flagged, tree = with_flags(sys, self.step_flags), self.lean_tree
-        data = mjx.step(flagged, data) if tree is None else tree_step.step(tree, flagged, data)
+        data = mjx.step(flagged, data) if tree is None else \
+            constraint_step.step(tree, flagged, data)
         return self._post_step(sys, data)
 
     # -- per-system hooks ----------------------------------------------------------------
