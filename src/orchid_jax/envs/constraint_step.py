@@ -20,9 +20,11 @@ MuJoCo's soft constraint model and its Newton solver, exactly as ``mj_step`` def
    then ``opt.iterations`` Newton iterations with MuJoCo's exact line search
    (``engine_solver.c``: ``mj_solCGNewton``, ``CGsearch``, ``CGeval``; at most
    ``opt.ls_iterations`` evaluations), stopping where MuJoCo stops (no improvement,
-   ``improvement`` or ``gradient`` below ``opt.tolerance``). Both loops are fixed-count
-   ``lax.scan``s whose steps after MuJoCo's stop change nothing, so reverse mode
-   differentiates them at every iteration count;
+   ``improvement`` or ``gradient`` below ``opt.tolerance``). The solver loop is a
+   fixed-count ``lax.scan`` whose iterations after MuJoCo's stop change nothing, so reverse
+   mode differentiates it at every iteration count; the line search's path runs as C's
+   (a ``while_loop`` outside differentiation) and its step is differentiated as the
+   minimiser of the quadratic piece it lands on;
 4. the tree step's Euler step with ``qfrc_smooth + qfrc_constraint``.
 
 It returns ``data`` with ``qpos``, ``qvel``, ``qacc``, ``qacc_warmstart``,
@@ -382,20 +384,6 @@ class _Iterate:
     done: jax.Array
 
 
-@struct.dataclass
-class _Search:
-    """The line search's carry: its points, phase and evaluation count (``CGsearch``)."""
-
-    p1: _Point
-    p2: _Point
-    p1next: _Point
-    p2next: _Point
-    phase: jax.Array
-    pending_p2: jax.Array
-    lsiter: jax.Array
-    alpha: jax.Array
-
-
 _ONE_SIDED, _BRACKET_START, _MID, _P1NEXT, _P2NEXT, _DONE = range(6)
 
 
@@ -427,8 +415,10 @@ def _gradient(pb: _Problem, ma, force, active):
 def _line_search(pb: _Problem, it: _Iterate, scale, opt, ls_iterations):
     """MuJoCo's ``CGsearch``: the step along ``it.search`` (0 when nothing improves).
 
-    Returns (alpha, Mv, Jv). A fixed-count scan with one ``CGeval`` per step replaces C's
-    loops; its phases are C's one-sided search, bracket start and bracketed search.
+    Returns (alpha, Mv, Jv). The step's value is C's: its search (:func:`_search_path`)
+    runs on the problem's values, outside differentiation. Its derivative is that of the
+    minimiser of the quadratic piece of the cost it lies on (one Newton step from it, whose
+    value is the step itself), which is C's derivative wherever its search converged.
     """
     search = it.search
     snorm = jnp.sqrt(jnp.sum(_sg(search) ** 2))
@@ -441,99 +431,104 @@ def _line_search(pb: _Problem, it: _Iterate, scale, opt, ls_iterations):
                          0.5 * jnp.dot(search, mv)])
     q_rows = jnp.stack([0.5 * pb.D * it.Jaref * it.Jaref, pb.D * jv * it.Jaref,
                         0.5 * pb.D * jv * jv])
+    alpha = _search_path(_sg(q_gauss), _sg(q_rows), _sg(it.Jaref), _sg(jv), gtol, snorm,
+                         ls_iterations)
+    p = _evaluate(q_gauss, q_rows, it.Jaref, jv, alpha)
+    step = p.alpha - p.d0 / p.d1
+    alpha = jnp.where(alpha == 0, 0.0, alpha + (step - _sg(step)))
+    return alpha, mv, jv
 
+
+def _evaluate(q_gauss, q_rows, jaref, jv, alpha) -> _Point:
+    """MuJoCo's ``CGeval`` for inequality rows: cost and derivatives at ``alpha``."""
+    active = (jaref + alpha * jv) < 0
+    q = q_gauss + jnp.sum(jnp.where(active[None], q_rows, 0.0), axis=1)
+    d1 = 2 * q[2]
+    return _Point(alpha=alpha, cost=alpha * alpha * q[2] + alpha * q[1] + q[0],
+                  d0=2 * alpha * q[2] + q[1], d1=jnp.where(d1 <= 0, _MINVAL, d1))
+
+
+def _search_path(q_gauss, q_rows, jaref, jv, gtol, snorm, ls_iterations):
+    """C's line search path (``CGsearch``), one ``CGeval`` per loop step, as a state
+    machine over its phases (one-sided search, bracket start, bracketed search); at most
+    ``ls_iterations`` evaluations, as C. Not differentiated (see :func:`_line_search`).
+
+    A point is the array [alpha, cost, d0, d1]; the state holds C's p1, p2, p1next and
+    p2next as the rows of one (4, 4) array.
+    """
     def evaluate(alpha):
-        active = (it.Jaref + alpha * jv) < 0
-        q = q_gauss + jnp.sum(jnp.where(active[None], q_rows, 0.0), axis=1)
-        d1 = 2 * q[2]
-        return _Point(alpha=alpha, cost=alpha * alpha * q[2] + alpha * q[1] + q[0],
-                      d0=2 * alpha * q[2] + q[1], d1=jnp.where(d1 <= 0, _MINVAL, d1))
+        p = _evaluate(q_gauss, q_rows, jaref, jv, alpha)
+        return jnp.stack([p.alpha, p.cost, p.d0, p.d1])
 
     def newton(p):
-        return p.alpha - p.d0 / p.d1
+        return p[0] - p[2] / p[3]
 
-    p0 = evaluate(jnp.zeros((), search.dtype))
+    p0 = evaluate(jnp.zeros((), q_rows.dtype))
     p1 = evaluate(newton(p0))
-    p1 = _where(p0.cost < p1.cost, p0, p1)
-    converged0 = jnp.abs(p1.d0) < gtol
-    direction = jnp.where(p1.d0 < 0, 1.0, -1.0)
-    enter = (p1.d0 * direction <= -gtol) & (2 < ls_iterations)
+    p1 = jnp.where(p0[1] < p1[1], p0, p1)
+    direction = jnp.where(p1[2] < 0, 1.0, -1.0)
+    enter = (p1[2] * direction <= -gtol) & (2 < ls_iterations)
     tiny = snorm < _MINVAL
-    finish0 = tiny | converged0 | ~enter
-    state = _Search(p1=p1, p2=p1, p1next=p1, p2next=p1,
-                    phase=jnp.where(finish0, _DONE, _ONE_SIDED),
-                    pending_p2=jnp.zeros((), bool), lsiter=jnp.asarray(2),
-                    alpha=jnp.where(tiny, 0.0, p1.alpha))
+    finish0 = tiny | (jnp.abs(p1[2]) < gtol) | ~enter
+    state = (jnp.stack([p1, p1, p1, p1]), jnp.where(finish0, _DONE, _ONE_SIDED),
+             jnp.zeros((), bool), jnp.asarray(2), jnp.where(tiny, 0.0, p1[0]))
 
-    def choose(s):
-        a = jnp.where((s.p1.cost <= s.p2.cost) & (s.p1.cost < p0.cost), s.p1.alpha,
-                      jnp.where((s.p2.cost <= s.p1.cost) & (s.p2.cost < p0.cost),
-                                s.p2.alpha, 0.0))
-        return a
+    def choose(p1, p2):
+        return jnp.where((p1[1] <= p2[1]) & (p1[1] < p0[1]), p1[0],
+                         jnp.where((p2[1] <= p1[1]) & (p2[1] < p0[1]), p2[0], 0.0))
 
     def update_bracket(p, cands):
         moved = jnp.zeros((), bool)
         for c in cands:
-            better = ((p.d0 < 0) & (c.d0 < 0) & (p.d0 < c.d0)) | \
-                     ((p.d0 > 0) & (c.d0 > 0) & (p.d0 > c.d0))
-            p = _where(better, c, p)
+            better = ((p[2] < 0) & (c[2] < 0) & (p[2] < c[2])) | \
+                     ((p[2] > 0) & (c[2] > 0) & (p[2] > c[2]))
+            p = jnp.where(better, c, p)
             moved = moved | better
         return p, moved
 
-    def body(s: _Search, _):
-        phase = s.phase
-        pmid_alpha = 0.5 * (s.p1.alpha + s.p2.alpha)
-        alpha = jnp.select([phase == _ONE_SIDED, phase == _BRACKET_START, phase == _MID,
-                            phase == _P1NEXT, phase == _P2NEXT],
-                           [newton(s.p1), newton(s.p1), pmid_alpha, newton(s.p1),
-                            newton(s.p2)], s.alpha)
-        pt = evaluate(alpha)
-        lsiter = s.lsiter + 1
-        head = lambda a: jnp.where(a < ls_iterations, _MID, -1)  # noqa: E731
-
-        # one-sided search
-        one_conv = jnp.abs(pt.d0) < gtol
-        one_more = (pt.d0 * direction <= -gtol) & (lsiter < ls_iterations)
-        one = s.replace(p2=s.p1, p1=pt, lsiter=lsiter,
-                        phase=jnp.where(one_conv | (~one_more & (lsiter >= ls_iterations)),
-                                        _DONE, jnp.where(one_more, _ONE_SIDED,
-                                                         _BRACKET_START)),
-                        alpha=pt.alpha)
-        one = one.replace(p2next=_where(one.phase == _BRACKET_START, pt, s.p2next))
-        # bracket start: p1next evaluated, then the loop head
-        bs_phase = head(lsiter)
-        start = s.replace(p1next=pt, lsiter=lsiter, phase=jnp.where(bs_phase < 0, _DONE, _MID),
-                          alpha=jnp.where(bs_phase < 0, choose(s), s.alpha))
+    def body(state):
+        pts, phase, pending, lsiter, alpha = state
+        p1, p2, p1next, p2next = pts[0], pts[1], pts[2], pts[3]
+        a = jnp.stack([newton(p1), newton(p1), 0.5 * (p1[0] + p2[0]), newton(p1),
+                       newton(p2)])[jnp.minimum(phase, 4)]
+        pt = evaluate(a)
+        lsiter = lsiter + 1
+        more = lsiter < ls_iterations
+        no = jnp.zeros((), bool)
+        # one-sided search: p2 = p1, p1 = the Newton point
+        one_more = (pt[2] * direction <= -gtol) & more
+        one_done = (jnp.abs(pt[2]) < gtol) | (~one_more & ~more)
+        one_phase = jnp.where(one_done, _DONE, jnp.where(one_more, _ONE_SIDED,
+                                                         _BRACKET_START))
+        one = (jnp.stack([pt, p1, p1next, jnp.where(one_phase == _BRACKET_START, pt, p2next)]),
+               one_phase, no, pt[0])
+        # bracket start (p1next evaluated), then the loop head
+        start = (jnp.stack([p1, p2, pt, p2next]), jnp.where(more, _MID, _DONE), no,
+                 jnp.where(more, alpha, choose(p1, p2)))
         # bracketed search: pmid evaluated
-        cands = (s.p1next, s.p2next, pt)
-        conv = jnp.stack([jnp.abs(c.d0) < gtol for c in cands])
-        costs = jnp.stack([c.cost for c in cands])
-        best = jnp.argmin(jnp.where(conv, costs, jnp.inf))
-        best_alpha = jnp.stack([c.alpha for c in cands])[best]
-        np1, b1 = update_bracket(s.p1, cands)
-        np2, b2 = update_bracket(s.p2, cands)
-        mid = s.replace(p1=np1, p2=np2, lsiter=lsiter, pending_p2=b1 & b2,
-                        phase=jnp.where(conv.any() | (~b1 & ~b2), _DONE,
-                                        jnp.where(b1, _P1NEXT, jnp.where(
-                                            b2, _P2NEXT, _DONE))),
-                        alpha=jnp.where(conv.any(), best_alpha, pt.alpha))
-        # p1next / p2next evaluated, then (p2next or) the loop head
-        after = head(lsiter)
-        p1n_phase = jnp.where(s.pending_p2, _P2NEXT, jnp.where(after < 0, _DONE, _MID))
-        p1n = s.replace(p1next=pt, lsiter=lsiter, phase=p1n_phase, pending_p2=False)
-        p1n = p1n.replace(alpha=jnp.where(p1n_phase == _DONE, choose(p1n), s.alpha))
-        p2n_phase = jnp.where(after < 0, _DONE, _MID)
-        p2n = s.replace(p2next=pt, lsiter=lsiter, phase=p2n_phase)
-        p2n = p2n.replace(alpha=jnp.where(p2n_phase == _DONE, choose(p2n), s.alpha))
-        out = s
-        for ph, cand in ((_ONE_SIDED, one), (_BRACKET_START, start), (_MID, mid),
-                         (_P1NEXT, p1n), (_P2NEXT, p2n)):
-            out = _where(phase == ph, cand, out)
-        return out, None
+        cands = (p1next, p2next, pt)
+        conv = jnp.stack([jnp.abs(c[2]) < gtol for c in cands])
+        best = jnp.argmin(jnp.where(conv, jnp.stack([c[1] for c in cands]), jnp.inf))
+        np1, b1 = update_bracket(p1, cands)
+        np2, b2 = update_bracket(p2, cands)
+        stop = conv.any() | (~b1 & ~b2)
+        mid = (jnp.stack([np1, np2, p1next, p2next]),
+               jnp.where(stop, _DONE, jnp.where(b1, _P1NEXT, _P2NEXT)), b1 & b2,
+               jnp.where(conv.any(), jnp.stack([c[0] for c in cands])[best], pt[0]))
+        # p1next, then p2next when both brackets moved, then the loop head
+        p1n_phase = jnp.where(pending, _P2NEXT, jnp.where(more, _MID, _DONE))
+        p1n = (jnp.stack([p1, p2, pt, p2next]), p1n_phase, no,
+               jnp.where(p1n_phase == _DONE, choose(p1, p2), alpha))
+        p2n = (jnp.stack([p1, p2, p1next, pt]), jnp.where(more, _MID, _DONE), no,
+               jnp.where(more, alpha, choose(p1, p2)))
+        branches = (one, start, mid, p1n, p2n)
+        i = jnp.minimum(phase, 4)
+        new = tuple(jnp.stack([br[k] for br in branches])[i] for k in range(4))
+        return (new[0], new[1], new[2], lsiter, new[3])
 
     if ls_iterations > 2:
-        state = jax.lax.scan(body, state, None, length=ls_iterations)[0]
-    return state.alpha, mv, jv
+        state = jax.lax.while_loop(lambda s: s[1] != _DONE, body, state)
+    return state[4]
 
 
 def _solve(pb: _Problem, qacc_warmstart, scale, opt, warmstart, iterations, ls_iterations):
