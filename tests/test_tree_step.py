@@ -250,6 +250,6 @@ def test_step_system_skips_only_what_the_lean_step_never_reads():
     assert differ and differ <= {"dof_invweight0", "body_invweight0", "dof_M0",
                                  "actuator_acc0"}
     d = env.reset(full, jax.random.PRNGKey(1), forward=False).data.replace(ctrl=jnp.ones(1))
-    step = jax.jit(lambda s: tree_step.step(env.lean_tree, s, d))
+    step = jax.jit(lambda s: tree_step.step(env.lean_tree.tree, s, d))
     a, b = step(full), step(lean)
     np.testing.assert_array_equal(a.qvel, b.qvel)
