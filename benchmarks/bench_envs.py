@@ -9,7 +9,7 @@ control steps of ``env.step`` in a ``lax.scan``:
   with respect to the designs v and the action sequences.
 
 Each system runs with ``--physics``: "mjx" (``mjx.step``) and "lean" (the lean step of
-``orchid_jax/envs/tree_step.py``, what ``env.step`` uses for the four contact-free systems).
+``orchid_jax/physics/tree_step.py``, what ``env.step`` uses for the four contact-free systems).
 The legged systems (hopper, half_cheetah: contacts, ``frame_skip`` physics steps per control
 step) run only with ``--legged`` or when named in ``--systems``, so the default invocation
 costs what it did; the lean step refuses their contacts, so they run "mjx" only (said in
@@ -51,7 +51,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import handwritten_cartpole as hw  # noqa: E402
 
 import orchid_jax  # noqa: E402
-from orchid_jax.envs import tree_step  # noqa: E402
+from orchid_jax.physics import tree_step  # noqa: E402
 
 LEGGED = ("hopper", "half_cheetah")
 

@@ -1,4 +1,4 @@
-"""A/B of the disable flags ``env.step`` derives from the model (``envs/step_flags.py``).
+"""A/B of the disable flags ``env.step`` derives from the model (``physics/step_flags.py``).
 
     python benchmarks/bench_flags.py [--systems cartpole balancer] [--repeats 2]
 

@@ -29,7 +29,7 @@ they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` st
 ``lax.cond`` that does nothing once converged; under ``vmap`` a ``cond`` evaluates both
 branches, so a batch pays for all 50 (not measured apart; the step's rates are in
 benchmarks/RESULTS.md, "Legged systems"). The models have contacts, so ``Env.step`` takes
-``mjx.step`` (the lean step of ``envs/tree_step.py`` refuses contacts).
+``mjx.step`` (the lean step of ``physics/tree_step.py`` refuses contacts).
 
 Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
 ground (mujoco #1517), and they are exact only within the one-iteration solver above.
