@@ -18,7 +18,7 @@ import jax
 import numpy as np
 from flax import serialization
 
-CHECKPOINT_FORMAT = "orchid_jax.runs.checkpoint.v1"
+CHECKPOINT_FORMAT = "orchid_jax.checkpoint.v1"  # a file format, kept from before the layout
 
 
 class CheckpointError(ValueError):
