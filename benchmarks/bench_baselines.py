@@ -35,6 +35,7 @@ import jax
 import numpy as np
 
 from orchid_jax.search import baselines
+from orchid_jax.runs import candidates
 from orchid_jax.compile.xla_cache import setup_compilation_cache
 from orchid_jax.train import TrainConfig, Trainer
 
@@ -63,7 +64,7 @@ def measure(env, controller, P, steps, num_envs, repeats):
     designs = candidate_designs(Trainer(cfg).space, P).astype(np.float32)
     keys = jax.random.split(jax.random.PRNGKey(0), P)
     t = time.perf_counter()
-    batch = baselines.batched_train(cfg).lower(keys, designs).compile()
+    batch = candidates.batched_train(cfg).lower(keys, designs).compile()
     comp_b = time.perf_counter() - t
     t = time.perf_counter()
     single = jax.jit(Trainer(cfg).train).lower(keys[0], designs[0]).compile()

@@ -185,8 +185,9 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     from orchid_jax.compile.xla_cache import setup_compilation_cache
 
     setup_compilation_cache()
-    trained = gradcheck.DesignGradientCheck.from_run(common._rel(run), 0, design=kind[1],
-                                                     critic="run")
+    cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
+    trained = gradcheck.DesignGradientCheck.from_trained(
+        cfg, params, design=kind[1], critic="run", source=f"{common._rel(run)}, seed 0")
     if kind[0] == "trained":
         check = trained
     else:

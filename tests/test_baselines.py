@@ -22,6 +22,9 @@ import numpy as np
 import pytest
 
 from orchid_jax.search import baselines
+from orchid_jax.runs import search_run
+from orchid_jax.runs import candidates
+from orchid_jax.search import studies
 from orchid_jax.cli import train as train_cli
 from orchid_jax.runs import rundir
 from orchid_jax.search import study_store
@@ -32,7 +35,7 @@ TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs",
 CFG = TrainConfig.for_env("fast", "mlp", method="fixed", total_steps=2048, num_envs=8,
                           eval_episodes=2)
 FILES = ("config.json", "metrics.csv", "summary.json", "design_seed0.xml", "checkpoint.msgpack",
-         baselines.STORAGE_FILE)
+         study_store.STORAGE_FILE)
 
 
 def _cli(argv) -> int:
@@ -89,7 +92,7 @@ def test_batch_of_candidates_matches_separate_runs():
     """One vmapped program over designs gives the scores of one run per design."""
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
     designs = np.array([[1.0], [2.5]], np.float32)
-    batch = baselines.train_candidates(CFG, keys, designs)
+    batch = candidates.train_candidates(CFG, keys, designs)
     single = jax.jit(Trainer(CFG).train)
     for i in range(2):
         one = single(keys[i], designs[i])
@@ -104,15 +107,15 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     study re-asks that budget, keeps the finished trials and ends with 3 x 2 trials."""
     out = tmp_path / "run"
     search = baselines.SearchConfig("cmaes", population=2, generations=3, refit_steps=0)
-    assert baselines.run_search(CFG, search, out, quiet=True, max_batches=1) == 3
-    study = baselines.load_studies(out, 1)[0]
+    assert search_run.run_search(CFG, search, out, quiet=True, max_batches=1) == 3
+    study = studies.load_studies(out, 1)[0]
     before = {t.number: (t.value, t.datetime_complete) for t in study.get_trials()}
     assert len(before) == 2
     ghost = study.ask()  # a worker that asked and was killed before telling
     ghost.set_user_attr("worker", dict(host=study_store.socket.gethostname(), pid=os.getpid(),
                                        start="not-this-process", token="dead"))
     assert _cli(["--resume", str(out), "--quiet"]) == 0
-    trials = baselines.load_studies(out, 1)[0].get_trials()
+    trials = studies.load_studies(out, 1)[0].get_trials()
     complete = [t for t in trials if t.state.name == "COMPLETE"]
     assert len(complete) == 6
     assert trials[ghost.number].state.name == "FAIL"
@@ -128,31 +131,31 @@ def test_resume_counts_every_trial_exactly_once(tmp_path):
     assert [r["state"] for r in rows].count("COMPLETE") == 6
     # resuming a finished study changes nothing
     assert _cli(["--resume", str(out), "--quiet"]) == 0
-    assert len(baselines.load_studies(out, 1)[0].get_trials()) == len(trials)
+    assert len(studies.load_studies(out, 1)[0].get_trials()) == len(trials)
 
 
 def test_two_workers_share_one_study(tmp_path, monkeypatch):
     """Two workers on one journal file: together they run the budget exactly once."""
     out = tmp_path / "run"
     search = baselines.SearchConfig("random", population=2, generations=4, refit_steps=0)
-    real = baselines.train_candidates
+    real = candidates.train_candidates
 
     def slow(*a, **k):  # long enough batches that the workers overlap
         res = jax.block_until_ready(real(*a, **k))
         time.sleep(0.7)
         return res
 
-    monkeypatch.setattr(baselines, "train_candidates", slow)
+    monkeypatch.setattr(candidates, "train_candidates", slow)
     codes = {}
 
     def first():
-        codes["first"] = baselines.run_search(CFG, search, out, quiet=True)
+        codes["first"] = search_run.run_search(CFG, search, out, quiet=True)
 
     def second():
-        while not (out / baselines.STORAGE_FILE).exists():
+        while not (out / study_store.STORAGE_FILE).exists():
             time.sleep(0.05)
-        cfg, srch, _ = baselines.config_from_saved(out)
-        codes["second"] = baselines.run_search(cfg, srch, out, resume=True, quiet=True)
+        cfg, srch, _ = search_run.config_from_saved(out)
+        codes["second"] = search_run.run_search(cfg, srch, out, resume=True, quiet=True)
 
     threads = [threading.Thread(target=first), threading.Thread(target=second)]
     for t in threads:
@@ -160,7 +163,7 @@ def test_two_workers_share_one_study(tmp_path, monkeypatch):
     for t in threads:
         t.join(timeout=300)
     assert codes == {"first": 0, "second": 0}
-    trials = baselines.load_studies(out, 1)[0].get_trials()
+    trials = studies.load_studies(out, 1)[0].get_trials()
     assert [t.state.name for t in trials] == ["COMPLETE"] * 8
     assert len({t.user_attrs["worker"]["token"] for t in trials}) == 2
     s = json.loads((out / "summary.json").read_text())
@@ -172,11 +175,11 @@ def test_baseline_flag_errors(tmp_path):
     assert _cli([*TINY, "--method", "random", "--design-init", "1,1",
                  "--out", str(tmp_path / "x")]) == 2
     (tmp_path / "busy").mkdir()
-    (tmp_path / "busy" / baselines.STORAGE_FILE).write_text("")
+    (tmp_path / "busy" / study_store.STORAGE_FILE).write_text("")
     assert _cli([*TINY, "--method", "random", "--out", str(tmp_path / "busy")]) == 2
     (tmp_path / "orchid").mkdir()
     (tmp_path / "orchid" / "config.json").write_text(json.dumps({"env": "cartpole"}))
-    (tmp_path / "orchid" / baselines.STORAGE_FILE).write_text("")
+    (tmp_path / "orchid" / study_store.STORAGE_FILE).write_text("")
     assert _cli(["--resume", str(tmp_path / "orchid")]) == 2
 
 
@@ -198,11 +201,11 @@ def test_resume_after_sigkill(tmp_path):
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait()
-    before = baselines.load_studies(out, 1)[0].get_trials()
+    before = studies.load_studies(out, 1)[0].get_trials()
     assert 2 <= [t.state.name for t in before].count("COMPLETE") < 60  # killed mid-study
     subprocess.run([sys.executable, "-m", "orchid_jax.train", "--resume", str(out), "--quiet"],
                    env=env, check=True)
-    trials = baselines.load_studies(out, 1)[0].get_trials()
+    trials = studies.load_studies(out, 1)[0].get_trials()
     assert [t.state.name for t in trials].count("COMPLETE") == 60
     assert all(t.state.name in ("COMPLETE", "FAIL") for t in trials)
     for t in before:  # finished trials were kept, not re-run

@@ -24,6 +24,7 @@ import pytest
 
 import _cli
 from orchid_jax.search import baselines
+from orchid_jax.search import studies
 from orchid_jax.runs import hosts
 
 TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
@@ -122,4 +123,4 @@ def test_search_candidates_sharded_match_one_device(tmp_path):
                                    [list(t["design"].values()) for t in tb], rtol=RTOL)
         np.testing.assert_allclose([t["score"] for t in ta], [t["score"] for t in tb],
                                    rtol=1e-4)
-    assert baselines.load_studies(out, 2)[0].best_trial.number == a["best_trial"][0]
+    assert studies.load_studies(out, 2)[0].best_trial.number == a["best_trial"][0]

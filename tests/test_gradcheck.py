@@ -36,7 +36,7 @@ import pytest
 
 import orchid_jax
 from orchid_jax.analysis import gradcheck
-from orchid_jax.cli.train import gradcheck_main
+from orchid_jax.cli.gradcheck import main as gradcheck_main
 from orchid_jax.design import DesignableModel, Mass
 from orchid_jax.envs.fast import Fast
 from orchid_jax.analysis.gradcheck import DesignGradientCheck, ZeroCritic
@@ -233,7 +233,7 @@ def test_truth_and_estimators_match_closed_forms():
 def test_window_one():
     """K = 1: ORCHID exactly zero; analytic == complete == the one-step reward path."""
     check, env = _check()
-    keys = gradcheck._episode_keys(0, 0, 2048)
+    keys = gradcheck.episode_keys(0, 0, 2048)
     g = {e: check.estimator_gradients(e, 1, keys)[0][:, 0]
          for e in ("orchid", "analytic", "complete")}
     assert np.all(g["orchid"] == 0.0)

@@ -18,6 +18,7 @@ from matplotlib import image as mpimg
 
 import orchid_jax
 from orchid_jax.viz import render
+from orchid_jax.cli import render as render_cli
 from orchid_jax.cli import train as train_cli
 from orchid_jax.runs import rundir
 from orchid_jax.viz import plots
@@ -93,7 +94,7 @@ def test_curves_plot_every_seed_and_design_parameter(run):
 
 def test_render_without_checkpoint_is_one_clear_error(tmp_path, capsys):
     rundir.atomic_write_json(tmp_path / "config.json", {"env": "cartpole"})
-    assert render.main([str(tmp_path)]) == 2
+    assert render_cli.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert "no checkpoint.msgpack" in err and "orchid_jax.train --out" in err
     assert "\n" not in err and "Traceback" not in err

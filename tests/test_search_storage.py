@@ -22,6 +22,7 @@ import pytest
 import _cli
 import _postgres
 from orchid_jax.search import baselines
+from orchid_jax.search import studies
 
 TINY = ["--env", "fast", "--controller", "mlp", "--steps", "2048", "--num-envs", "8",
         "--eval-episodes", "2", "--population", "2", "--generations", "2",
@@ -98,7 +99,7 @@ def test_killed_worker_trials_are_rerun_once(postgres, tmp_path):
     assert all(password not in text for text in seen)
     saved = json.loads((tmp_path / "w2" / "config.json").read_text())
     assert saved["storage"].startswith("postgresql://orchid:***@127.0.0.1")
-    assert password not in json.dumps(baselines.load_studies(
+    assert password not in json.dumps(studies.load_studies(
         tmp_path / "w2", 1, url, "shared/")[0].user_attrs)
 
 

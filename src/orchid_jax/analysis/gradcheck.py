@@ -49,120 +49,45 @@ bootstrap resamples with a positive cosine, and ``|z|`` the largest over the par
 the truth within the sampling error. With one design parameter the cosine is the sign.
 
 Cost: one compiled program per (estimator, K) plus one for the returns per K; the programs
-take the parameters as arguments, so checks of the same setup in one process share them
-(``--untrained`` checks a fresh controller beside a run's at no extra compile).
+take the parameters as arguments, so checks of the same setup given one ``programs`` cache
+share them (the command line's ``--untrained`` checks a fresh controller beside a run's at
+no extra compile).
 
 Command line: ``python -m orchid_jax.gradcheck --help``, e.g.
 ``python -m orchid_jax.gradcheck --run runs/cartpole --untrained --windows 16,64``. Library::
 
-    check = DesignGradientCheck.from_run("runs/cartpole", seed_index=0)
+    cfg, params, _ = orchid_jax.runs.checkpoint.load_run("runs/cartpole", seed_index=0)
+    check = DesignGradientCheck.from_trained(cfg, params, source="runs/cartpole, seed 0")
     result = check.run(estimators=("orchid", "analytic"), windows=(16, 64), episodes=1024)
     print(format_table(result))
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import math
-import pathlib
 import time
-from typing import Any, Callable, Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from orchid_jax.analysis.report import format_markdown, format_table
+from orchid_jax.analysis.single_episode import SingleEpisode, ZeroCritic, episode_keys
+from orchid_jax.analysis.statistics import window_statistics
 from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
+from orchid_jax.learn.trainer import TrainConfig, make_objective
 
 #: the estimators a check covers by default: "hybrid"'s design gradient is exactly "analytic"'s
 #: (tested in tests/test_train.py), so checking it again would only repeat "analytic"
 DEFAULT_ESTIMATORS = ("orchid", "analytic", "complete")
 
-__all__ = ["DesignGradientCheck", "ZeroCritic", "SingleEpisode", "load_run", "format_table",
-           "format_markdown", "DEFAULT_FD_STEPS"]
+__all__ = ["DesignGradientCheck", "ZeroCritic", "SingleEpisode", "format_table",
+           "format_markdown", "DEFAULT_FD_STEPS", "DEFAULT_ESTIMATORS", "CRITIC_MODES",
+           "validate"]
 
 #: Finite-difference step sizes, as fractions of each design parameter's range.
 DEFAULT_FD_STEPS = (0.003, 0.01, 0.03)
-#: The truth is unstable when another step size differs from the reference by more than this
-#: fraction of the reference's norm and by more than STABLE_SIGMAS standard errors.
-STABLE_RELATIVE = 0.1
-STABLE_SIGMAS = 3.0
 CRITIC_MODES = ("run", "fresh", "zero")
-
-
-# ----------------------------------------------------------------------------- pieces
-
-
-@dataclasses.dataclass(frozen=True)
-class ZeroCritic:
-    """``V(s, v) = 0``: advantages become plain (window) returns, with no critic error."""
-
-    def init(self, key):
-        return {}
-
-    def apply(self, params, obs, v):
-        return jnp.zeros((), obs.dtype)
-
-
-class SingleEpisode:
-    """An env whose episodes end for good: one episode per slot, the rest inert.
-
-    The first state of a slot comes from :meth:`start`. When that episode terminates or
-    reaches ``horizon`` steps (``truncated``), the trainer's rollout swaps in a state from
-    :meth:`reset`, which here is *dead*: every later step returns it unchanged with zero
-    reward and never ends, so it neither earns reward nor depends on the design.
-
-    Args:
-      env: the wrapped :class:`orchid_jax.envs.base.Env`.
-      horizon: steps after which the episode is truncated (at most ``env.episode_length``).
-    """
-
-    def __init__(self, env, horizon: int):
-        self.env = env
-        self.horizon = int(horizon)
-        self.name = env.name
-        self.dt = env.dt
-        self.design_space = env.design_space
-        self.action_size = env.action_size
-        self.observation_size = env.observation_size
-        self.episode_length = self.horizon
-
-    __hash__ = object.__hash__
-
-    def system(self, v):
-        return self.env.system(v)
-
-    def step_system(self, v):
-        return self.env.step_system(v)
-
-    def _with_alive(self, state, alive: bool):
-        return state.replace(info=dict(state.info, alive=jnp.asarray(alive)))
-
-    def start(self, sys, key, **kwargs):
-        """A live initial state (the episode that is measured); kwargs go to ``env.reset``."""
-        return self._with_alive(self.env.reset(sys, key, **kwargs), True)
-
-    def reset(self, sys, key, **kwargs):
-        """A dead state (what the rollout resets to after the measured episode)."""
-        return self._with_alive(self.env.reset(sys, key, **kwargs), False)
-
-    def step(self, sys, state, action):
-        nxt = self.env.step(sys, state, action)
-        truncated = jnp.logical_and(nxt.info["t"] >= self.horizon,
-                                    jnp.logical_not(nxt.terminated))
-        nxt = nxt.replace(truncated=truncated)
-        frozen = state.replace(reward=jnp.zeros_like(nxt.reward),
-                               terminated=jnp.zeros_like(nxt.terminated),
-                               truncated=jnp.zeros_like(truncated))
-        alive = state.info["alive"]
-        return jax.tree.map(lambda a, b: jnp.where(alive, a, b), nxt, frozen)
-
-
-def _episode_keys(seed: int, start: int, count: int):
-    root = jax.random.PRNGKey(seed)
-    return jax.vmap(lambda i: jax.random.fold_in(root, i))(
-        jnp.arange(start, start + count, dtype=jnp.uint32))
 
 
 # ----------------------------------------------------------------------------- the check
@@ -183,6 +108,11 @@ class DesignGradientCheck:
       gamma: discount inside the estimators (default 1: the truth is undiscounted).
       label: free text describing the policy (goes into the report).
       critic_label: free text describing the critic (default: its class name).
+      programs: ``programs(key, build)`` returns the compiled program of ``key``, made by
+        ``build()`` when it has none; a cache shared by several checks
+        (``functools.partial(orchid_jax.compile.compiler.memoized, "gradient check")``, as
+        the command line passes) compiles their common programs once. Default: the check's
+        own.
 
     Example:
       >>> env = orchid_jax.make("pendulum")
@@ -192,7 +122,7 @@ class DesignGradientCheck:
 
     def __init__(self, env, policy, actor_params, critic, critic_params, w, *,
                  horizon: Optional[int] = None, gamma: float = 1.0, label: str = "",
-                 critic_label: str = ""):
+                 critic_label: str = "", programs: Optional[Callable] = None):
         self.env = env
         self.space = env.design_space
         horizon = env.episode_length if horizon is None else int(horizon)
@@ -210,6 +140,7 @@ class DesignGradientCheck:
                        "design": jnp.asarray(w, jnp.float32)}
         self.label = label
         self.critic_label = critic_label or type(critic).__name__
+        self._programs = programs or _own_programs()
 
     # -- constructors ------------------------------------------------------------------
 
@@ -227,8 +158,6 @@ class DesignGradientCheck:
           config: the ``TrainConfig`` whose controller and critic to initialise (default:
             the system's defaults for ``controller``).
         """
-        from orchid_jax.learn.trainer import TrainConfig, make_objective
-
         if critic not in ("fresh", "zero"):
             raise ValueError(f"a fresh check has no run critic; use critic='fresh' or 'zero', "
                              f"got {critic!r}")
@@ -245,23 +174,19 @@ class DesignGradientCheck:
                    critic_label="V = 0" if critic == "zero" else "fresh (untrained)", **kwargs)
 
     @classmethod
-    def from_run(cls, run_dir, seed_index: int = 0, *, design="default", critic: str = "run",
-                 **kwargs) -> "DesignGradientCheck":
-        """The controller (and critic) of a finished training run.
+    def from_trained(cls, cfg, params, *, design="default", critic: str = "run",
+                     source: str = "", **kwargs) -> "DesignGradientCheck":
+        """The controller (and critic) of a trained seed.
 
         Args:
-          run_dir: a run directory with ``config.json`` and ``checkpoint.msgpack``.
-          seed_index: which seed of the run.
-          design: "default" (the env's default design), "run" (the run's final design of
-            that seed) or a design v in SI units.
+          cfg: the run's :class:`orchid_jax.train.TrainConfig`.
+          params: that seed's ``{"actor", "critic", "design"}``
+            (:func:`orchid_jax.runs.checkpoint.load_run`).
+          design: "default" (the env's default design), "run" (the seed's final design)
+            or a design v in SI units.
           critic: "run" (the run's critic), "fresh" or "zero".
-
-        Raises:
-          orchid_jax.runs.rundir.CheckpointError: missing or corrupt run files.
+          source: where the parameters come from, for the label ("runs/x, seed 0").
         """
-        from orchid_jax.learn.trainer import make_objective
-
-        cfg, params, _ = load_run(run_dir, seed_index)
         obj = make_objective(cfg)
         env = obj.env
         space = env.design_space
@@ -280,7 +205,7 @@ class DesignGradientCheck:
             v = space.default if (isinstance(design, str) and design == "default") \
                 else space.check(design)
             w = space.unbound(jnp.asarray(v, jnp.float32))
-        label = kwargs.pop("label", f"trained {cfg.controller} ({run_dir}, seed {seed_index}, "
+        label = kwargs.pop("label", f"trained {cfg.controller} ({source}, "
                                     f"estimator {cfg.estimator})")
         critic_label = {"run": "the run's", "fresh": "fresh (untrained)", "zero": "V = 0"}[critic]
         check = cls(env, obj.policy, params["actor"], cr, cp, w, label=label,
@@ -300,12 +225,14 @@ class DesignGradientCheck:
         return _objective(self.wrapped, self.policy, self.critic, self.gamma, estimator, window)
 
     def _grad_fn(self, estimator: str, window: int):
-        return _compiled("grad", self.env, self.horizon, self.policy, self.critic, self.gamma,
-                         estimator, int(window))
+        key = ("grad", self.env, self.horizon, self.policy, self.critic, self.gamma,
+               estimator, int(window))
+        return self._programs(key, lambda: _build(*key))
 
     def _return_fn(self, window: int):
-        return _compiled("return", self.env, self.horizon, self.policy, self.critic,
-                         self.gamma, "orchid", int(window))
+        key = ("return", self.env, self.horizon, self.policy, self.critic, self.gamma,
+               "orchid", int(window))
+        return self._programs(key, lambda: _build(*key))
 
     # -- public measurements -----------------------------------------------------------
 
@@ -375,7 +302,7 @@ class DesignGradientCheck:
         Returns:
           a JSON-able dict (see :func:`format_table`).
         """
-        estimators, windows = _validate(estimators, windows)
+        estimators, windows = validate(estimators, windows)
         if episodes < 2:
             raise ValueError(f"episodes must be >= 2, got {episodes}")
         if batch_size < 1:
@@ -402,7 +329,7 @@ class DesignGradientCheck:
             ret_parts = []
             tk = time.perf_counter()
             for b in range(n_batches):
-                keys = _episode_keys(seed, b * batch_size, batch_size)
+                keys = episode_keys(seed, b * batch_size, batch_size)
                 fd_parts.append(self.finite_differences(K, keys, steps))
                 for e in estimators:
                     g, r = self.estimator_gradients(e, K, keys)
@@ -415,7 +342,7 @@ class DesignGradientCheck:
             fd = np.concatenate(fd_parts)[:episodes]
             grads = {e: np.concatenate(g_parts[e])[:episodes] for e in estimators}
             returns = np.concatenate(ret_parts)[:episodes]
-            per_k.append(_statistics(K, fd, grads, returns, steps, ref, fd_fractions,
+            per_k.append(window_statistics(K, fd, grads, returns, steps, ref, fd_fractions,
                                      bootstrap, confidence, seed))
             per_k[-1]["seconds"] = time.perf_counter() - tk
         rows = [dict(estimator=e, window=pk["window"], **pk["estimators"][e])
@@ -441,23 +368,20 @@ def _objective(wrapped, policy, critic, gamma, estimator, window) -> Objective:
                      design_trainable=True, normalize_advantages=False)
 
 
-def _compiled(kind, env, horizon, policy, critic, gamma, estimator, window):
-    """The jitted program of one (kind, estimator, K), shared by checks of the same setup.
+def _own_programs():
+    """A check's own programs by key, built once each (when no shared cache is given)."""
+    cache: dict = {}
 
-    Parameters are arguments of the programs, so a trained and an untrained controller (or
-    several runs) reuse one compilation within a process.
-    """
-    key = (kind, env, horizon, policy, critic, gamma, estimator, window)
-    try:
-        hash(key)
-    except TypeError:  # an unhashable user policy or critic: build without sharing
-        return _build(*key)
-    if key not in _PROGRAMS:
-        _PROGRAMS[key] = _build(*key)
-    return _PROGRAMS[key]
+    def get(key, build):
+        try:
+            hash(key)
+        except TypeError:  # an unhashable user policy or critic: build without sharing
+            return build()
+        if key not in cache:
+            cache[key] = build()
+        return cache[key]
 
-
-_PROGRAMS: dict = {}
+    return get
 
 
 def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
@@ -513,7 +437,8 @@ def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
 # ----------------------------------------------------------------------------- statistics
 
 
-def _validate(estimators, windows):
+def validate(estimators, windows):
+    """The estimators and windows as tuples (ValueError naming what is wrong)."""
     estimators = tuple(estimators)
     if not estimators:
         raise ValueError("give at least one estimator")
@@ -527,229 +452,3 @@ def _validate(estimators, windows):
         if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or K < 1:
             raise ValueError(f"window lengths K must be integers >= 1, got {K!r}")
     return tuple(dict.fromkeys(estimators)), tuple(dict.fromkeys(int(K) for K in windows))
-
-
-def _cos(a, b):
-    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.sum(a * b, axis=-1) / (na * nb)
-
-
-def _bootstrap_means(x, idx_chunks):
-    return np.concatenate([x[idx].mean(axis=1) for idx in idx_chunks])
-
-
-def _statistics(K, fd, grads, returns, steps, ref, fractions, bootstrap, confidence, seed):
-    n, s, d = fd.shape
-    rng = np.random.default_rng(seed)
-    chunk = max(1, 4_000_000 // max(n, 1))
-    idx_chunks = [rng.integers(0, n, (min(chunk, bootstrap - i), n))
-                  for i in range(0, bootstrap, chunk)]
-    lo_q, hi_q = 100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2
-
-    def mean_se(x):
-        ok = np.all(np.isfinite(x), axis=-1)
-        xf = x[ok]
-        return xf.mean(axis=0), xf.std(axis=0, ddof=1) / math.sqrt(max(len(xf), 1)), int((~ok).sum())
-
-    truth_all = [mean_se(fd[:, i]) for i in range(s)]
-    truth, truth_se, bad_truth = truth_all[ref]
-    tnorm = float(np.linalg.norm(truth))
-    rel_diff, stable = [], True
-    for i in range(s):
-        if i == ref:
-            rel_diff.append(0.0)
-            continue
-        diff = fd[:, i] - fd[:, ref]
-        m, se, _ = mean_se(diff)
-        rel = float(np.linalg.norm(m) / tnorm) if tnorm > 0 else float("inf")
-        rel_diff.append(rel)
-        if rel > STABLE_RELATIVE and np.any(np.abs(m) > STABLE_SIGMAS * se):
-            stable = False
-    fd_ref = np.where(np.isfinite(fd[:, ref]), fd[:, ref], 0.0)
-    t_boot = _bootstrap_means(fd_ref, idx_chunks)
-    out = {}
-    for e, g in grads.items():
-        m, se, bad = mean_se(g)
-        g0 = np.where(np.isfinite(g), g, 0.0)
-        b = _bootstrap_means(g0, idx_chunks)
-        cb = _cos(b, t_boot)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rb = np.linalg.norm(b, axis=-1) / np.linalg.norm(t_boot, axis=-1)
-        dm, dse, _ = mean_se(g - fd[:, ref])   # paired: the same episodes
-        with np.errstate(invalid="ignore", divide="ignore"):
-            z = np.abs(dm) / dse
-        out[e] = dict(
-            gradient=m, gradient_se=se, nonfinite_episodes=bad,
-            # Largest |mean(estimate - truth)| / its standard error over the parameters:
-            # below ~3 the estimator agrees with the truth within the sampling error.
-            max_abs_z=float(np.nanmax(z)) if np.isfinite(z).any() else None,
-            cosine=float(_cos(m, truth)) if tnorm > 0 else None,
-            cosine_interval=[float(np.nanpercentile(cb, lo_q)), float(np.nanpercentile(cb, hi_q))],
-            norm_ratio=float(np.linalg.norm(m) / tnorm) if tnorm > 0 else None,
-            norm_ratio_interval=[float(np.nanpercentile(rb, lo_q)),
-                                 float(np.nanpercentile(rb, hi_q))],
-            # Probability mass of the bootstrap on the uphill side (cosine > 0).
-            uphill_fraction=float(np.mean(cb > 0)))
-    # A reference for how well the truth itself is determined: the cosine of the truth with
-    # its own bootstrap resamples.
-    self_cos = _cos(t_boot, truth[None])
-    return dict(
-        window=K,
-        truth=dict(gradient=truth, gradient_se=truth_se, nonfinite_episodes=bad_truth,
-                   steps=steps, fractions=list(fractions), reference=ref,
-                   by_step=[dict(fraction=f, step=steps[i], gradient=truth_all[i][0],
-                                 gradient_se=truth_all[i][1], relative_difference=rel_diff[i])
-                            for i, f in enumerate(fractions)],
-                   stable=bool(stable),
-                   self_cosine_interval=[float(np.nanpercentile(self_cos, lo_q)), 1.0]),
-        mean_return=float(np.mean(returns)),
-        mean_return_se=float(np.std(returns, ddof=1) / math.sqrt(len(returns))),
-        estimators=out)
-
-
-# ----------------------------------------------------------------------------- reports
-
-
-def _vec(x, se=None):
-    x = np.atleast_1d(np.asarray(x, np.float64))
-    if se is None:
-        return "[" + ", ".join(f"{v:+.3g}" for v in x) + "]"
-    se = np.atleast_1d(np.asarray(se, np.float64))
-    return "[" + ", ".join(f"{v:+.3g}±{s:.2g}" for v, s in zip(x, se)) + "]"
-
-
-def _f(x, fmt="+.2f"):
-    return "n/a" if x is None or not np.isfinite(x) else format(x, fmt)
-
-
-def _header_lines(result) -> list[str]:
-    design = ", ".join(f"{n}={v:.4g} {result['design_units'][n]}"
-                       for n, v in result["design"].items())
-    return [f"{result['env']} at {design}; policy: {result['policy']}; critic: "
-            f"{result['critic']}; horizon {result['horizon']} of {result['episode_length']} "
-            f"steps; gamma {result['gamma']:g}; {result['episodes']} episodes per K; "
-            f"seed {result['seed']}"]
-
-
-def _truth_line(pk, names) -> str:
-    t = pk["truth"]
-    steps = "/".join(f"{100 * f:g}%" for f in t["fractions"])
-    diffs = ", ".join(f"{100 * b['fraction']:g}%: {100 * b['relative_difference']:.0f}%"
-                      for b in t["by_step"] if b["relative_difference"])
-    return (f"K={pk['window']}: truth dJ/d({', '.join(names)}) = "
-            f"{_vec(t['gradient'], t['gradient_se'])} (h = {steps} of range, reference "
-            f"{100 * t['fractions'][t['reference']]:g}%; differences {diffs or 'none'}; "
-            f"{'stable' if t['stable'] else 'UNSTABLE'}); mean return "
-            f"{pk['mean_return']:.4g} ± {pk['mean_return_se']:.2g}")
-
-
-def format_table(result: dict) -> str:
-    """The check as plain text: the truth per K, then estimator x K rows."""
-    names = list(result["design"])
-    pct = f"{100 * result['confidence']:g}%"
-    lines = _header_lines(result)
-    lines += [_truth_line(pk, names) for pk in result["per_window"]]
-    head = ["estimator", "K", "cosine", f"{pct} interval", "P(uphill)", "norm ratio",
-            f"{pct} interval", "|z| vs truth", "gradient ± se"]
-    rows = [[r["estimator"], str(r["window"]), _f(r["cosine"]),
-             f"[{_f(r['cosine_interval'][0])}, {_f(r['cosine_interval'][1])}]",
-             _f(r["uphill_fraction"], ".2f"), _f(r["norm_ratio"], ".3g"),
-             f"[{_f(r['norm_ratio_interval'][0], '.3g')}, "
-             f"{_f(r['norm_ratio_interval'][1], '.3g')}]", _f(r["max_abs_z"], ".1f"),
-             _vec(r["gradient"], r["gradient_se"])] for r in result["rows"]]
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths)))
-    lines.append("-" * len(lines[-1]))
-    lines += ["  ".join(x.ljust(w) for x, w in zip(r, widths)) for r in rows]
-    return "\n".join(lines)
-
-
-def format_markdown(result: dict, title: Optional[str] = None) -> str:
-    """The check as a markdown section (header, truth per K, table)."""
-    names = list(result["design"])
-    pct = f"{100 * result['confidence']:g}%"
-    out = [f"### {title or 'Design-gradient check: ' + result['env']}", ""]
-    out += [f"{line}" for line in _header_lines(result)]
-    out.append("")
-    out += [f"- {_truth_line(pk, names)}" for pk in result["per_window"]]
-    out += ["", f"| estimator | K | cosine | {pct} interval | P(uphill) | norm ratio | "
-                f"{pct} interval | \\|z\\| vs truth | gradient ± se ({', '.join(names)}) |",
-            "|---|---:|---:|---|---:|---:|---|---:|---|"]
-    for r in result["rows"]:
-        out.append(f"| {r['estimator']} | {r['window']} | {_f(r['cosine'])} | "
-                   f"[{_f(r['cosine_interval'][0])}, {_f(r['cosine_interval'][1])}] | "
-                   f"{_f(r['uphill_fraction'], '.2f')} | {_f(r['norm_ratio'], '.3g')} | [{_f(r['norm_ratio_interval'][0], '.3g')}, "
-                   f"{_f(r['norm_ratio_interval'][1], '.3g')}] | {_f(r['max_abs_z'], '.1f')} | "
-                   f"{_vec(r['gradient'], r['gradient_se'])} |")
-    return "\n".join(out) + "\n"
-
-
-# ----------------------------------------------------------------------------- run files
-
-
-def load_run(run_dir, seed_index: int = 0):
-    """The configuration and one seed's parameters of a finished training run.
-
-    Args:
-      run_dir: directory with ``config.json`` and ``checkpoint.msgpack`` (as written by
-        ``python -m orchid_jax.train``).
-      seed_index: which seed (the checkpoint has a leading seed axis).
-
-    Returns:
-      (TrainConfig, params of that seed ``{"actor", "critic", "design"}``, config dict).
-
-    Raises:
-      orchid_jax.runs.rundir.CheckpointError: missing, corrupt or mismatching run files.
-    """
-    from flax import serialization
-
-    from orchid_jax.runs import rundir
-    from orchid_jax.learn.trainer import TrainConfig, Trainer
-
-    run_dir = pathlib.Path(run_dir)
-    cfg_path = run_dir / "config.json"
-    if not run_dir.is_dir():
-        raise rundir.CheckpointError(f"run directory {run_dir} does not exist")
-    try:
-        raw = json.loads(cfg_path.read_text())
-    except OSError as e:
-        raise rundir.CheckpointError(f"cannot read {cfg_path}: {e.strerror}") from None
-    except ValueError:
-        raise rundir.CheckpointError(f"{cfg_path} is not valid JSON; rerun the training") from None
-    fields = {f.name for f in dataclasses.fields(TrainConfig)}
-    if not isinstance(raw, dict) or "env" not in raw:
-        raise rundir.CheckpointError(f"{cfg_path} is not a training run's config")
-    kw = {k: v for k, v in raw.items() if k in fields}
-    if "pid_init_gains" in kw:
-        kw["pid_init_gains"] = tuple(kw["pid_init_gains"])
-    try:
-        cfg = TrainConfig(**kw)
-    except (TypeError, ValueError) as e:
-        raise rundir.CheckpointError(f"{cfg_path} does not describe a valid run: {e}") from None
-    seeds = int(raw.get("seeds", 1))
-    if not 0 <= seed_index < seeds:
-        raise ValueError(f"seed index {seed_index} is out of range: the run has {seeds} "
-                         f"seed(s) (0..{seeds - 1})")
-    ckpt = run_dir / "checkpoint.msgpack"
-    # Only the parameters are needed (not the optimizer state, whose layout may change
-    # between versions of the trainer): restore them against this configuration's shapes.
-    state, _ = rundir.load_checkpoint(ckpt)  # missing, corrupt or foreign files fail here
-    if not isinstance(state, dict) or "params" not in state:
-        raise rundir.CheckpointError(f"checkpoint {ckpt} holds no parameters")
-    trainer = Trainer(cfg)
-    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
-    v0 = jnp.broadcast_to(jnp.asarray(trainer.space.default, jnp.float32),
-                          (seeds, trainer.space.size))
-    target = jax.eval_shape(jax.vmap(trainer.init), keys, v0).params
-    try:
-        tree = serialization.from_state_dict(target, state["params"])
-    except Exception as e:
-        raise rundir.CheckpointError(f"checkpoint {ckpt} does not match its config.json ({e})") \
-            from None
-    for a, b in zip(jax.tree.leaves(target), jax.tree.leaves(tree)):
-        if tuple(a.shape) != tuple(np.shape(b)):
-            raise rundir.CheckpointError(f"checkpoint {ckpt} has arrays of other shapes than its "
-                                     f"config.json describes ({np.shape(b)} vs {a.shape})")
-    params = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), tree)
-    return cfg, params, raw

@@ -10,28 +10,27 @@ progress line, from which ``--resume DIR`` continues a killed run; see
 from __future__ import annotations
 
 import argparse
-import pathlib
-import sys
 
-import numpy as np
-
+from orchid_jax.cli._common import (Parser, nonnegative_int, positive_float, positive_int,
+                                    redact_argv, run_main)
+from orchid_jax.compile import program_store
 from orchid_jax.compile.xla_cache import setup_compilation_cache
+from orchid_jax.envs import list_envs, make
+from orchid_jax.learn.objective import ESTIMATORS
+from orchid_jax.learn.trainer import TrainConfig
+from orchid_jax.runs import hosts, rundir
+from orchid_jax.runs.resume import resume
+from orchid_jax.runs.runner import run_training
+from orchid_jax.runs.search_run import run_search
+from orchid_jax.search import baselines
+from orchid_jax.viz.render import gl_backend, render_run
 
 METHODS_ALL = ("orchid", "fixed", "cmaes", "random")
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad flag in one line."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    from orchid_jax.envs import list_envs
-    from orchid_jax.learn.objective import ESTIMATORS
-
-    p = _Parser(prog="python -m orchid_jax.train",
+    """The parser of ``python -m orchid_jax.train``."""
+    p = Parser(prog="python -m orchid_jax.train",
                 description="Co-design a robot's hardware and controller with ORCHID "
                             "(or a baseline) and write the run files into --out.")
     p.add_argument("--env", default="cartpole",
@@ -46,21 +45,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimator", default=None, choices=ESTIMATORS,
                    help="design-gradient estimator (default: the system's tuned default, "
                         "see README)")
-    p.add_argument("--seeds", type=_positive_int, default=1,
+    p.add_argument("--seeds", type=positive_int, default=1,
                    help="number of seeds, trained together in one vmapped program (default: 1)")
     p.add_argument("--seed", type=int, default=0, help="base seed; seed k uses "
                    "fold_in(PRNGKey(seed), k) (default: 0)")
-    p.add_argument("--steps", type=_positive_int, default=None,
+    p.add_argument("--steps", type=positive_int, default=None,
                    help="environment steps per seed (default: the system's tuned budget)")
     p.add_argument("--out", default=None,
                    help="run directory (default: runs/<env>-<controller>-<method>)")
-    p.add_argument("--num-envs", type=_positive_int, default=None,
+    p.add_argument("--num-envs", type=positive_int, default=None,
                    help="parallel environments per seed")
-    p.add_argument("--window", type=_positive_int, default=None,
+    p.add_argument("--window", type=positive_int, default=None,
                    help="K: steps per gradient window and per update")
-    p.add_argument("--lr-actor", type=_positive_float, default=None, help="actor learning rate")
-    p.add_argument("--lr-critic", type=_positive_float, default=None, help="critic learning rate")
-    p.add_argument("--lr-design", type=_positive_float, default=None,
+    p.add_argument("--lr-actor", type=positive_float, default=None, help="actor learning rate")
+    p.add_argument("--lr-critic", type=positive_float, default=None, help="critic learning rate")
+    p.add_argument("--lr-design", type=positive_float, default=None,
                    help="design learning rate (SI units per update, Adam)")
     p.add_argument("--lr-schedule", choices=("constant", "linear"), default=None,
                    help="learning rates of every group: constant, or annealed linearly to 0 "
@@ -72,16 +71,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--design-init", default=None,
                    help="initial design as comma-separated SI values in the order of the "
                         "design space (default: the MJCF's default design)")
-    p.add_argument("--eval-episodes", type=_positive_int, default=None,
+    p.add_argument("--eval-episodes", type=positive_int, default=None,
                    help="episodes of the deterministic final evaluation")
-    p.add_argument("--progress-every", type=_positive_int, default=20,
+    p.add_argument("--progress-every", type=positive_int, default=20,
                    help="progress lines per run (default: 20)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--render", action="store_true",
                    help="at the end, write pictures of the designs and videos of the final "
                         "policies into <out>/render/ (as python -m orchid_jax.render)")
     d = p.add_argument_group("devices and hosts (see orchid_jax.runs.hosts)")
-    d.add_argument("--devices", type=_positive_int, default=None,
+    d.add_argument("--devices", type=positive_int, default=None,
                    help="split the seeds (for cmaes/random: each batch of candidates) over N "
                         "devices, one program (default: every device JAX sees, as many as "
                         "divide the seeds)")
@@ -89,18 +88,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="join a multi-process run (jax.distributed) whose process 0 serves "
                         "at HOST:PORT; or set JAX_COORDINATOR_ADDRESS. Each process trains "
                         "its share of the seeds and process 0 writes the run directory")
-    d.add_argument("--num-processes", type=_positive_int, default=None, metavar="P",
+    d.add_argument("--num-processes", type=positive_int, default=None, metavar="P",
                    help="processes of the multi-process run")
-    d.add_argument("--process-id", type=_nonnegative_int, default=None, metavar="I",
+    d.add_argument("--process-id", type=nonnegative_int, default=None, metavar="I",
                    help="this process's index, 0 .. P-1")
     b = p.add_argument_group("search baselines (--method cmaes|random; see orchid_jax.search.baselines)")
-    b.add_argument("--population", type=_positive_int, default=6,
+    b.add_argument("--population", type=positive_int, default=6,
                    help="candidate designs per batch and study (one CMA-ES generation), "
                         "trained together in one vmapped program (default: 6)")
-    b.add_argument("--generations", type=_positive_int, default=4,
+    b.add_argument("--generations", type=positive_int, default=4,
                    help="batches per study; the budget is population x generations "
                         "candidates (default: 4)")
-    b.add_argument("--refit-steps", type=_nonnegative_int, default=None,
+    b.add_argument("--refit-steps", type=nonnegative_int, default=None,
                    help="env steps of the final re-training of each study's best design "
                         "(0: report the best candidate itself; default: 8 x --steps, i.e. "
                         "the system's tuned budget when --steps is not given). For the "
@@ -120,35 +119,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--study-name", default=None, metavar="PREFIX",
                    help="prefix of the study names in --storage (default: the --out "
                         "directory's name and '/')")
-    b.add_argument("--heartbeat", type=_positive_int, default=10, metavar="S",
+    b.add_argument("--heartbeat", type=positive_int, default=10, metavar="S",
                    help="with --storage: seconds between heartbeats of running trials; a "
                         "trial without one for 3 x S (its worker died) is re-run by another "
                         "worker (default: 10)")
     return p
 
 
-def _number(conv, ok, what):
-    """An argparse type: ``conv`` of the string, accepted when ``ok`` holds, else one line."""
-    def parse(s):
-        try:
-            x = conv(s)
-        except ValueError:
-            x = None
-        if x is None or not ok(x):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}")
-        return x
-    return parse
-
-
-_positive_int = _number(int, lambda x: x >= 1, "a positive integer")
-_nonnegative_int = _number(int, lambda x: x >= 0, "an integer >= 0")
-_positive_float = _number(float, lambda x: x > 0 and np.isfinite(x), "a positive number")
-
-
 def config_from_args(args):
     """The :class:`TrainConfig` named by parsed arguments (raises ValueError when bad)."""
-    from orchid_jax.learn.trainer import TrainConfig
-
     overrides = {}
     for flag, field in (("steps", "total_steps"), ("num_envs", "num_envs"),
                         ("window", "window"), ("lr_actor", "lr_actor"),
@@ -168,6 +147,7 @@ def config_from_args(args):
 
 
 def parse_design(text, space):
+    """``--design-init``'s comma-separated values, checked against the design space."""
     try:
         vals = [float(x) for x in text.split(",")]
     except ValueError:
@@ -182,223 +162,57 @@ def main(argv=None) -> int:
     Args:
       argv: the arguments (default ``sys.argv[1:]``); recorded in the run's config.json.
     """
-    _main(build_parser(), _run, argv, "interrupted; the files in the run directory are "
-          "complete up to the last progress line")
-
-
-def _main(parser, run, argv, interrupted: str):
-    """Parse ``argv`` (default ``sys.argv[1:]``), ``run(args, argv)``, exit with its code;
-    bad values (ValueError, CheckpointError, RenderError) exit 2 with one line."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parser.parse_args(argv)
-    try:
-        code = run(args, argv)
-    except KeyboardInterrupt:
-        print(interrupted, file=sys.stderr)
-        code = 130
-    except ValueError as e:  # bad values that argparse could not see
-        print(f"{parser.prog}: error: {e}", file=sys.stderr)
-        code = 2
-    sys.exit(code)
+    run_main(build_parser(), _run, argv, "interrupted; the files in the run directory are "
+             "complete up to the last progress line")
 
 
 def _run(args, argv) -> int:
-    from orchid_jax.runs import hosts
-
     hosts.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.resume:
-        from orchid_jax.runs import checkpoint
-
         setup_compilation_cache()
-        code = checkpoint.resume_cli(args, argv)
+        try:
+            code = resume(args.resume, quiet=args.quiet, storage=args.storage,
+                          devices=args.devices, argv=redact_argv(argv))
+        except rundir.ConfigError as e:
+            raise ValueError(f"--resume {args.resume}: {e}") from None
         if code == 0 and args.render:
-            from orchid_jax.viz.render import render_run
-
             render_run(args.resume, quiet=args.quiet)
         return code
     cfg = config_from_args(args)
-    from orchid_jax.compile import program_store
-    from orchid_jax.envs import make
-    from orchid_jax.runs.rundir import check_run_dir
-
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
     program_store.check_settings()  # before check_run_dir makes the run directory
-    out = check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
-                                    f"{cfg.controller}-{args.method}")
+    out = rundir.check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
+                                           f"{cfg.controller}-{args.method}")
     setup_compilation_cache()
     if args.storage and args.method not in ("cmaes", "random"):
         raise ValueError("--storage applies to --method cmaes|random only")
     if args.render:
-        from orchid_jax.viz.render import gl_backend
-
         gl_backend()  # no OpenGL: say so before training, not after
     if args.method in ("cmaes", "random"):
-        from orchid_jax.search import baselines
-
-        code = baselines.run_cli(args, cfg, out, argv)
+        code = _run_search(args, cfg, out, argv)
     else:
-        from orchid_jax.runs.runner import run_training
-
         code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
                             design_init=design_init, progress_every=args.progress_every,
                             quiet=args.quiet, argv=argv, devices=args.devices)
     if code == 0 and args.render:
-        from orchid_jax.viz.render import render_run
-
         render_run(out, quiet=args.quiet)
     return code
 
 
-# ----------------------------------------------------------------------------- gradient check
+def _run_search(args, cfg: TrainConfig, out, argv) -> int:
+    """``--method cmaes|random``: the flags as a search's settings.
 
-
-def _csv(kind, conv):
-    """An argparse type: a comma-separated list of ``conv`` values, at least one."""
-    def parse(s):
-        try:
-            vals = [conv(x) for x in s.split(",") if x.strip()]
-        except ValueError:
-            vals = []
-        if not vals:
-            raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {s!r}")
-        return vals
-    return parse
-
-
-def build_gradcheck_parser() -> argparse.ArgumentParser:
-    from orchid_jax.analysis.gradcheck import CRITIC_MODES, DEFAULT_ESTIMATORS, DEFAULT_FD_STEPS
-    from orchid_jax.learn.objective import ESTIMATORS
-
-    p = _Parser(prog="python -m orchid_jax.gradcheck",
-                description="Design-gradient check: compare each estimator's design gradient "
-                            "with a finite-difference ground truth (common random numbers) and "
-                            "report the cosine, its bootstrap interval and the norm ratio.")
-    p.add_argument("--env", default=None,
-                   help="system (default: the run's, or cartpole without --run)")
-    p.add_argument("--run", default=None,
-                   help="training run directory (config.json + checkpoint.msgpack); without "
-                        "it the controller and critic are freshly initialised")
-    p.add_argument("--seed-index", type=_nonnegative_int, default=0,
-                   help="which seed of the run (default 0)")
-    p.add_argument("--controller", default="mlp", choices=("mlp", "pid"),
-                   help="controller of a fresh check (default: mlp; a run brings its own)")
-    p.add_argument("--design", default="default",
-                   help="'default' (the env's default design), 'run' (the run's final design) "
-                        "or comma-separated SI values (default: default)")
-    p.add_argument("--estimators", type=_csv("estimator names", str),
-                   default=list(DEFAULT_ESTIMATORS),
-                   help=f"comma-separated, from {','.join(ESTIMATORS)} (default: "
-                        f"{','.join(DEFAULT_ESTIMATORS)}; hybrid's design gradient is "
-                        "analytic's)")
-    p.add_argument("--windows", type=_csv("integers", int), default=None,
-                   help="comma-separated window lengths K (default: the run's or the system's "
-                        "training window)")
-    p.add_argument("--episodes", type=_positive_int, default=1024,
-                   help="episodes per K (default 1024)")
-    p.add_argument("--batch", type=_positive_int, default=256,
-                   help="episodes per compiled batch; memory grows with batch x K (default 256)")
-    p.add_argument("--horizon", type=_positive_int, default=None,
-                   help="truncate episodes after this many steps (default: the env's full "
-                        "episode length)")
-    p.add_argument("--gamma", type=float, default=1.0,
-                   help="discount inside the estimators (default 1.0: the truth is the "
-                        "undiscounted return; the trainer uses its own gamma)")
-    p.add_argument("--critic", default=None, choices=CRITIC_MODES,
-                   help="run: the run's critic (default with --run); fresh: a freshly "
-                        "initialised one (default without); zero: V = 0")
-    p.add_argument("--fd-steps", type=_csv("fractions", float), default=list(DEFAULT_FD_STEPS),
-                   help="finite-difference steps as fractions of each parameter's range; the "
-                        "middle one is the reference (default 0.003,0.01,0.03)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the episodes, the bootstrap and a fresh initialisation")
-    p.add_argument("--bootstrap", type=_positive_int, default=2000,
-                   help="bootstrap resamples (default 2000)")
-    p.add_argument("--out", default=None,
-                   help="directory for gradient_check.json/.md (default: the run directory, "
-                        "or runs/gradcheck-<env>)")
-    p.add_argument("--name", default="gradient_check",
-                   help="file name stem of the outputs (default gradient_check)")
-    p.add_argument("--untrained", action="store_true",
-                   help="with --run: also check a freshly initialised controller and critic of "
-                        "the run's configuration at the same design (it reuses the compiled "
-                        "programs; written as <name>_untrained.json/.md)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    return p
-
-
-def gradcheck_main(argv=None) -> int:
-    """``python -m orchid_jax.gradcheck`` (exit code 0 ok, 2 bad input).
-
-    Args:
-      argv: the arguments (default ``sys.argv[1:]``); recorded in the result files.
+    Inner budget: ``--steps`` per candidate, default the system's tuned budget / 8;
+    ``--refit-steps``, default 8 x the inner budget (the tuned budget by default).
     """
-    _main(build_gradcheck_parser(), _run_gradcheck, argv, "interrupted; nothing was written")
-
-
-def _run_gradcheck(args, argv) -> int:
-    import jax
-
-    from orchid_jax.runs import rundir
-    from orchid_jax.envs import env_class, make
-    from orchid_jax.analysis.gradcheck import DesignGradientCheck, _validate, format_markdown, \
-        format_table
-    from orchid_jax.learn.trainer import TrainConfig
-
-    _validate(args.estimators, args.windows or [1])
-    if args.run is None:
-        env_name = args.env or "cartpole"
-        system = env_class(env_name)  # ValueError naming the valid systems
-        if args.critic == "run":
-            raise ValueError("--critic run needs --run")
-        if args.design == "run":
-            raise ValueError("--design run needs --run")
-        system.check_controller(args.controller)
-        if args.untrained:
-            raise ValueError("--untrained needs --run (without --run the check is untrained)")
-    elif not pathlib.Path(args.run).is_dir():
-        raise rundir.CheckpointError(f"run directory {args.run} does not exist")
-    design = args.design
-    if design not in ("default", "run"):
-        try:
-            design = [float(x) for x in design.split(",")]
-        except ValueError:
-            raise ValueError(f"--design must be 'default', 'run' or comma-separated numbers; "
-                             f"got {args.design!r}") from None
-    setup_compilation_cache()
-    if args.run is not None:
-        check = DesignGradientCheck.from_run(args.run, args.seed_index, design=design,
-                                             critic=args.critic or "run",
-                                             horizon=args.horizon, gamma=args.gamma)
-        if args.env is not None and args.env != check.env.name:
-            raise ValueError(f"--env {args.env} does not match the run's env "
-                             f"{check.env.name}")
-        windows = args.windows or [check.run_config.window]
-        out = pathlib.Path(args.out or args.run)
-    else:
-        env = make(env_name)
-        check = DesignGradientCheck.fresh(env, jax.random.PRNGKey(args.seed),
-                                          controller=args.controller,
-                                          design=None if design == "default" else design,
-                                          critic=args.critic or "fresh", horizon=args.horizon,
-                                          gamma=args.gamma)
-        windows = args.windows or [TrainConfig.for_env(env_name, args.controller).window]
-        out = pathlib.Path(args.out or f"runs/gradcheck-{env_name}")
-    checks = [("", check)]
-    if args.untrained:
-        checks.append(("_untrained", DesignGradientCheck.fresh(
-            check.env, jax.random.PRNGKey(args.seed), config=check.run_config,
-            design=check.design, critic="zero" if args.critic == "zero" else "fresh",
-            horizon=args.horizon, gamma=args.gamma)))
-    for suffix, c in checks:
-        result = c.run(args.estimators, windows, episodes=args.episodes,
-                       batch_size=args.batch, fd_fractions=args.fd_steps, seed=args.seed,
-                       bootstrap=args.bootstrap, progress=None if args.quiet else
-                       (lambda s: print(s, flush=True)))
-        result["argv"] = argv
-        stem = f"{args.name}{suffix}"
-        rundir.atomic_write_json(out / f"{stem}.json", result)
-        rundir.atomic_write_text(out / f"{stem}.md", format_markdown(result))
-        print(format_table(result))
-        print(f"wrote {out / stem}.json and .md ({result['seconds']:.1f} s)", flush=True)
-    return 0
+    if args.design_init:
+        raise ValueError("--design-init does not apply to --method cmaes/random: the search "
+                         "chooses its own designs within the bounds")
+    inner, refit = baselines.budgets(cfg, args.steps, args.refit_steps)
+    search = baselines.SearchConfig(method=args.method, population=args.population,
+                                    generations=args.generations, seeds=args.seeds,
+                                    base_seed=args.seed, refit_steps=refit)
+    return run_search(inner, search, out, quiet=args.quiet, argv=redact_argv(argv),
+                      storage=args.storage, study_name=args.study_name,
+                      heartbeat_s=args.heartbeat, devices=args.devices)

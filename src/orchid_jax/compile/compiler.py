@@ -27,7 +27,7 @@ import jax
 from orchid_jax.runs import hosts
 from orchid_jax.compile import program_store
 
-__all__ = ["Compiler", "Program"]
+__all__ = ["Compiler", "Program", "memoized", "memo_seconds"]
 
 
 def _spec(x, sharding=None):
@@ -192,3 +192,35 @@ class Compiler:
 
 def _count(n: int) -> str:
     return f"{n} program" if n == 1 else f"{n} programs"
+
+
+# The process's programs built outside a Compiler (a search's batch program, the gradient
+# check's), by kind and key; and the seconds their builds took, by kind.
+_MEMO: dict = {}
+_MEMO_S: dict = {}
+
+
+def memoized(kind: str, key, build: Callable[[], Any]):
+    """``build()`` once per process for each hashable ``key`` of ``kind``, then the same
+    object; an unhashable key (a user's policy, say) builds afresh without sharing.
+
+    Args:
+      kind: what is built ("search batch"); its build seconds add up in :func:`memo_seconds`.
+      key: everything the program depends on besides its arguments.
+      build: makes the program (``jax.jit(...)``, or ``...lower(...).compile()``).
+    """
+    try:
+        hash(key)
+    except TypeError:
+        return build()
+    full = (kind, key)
+    if full not in _MEMO:
+        t = time.perf_counter()
+        _MEMO[full] = build()
+        _MEMO_S[kind] = _MEMO_S.get(kind, 0.0) + time.perf_counter() - t
+    return _MEMO[full]
+
+
+def memo_seconds(kind: str) -> float:
+    """Seconds this process spent in the builds of :func:`memoized` programs of ``kind``."""
+    return _MEMO_S.get(kind, 0.0)

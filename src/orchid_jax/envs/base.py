@@ -18,6 +18,7 @@ from flax import struct
 from mujoco import mjx
 
 from orchid_jax import _assets
+from orchid_jax.errors import SettingError
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
 from orchid_jax.physics import tree_step
 from orchid_jax.physics.step_flags import exact_disable_flags, with_flags
@@ -94,8 +95,10 @@ class Env:
         """Raise ValueError (saying what to use instead) when ``controller`` is unsupported."""
         if controller not in cls.controllers:
             why = f" ({cls.no_pid_reason})" if controller == "pid" and cls.no_pid_reason else ""
-            raise ValueError(f"{cls.name or cls.__name__} has no {controller.upper()} "
-                             f"controller{why}; use --controller {' or '.join(cls.controllers)}")
+            raise SettingError("{system} has no {kind} controller{why}; use {controller} "
+                               "{choices}", system=cls.name or cls.__name__,
+                               kind=controller.upper(), why=why,
+                               choices=" or ".join(cls.controllers))
 
     @classmethod
     def tuned_defaults(cls, controller: str) -> dict[str, Any]:

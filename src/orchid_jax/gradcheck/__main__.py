@@ -1,6 +1,6 @@
 """``python -m orchid_jax.gradcheck``: the design-gradient check's command line
-(:func:`orchid_jax.cli.train.gradcheck_main`)."""
+(:func:`orchid_jax.cli.gradcheck.main`)."""
 
-from orchid_jax.cli.train import gradcheck_main
+from orchid_jax.cli.gradcheck import main
 
-gradcheck_main()
+main()

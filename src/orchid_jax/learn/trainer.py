@@ -12,7 +12,6 @@ Run ``python -m orchid_jax.train --help`` for the command line.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Optional
 
 import jax
@@ -102,6 +101,26 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict (what a run's config.json starts with)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        """The configuration in ``d`` (a run's config.json); other entries are ignored.
+
+        Args:
+          d: the fields, as :meth:`to_dict` gives them (lists for tuples).
+
+        Raises:
+          TypeError, ValueError: missing or bad fields.
+        """
+        fields = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in fields}
+        if "pid_init_gains" in kw:
+            kw["pid_init_gains"] = tuple(kw["pid_init_gains"])
+        return cls(**kw)
 
     @property
     def num_updates(self) -> int:

@@ -11,7 +11,7 @@ and resumed run computes what the uninterrupted one computes.
 The state is stored as its flattened leaves (``train_state``: ``{"0": leaf, ...}``); the
 tree structure comes from this code's own ``Trainer.init`` on resume, and the number,
 shapes and dtypes of the leaves must match it. ``params`` is stored once more under its
-name for readers such as :func:`orchid_jax.gradcheck.load_run`.
+name for readers such as :func:`load_run`.
 """
 
 from __future__ import annotations
@@ -23,8 +23,11 @@ import pathlib
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+from flax import serialization
 
+from orchid_jax.learn.trainer import TrainConfig, Trainer
 from orchid_jax.runs import rundir
 
 FILE = "checkpoint.msgpack"
@@ -130,48 +133,54 @@ def metrics_rows(path, header, updates: int) -> list[list]:
     return rows
 
 
-def train_config(saved: dict):
-    """The :class:`~orchid_jax.train.TrainConfig` stored in a run's config.json."""
-    from orchid_jax.learn.trainer import TrainConfig
+def load_run(run_dir, seed_index: int = 0):
+    """The configuration and one seed's parameters of a finished training run.
 
-    fields = {f.name for f in dataclasses.fields(TrainConfig)}
-    tc = {k: v for k, v in saved.items() if k in fields}
-    tc["pid_init_gains"] = tuple(tc.get("pid_init_gains", (0.0, 0.0, 0.0)))
-    return TrainConfig(**tc)
+    Args:
+      run_dir: directory with ``config.json`` and ``checkpoint.msgpack`` (as written by
+        ``python -m orchid_jax.train``).
+      seed_index: which seed (the checkpoint has a leading seed axis).
 
+    Returns:
+      (TrainConfig, params of that seed ``{"actor", "critic", "design"}``, config dict).
 
-def read_config(out) -> dict:
-    """A run directory's config.json (ValueError with one line when it cannot be read)."""
-    path = pathlib.Path(out) / "config.json"
+    Raises:
+      orchid_jax.runs.rundir.CheckpointError: missing, corrupt or mismatching run files.
+    """
+    run_dir = pathlib.Path(run_dir)
+    cfg_path = run_dir / rundir.CONFIG
+    if not run_dir.is_dir():
+        raise rundir.CheckpointError(f"run directory {run_dir} does not exist")
+    raw = rundir.read_config(run_dir)
+    if "env" not in raw:
+        raise rundir.CheckpointError(f"{cfg_path} is not a training run's config")
     try:
-        return json.loads(path.read_text())
-    except OSError as e:
-        raise ValueError(f"--resume {out}: cannot read {path} ({e.strerror}); is it a run "
-                         "directory?") from None
-    except ValueError:
-        raise ValueError(f"--resume {out}: {path} is corrupt") from None
-
-
-def resume_cli(args, argv=()) -> int:
-    """``--resume DIR``: continue the run in DIR, of whichever method its config.json names."""
-    out = pathlib.Path(args.resume)
-    saved = read_config(out)
-    if "search" in saved:
-        from orchid_jax.search import baselines
-
-        return baselines.run_cli(args, None, out, argv)
-    from orchid_jax.runs.runner import run_training
-
+        cfg = TrainConfig.from_dict(raw)
+    except (TypeError, ValueError) as e:
+        raise rundir.CheckpointError(f"{cfg_path} does not describe a valid run: {e}") from None
+    seeds = int(raw.get("seeds", 1))
+    if not 0 <= seed_index < seeds:
+        raise ValueError(f"seed index {seed_index} is out of range: the run has {seeds} "
+                         f"seed(s) (0..{seeds - 1})")
+    ckpt = run_dir / "checkpoint.msgpack"
+    # Only the parameters are needed (not the optimizer state, whose layout may change
+    # between versions of the trainer): restore them against this configuration's shapes.
+    state, _ = rundir.load_checkpoint(ckpt)  # missing, corrupt or foreign files fail here
+    if not isinstance(state, dict) or "params" not in state:
+        raise rundir.CheckpointError(f"checkpoint {ckpt} holds no parameters")
+    trainer = Trainer(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    v0 = jnp.broadcast_to(jnp.asarray(trainer.space.default, jnp.float32),
+                          (seeds, trainer.space.size))
+    target = jax.eval_shape(jax.vmap(trainer.init), keys, v0).params
     try:
-        cfg = train_config(saved)
-        seeds, base_seed = int(saved["seeds"]), int(saved["base_seed"])
-        design_init = np.asarray(saved["design_init"], np.float32)
-    except (KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"--resume {out}: its config.json does not describe a run ({e})") \
+        tree = serialization.from_state_dict(target, state["params"])
+    except Exception as e:
+        raise rundir.CheckpointError(f"checkpoint {ckpt} does not match its config.json ({e})") \
             from None
-    print(f"resuming the {cfg.method} run in {out} with the settings of its config.json "
-          "(other run flags are ignored)", flush=True)
-    return run_training(cfg, out, seeds=seeds, base_seed=base_seed, design_init=design_init,
-                        progress_every=int(saved.get("progress_every", 20)), quiet=args.quiet,
-                        argv=saved.get("argv", []), resume=True,
-                        devices=getattr(args, "devices", None))
+    for a, b in zip(jax.tree.leaves(target), jax.tree.leaves(tree)):
+        if tuple(a.shape) != tuple(np.shape(b)):
+            raise rundir.CheckpointError(f"checkpoint {ckpt} has arrays of other shapes than its "
+                                     f"config.json describes ({np.shape(b)} vs {a.shape})")
+    params = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), tree)
+    return cfg, params, raw

@@ -21,6 +21,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from orchid_jax.errors import SettingError
+
 AXIS = "batch"
 
 
@@ -42,10 +44,11 @@ def initialize(coordinator: Optional[str] = None, num_processes: Optional[int] =
     if not any(given) and not os.environ.get("JAX_COORDINATOR_ADDRESS"):
         return
     if any(given) and not all(given):
-        raise ValueError("--coordinator, --num-processes and --process-id go together (or "
-                         "set JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
+        raise SettingError("{coordinator}, {num_processes} and {process_id} go together (or "
+                           "set JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
     if num_processes is not None and not 0 <= process_id < num_processes:
-        raise ValueError(f"--process-id must be in 0..{num_processes - 1}, got {process_id}")
+        raise SettingError("{process_id} must be in 0..{last}, got {got}",
+                           last=num_processes - 1, got=process_id)
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
                                process_id=process_id)
 
@@ -63,13 +66,13 @@ def device_count(items: int, devices: Optional[int] = None) -> int:
     """
     have = jax.device_count()
     if devices is not None and devices > have:
-        raise ValueError(f"--devices {devices}: JAX sees {have} device(s) "
-                         f"({jax.devices()[0].platform})")
+        raise SettingError("{devices} {n}: JAX sees {have} device(s) ({platform})",
+                           n=devices, have=have, platform=jax.devices()[0].platform)
     if jax.process_count() > 1:
         n = devices or have
         if n != have:
-            raise ValueError("with several processes every device takes part: leave "
-                             f"--devices out or give {have}")
+            raise SettingError("with several processes every device takes part: leave "
+                               "{devices} out or give {have}", have=have)
         if items % n:
             raise ValueError(f"{items} seeds (candidates) cannot be split evenly over the "
                              f"{n} devices of {jax.process_count()} processes; use a multiple "
@@ -78,9 +81,9 @@ def device_count(items: int, devices: Optional[int] = None) -> int:
     if devices is None:
         return max(d for d in range(1, min(have, items) + 1) if items % d == 0)
     if items % devices:
-        raise ValueError(f"--devices {devices} does not divide the batch of {items} "
-                         "(--seeds, or --seeds x --population for a search); choose a "
-                         "divisor")
+        raise SettingError("{devices} {n} does not divide the batch of {items} "
+                           "({seeds}, or {seeds} x {population} for a search); choose a "
+                           "divisor", n=devices, items=items)
     return devices
 
 

@@ -18,6 +18,8 @@ import jax
 import numpy as np
 from flax import serialization
 
+from orchid_jax.errors import SettingError
+
 CHECKPOINT_FORMAT = "orchid_jax.runs.checkpoint.v1"
 
 
@@ -71,13 +73,14 @@ def check_run_dir(out) -> pathlib.Path:
     """``out`` as a run directory that exists and can be written (ValueError when not)."""
     out = pathlib.Path(out)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file, not a directory; choose a directory")
+        raise SettingError("{out} {path} is a file, not a directory; choose a directory",
+                           path=out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         tempfile.TemporaryFile(dir=out).close()
     except OSError as e:
-        raise ValueError(f"--out {out} cannot be written ({e.strerror}); choose a "
-                         "writable directory") from None
+        raise SettingError("{out} {path} cannot be written ({why}); choose a writable "
+                           "directory", path=out, why=e.strerror) from None
     return out
 
 
@@ -105,6 +108,51 @@ def _jsonable(x):
 def atomic_write_json(path, obj: Any) -> None:
     """JSON with NaN/inf written as null (strict JSON)."""
     atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n")
+
+
+CONFIG = "config.json"
+
+
+def run_config(cfg, **entries) -> dict:
+    """What a run's config.json holds: ``cfg``'s fields (:meth:`TrainConfig.to_dict`), then
+    ``entries`` (the run's own: seeds, search settings, argv), in that order.
+
+    Args:
+      cfg: the run's (inner) :class:`orchid_jax.train.TrainConfig`.
+      **entries: the run's other settings.
+    """
+    return dict(cfg.to_dict(), **entries)
+
+
+def write_config(out, config: dict) -> None:
+    """Write ``out/config.json`` (see :func:`run_config`)."""
+    atomic_write_json(pathlib.Path(out) / CONFIG, config)
+
+
+class ConfigError(CheckpointError):
+    """A run directory's config.json is missing, unreadable or corrupt."""
+
+
+def read_config(out) -> dict:
+    """A run directory's config.json: the one reader of that file.
+
+    Args:
+      out: the run directory.
+
+    Raises:
+      ConfigError: the file is missing, unreadable, or not a JSON object.
+    """
+    path = pathlib.Path(out) / CONFIG
+    try:
+        raw = json.loads(path.read_text())
+    except OSError as e:
+        raise ConfigError(f"cannot read {path} ({e.strerror}); is it a run "
+                              "directory?") from None
+    except ValueError:
+        raise ConfigError(f"{path} is corrupt (not JSON); rerun the training") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path} is not a run's config")
+    return raw
 
 
 def atomic_write_csv(path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
@@ -155,8 +203,7 @@ def load_checkpoint(path, target: Any = None):
         tree = serialization.from_state_dict(target, payload["state"])
     except Exception as e:
         raise CheckpointError(f"checkpoint {path} does not match this configuration ({e}); "
-                              "use the same --env/--controller/--critic settings it was "
-                              "written with") from None
+                              "use the env, controller and critic it was written with") from None
     for a, b in zip(jax.tree.leaves(target), jax.tree.leaves(tree)):
         if np.shape(a) != np.shape(b):
             raise CheckpointError(f"checkpoint {path} has arrays of other shapes than this "

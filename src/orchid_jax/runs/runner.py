@@ -19,6 +19,8 @@ import numpy as np
 from orchid_jax.runs import checkpoint
 from orchid_jax.runs import hosts
 from orchid_jax.runs import rundir
+from orchid_jax.runs import tables
+from orchid_jax.learn.seeds import first_solved, seed_keys
 from orchid_jax.viz import plots
 from orchid_jax.compile import program_store
 from orchid_jax.compile import compiler
@@ -30,12 +32,6 @@ CHECK_ORDER = ("loss", "actor_loss", "critic_loss", "entropy", "grad_norm_actor"
                "grad_norm_critic", "grad_norm_design", "design")
 
 
-def seed_keys(base_seed: int, seeds: int) -> jax.Array:
-    """Key of seed k: ``fold_in(PRNGKey(base_seed), k)``."""
-    base = jax.random.PRNGKey(base_seed)
-    return jnp.stack([jax.random.fold_in(base, k) for k in range(seeds)])
-
-
 def chunk_length(num_updates: int, chunks: int) -> int:
     """Largest divisor of num_updates not above num_updates / chunks (at least 1)."""
     target = max(1, num_updates // max(1, chunks))
@@ -43,12 +39,6 @@ def chunk_length(num_updates: int, chunks: int) -> int:
         if num_updates % c == 0:
             return c
     return 1
-
-
-def first_solved(curve: np.ndarray, threshold: float):
-    """Index of the first update whose finished-episode mean return reaches threshold."""
-    hit = np.nonzero(np.nan_to_num(curve, nan=-np.inf) >= threshold)[0]
-    return int(hit[0]) if hit.size else None
 
 
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
@@ -176,7 +166,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             update = c * clen + stop_at + 1
             msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
                    f"up to update {update - 1} are in {out}. Lower the learning rates "
-                   f"(--lr-actor/--lr-critic/--lr-design) or the window (--window).")
+                   f"(lr_actor/lr_critic/lr_design) or the window.")
             if writer:
                 rundir.atomic_write_json(out / "summary.json", dict(
                     _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
@@ -226,7 +216,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     rundir.atomic_write_json(out / "summary.json", summary)
     plots.write_curves(out)
     if not quiet:
-        print_table(summary, space)
+        tables.print_table(summary, space)
     return 0
 
 
@@ -253,25 +243,3 @@ def _summary_base(cfg, trainer, seeds):
                 design_default=space.as_dict(space.default),
                 design_units=dict(zip(space.names, space.units)),
                 solved_threshold=trainer.env.solved_threshold)
-
-
-def print_rows(head: list[str], rows: list[list[str]]) -> None:
-    """A right-aligned plain-text table: header, rule, rows."""
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
-    print(line)
-    print("-" * len(line))
-    for r in rows:
-        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
-
-
-def print_table(summary: dict, space) -> None:
-    """The end-of-run table: one row per seed."""
-    names = list(space.names)
-    head = ["seed", "eval return", *[f"{n} [{u}]" for n, u in zip(names, space.units)]]
-    rows = [[str(s), f"{r:.2f}", *[f"{d[n]:.4g}" for n in names]]
-            for s, (r, d) in enumerate(zip(summary["eval_return"], summary["design"]))]
-    rows.append(["default", "", *[f"{summary['design_default'][n]:.4g}" for n in names]])
-    print_rows(head, rows)
-    print(f"wall {summary['wall_time_s']:.1f} s (compile {summary['compile_time_s']:.1f} s); "
-          f"{summary['env_steps']:,} env steps per seed")

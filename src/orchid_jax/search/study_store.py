@@ -43,6 +43,8 @@ from typing import Optional
 import optuna
 from optuna.trial import TrialState
 
+from orchid_jax.errors import SettingError
+
 STORAGE_FILE = "study.journal"
 LOCK_FILE = ".study.lock"
 #: seconds between heartbeats of a trial being trained (database storage), and seconds
@@ -61,20 +63,6 @@ def redact(url: str) -> str:
     except Exception:
         return "<storage URL>"
     return parsed.render_as_string(hide_password=True) if parsed.password else url
-
-
-def redact_argv(argv) -> list[str]:
-    """A command line with the password of any ``--storage`` URL hidden."""
-    out, hide = [], False
-    for a in argv:
-        if hide:
-            a, hide = redact(a), False
-        elif a == "--storage":
-            hide = True
-        elif a.startswith("--storage="):
-            a = "--storage=" + redact(a.split("=", 1)[1])
-        out.append(a)
-    return out
 
 
 def key_number(trial) -> int:
@@ -171,8 +159,8 @@ class Storage:
                     heartbeat_stale_trial_callback=_retry(),
                     engine_kwargs={"pool_pre_ping": True})
         except Exception as e:
-            raise ValueError(f"--storage {self.label}: cannot open the database "
-                             f"({self.hide(_first_line(e))})") from None
+            raise SettingError("{storage} {label}: cannot open the database ({why})",
+                               label=self.label, why=self.hide(_first_line(e))) from None
 
     @property
     def is_database(self) -> bool:

@@ -14,7 +14,6 @@ import io as _io
 import json
 import math
 import pathlib
-import sys
 
 import numpy as np
 
@@ -108,23 +107,3 @@ def curves_figure(run_dir):
     if len(seeds) <= 10:
         axes[0].legend(fontsize=7, ncol=min(4, len(seeds) + 1))
     return fig
-
-
-def main(argv=None) -> int:
-    """``python -m orchid_jax.viz.plots RUN_DIR...``: (re)draw each run's curves.png."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print("usage: python -m orchid_jax.viz.plots RUN_DIR [RUN_DIR ...]")
-        return 0 if argv else 2
-    for d in argv:
-        try:
-            path = write_curves(d)
-        except ValueError as e:
-            print(f"python -m orchid_jax.viz.plots: error: {e}", file=sys.stderr)
-            return 2
-        print(f"wrote {path}" if path else f"{d}: no metrics rows yet")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

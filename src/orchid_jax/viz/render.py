@@ -16,7 +16,6 @@ import); when none works, :class:`RenderError` names the Debian packages to inst
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib
 import io as _io
@@ -33,7 +32,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from orchid_jax.learn.trainer import Trainer
 from orchid_jax.runs import rundir
+from orchid_jax.runs.checkpoint import load_run
 
 __all__ = ["RenderError", "Camera", "frame_designs", "render_design", "render_rollout",
            "render_run"]
@@ -321,9 +322,6 @@ def render_run(run_dir, seeds: Optional[Sequence[int]] = None, video: bool = Tru
       RenderError: no checkpoint in ``run_dir``, or no OpenGL backend.
       orchid_jax.runs.rundir.CheckpointError: unreadable run files.
     """
-    from orchid_jax.analysis.gradcheck import load_run
-    from orchid_jax.learn.trainer import Trainer
-
     run_dir = pathlib.Path(run_dir)
     if not (run_dir / "checkpoint.msgpack").is_file():
         raise RenderError(f"{run_dir} has no checkpoint.msgpack: render needs the directory "
@@ -358,32 +356,3 @@ def render_run(run_dir, seeds: Optional[Sequence[int]] = None, video: bool = Tru
     if not quiet:
         print(f"wrote {len(written)} files into {out}", flush=True)
     return written
-
-
-def main(argv=None) -> int:
-    """``python -m orchid_jax.render RUN_DIR`` (exit code 0 ok, 2 bad input)."""
-    p = argparse.ArgumentParser(prog="python -m orchid_jax.render",
-                                description="Pictures of a run's robots: the default design, "
-                                            "each seed's final design, and a video of each "
-                                            "seed's final policy, into RUN_DIR/render/.")
-    p.add_argument("run_dir", help="directory of a finished run")
-    p.add_argument("--seeds", default=None,
-                   help="comma-separated seed indices (default: all)")
-    p.add_argument("--no-video", action="store_true", help="pictures only")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    args = p.parse_args(argv)
-    try:
-        seeds = None if args.seeds is None else [int(x) for x in args.seeds.split(",")]
-    except ValueError:
-        p.exit(2, f"{p.prog}: error: --seeds must be comma-separated integers, got "
-                  f"{args.seeds!r}\n")
-    try:
-        render_run(args.run_dir, seeds, video=not args.no_video, quiet=args.quiet)
-    except ValueError as e:  # includes RenderError and rundir.CheckpointError
-        print(f"{p.prog}: error: {e}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
