@@ -39,6 +39,7 @@ import numpy as np
 
 import orchid_jax
 from orchid_jax.runs.runner import run_training
+from orchid_jax.viz.plots import write_curves
 from orchid_jax.train import TrainConfig, Trainer, make_train
 
 
@@ -58,7 +59,7 @@ def timed(f, *args, repeats=3):
 def bench_default_run():
     cfg = TrainConfig.for_env("cartpole", "mlp")
     with tempfile.TemporaryDirectory() as d:
-        run_training(cfg, d, quiet=True)
+        run_training(cfg, d, quiet=True, draw=write_curves)
         s = json.loads((pathlib.Path(d) / "summary.json").read_text())
     return dict(env_steps=s["env_steps"], compile_time_s=s["compile_time_s"],
                 run_time_s=s["run_time_s"], wall_time_s=s["wall_time_s"],

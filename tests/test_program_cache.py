@@ -310,3 +310,29 @@ def test_cli_warm_run_loads_all_programs_and_writes_the_same_metrics(own_cache_r
     assert "loaded 3 programs from the program cache" in logs[1]
     assert (outs[1] / "metrics.csv").read_bytes() == (outs[0] / "metrics.csv").read_bytes()
     assert len(list(csv.reader((outs[1] / "metrics.csv").open()))) == 1 + 2 * 2
+
+
+def test_a_jax_without_the_private_trace_context_turns_the_cache_off(monkeypatch, capsys):
+    monkeypatch.setattr(program_store, "_trace_context", None)
+    monkeypatch.setattr(program_store, "_off", [])
+    monkeypatch.delenv(program_store.ENV_VAR, raising=False)
+    assert not program_store.enabled() and not program_store.enabled()
+    err = capsys.readouterr().err
+    assert err.count("the program cache is off") == 1
+    assert "jax._src.config.trace_context" in err and "\n" not in err.strip()
+
+
+def test_a_compiled_program_without_its_unloaded_executable_turns_the_cache_off(
+        monkeypatch, capsys):
+    monkeypatch.setattr(program_store, "_off", [])
+    monkeypatch.delenv(program_store.ENV_VAR, raising=False)
+    compiled = jax.jit(lambda x: x + 1).lower(jax.ShapeDtypeStruct((2,), np.float32)).compile()
+
+    class Without:  # the executable as a JAX without the private attribute would have it
+        pass
+
+    monkeypatch.setattr(compiled, "_executable", Without())
+    assert program_store.store("k" * 64, compiled, None, "test program") is False
+    assert not program_store.enabled()
+    err = capsys.readouterr().err
+    assert err.count("the program cache is off") == 1 and "_unloaded_executable" in err

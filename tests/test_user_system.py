@@ -10,6 +10,7 @@ import pytest
 import orchid_jax
 from orchid_jax import Env, Length, Mass
 from orchid_jax.cli.train import build_parser, config_from_args
+from orchid_jax.learn.tuned import tuned_for
 from orchid_jax.envs import env_class
 from orchid_jax.train import TrainConfig
 
@@ -98,7 +99,7 @@ def test_the_system_class_carries_its_training_facts():
     with pytest.raises(ValueError, match="tiny_arm has no PID controller \\(no set point\\)"):
         TrainConfig.for_env(SPEC, "pid")
     # the built-in systems read theirs from their classes too
-    assert env_class("cartpole").tuned_defaults("mlp")["estimator"] == "hybrid"
+    assert tuned_for(env_class("cartpole")).for_controller("mlp")["estimator"] == "hybrid"
     assert TrainConfig.for_env("cartpole").estimator == "hybrid"
     with pytest.raises(ValueError, match="mountain_car has no PID"):
         TrainConfig(env="mountain_car", controller="pid")

@@ -23,6 +23,7 @@ from orchid_jax.runs.resume import resume
 from orchid_jax.runs.runner import run_training
 from orchid_jax.runs.search_run import run_search
 from orchid_jax.search import baselines
+from orchid_jax.viz.plots import write_curves
 from orchid_jax.viz.render import gl_backend, render_run
 
 METHODS_ALL = ("orchid", "fixed", "cmaes", "random")
@@ -172,7 +173,7 @@ def _run(args, argv) -> int:
         setup_compilation_cache()
         try:
             code = resume(args.resume, quiet=args.quiet, storage=args.storage,
-                          devices=args.devices, argv=redact_argv(argv))
+                          devices=args.devices, argv=redact_argv(argv), draw=write_curves)
         except rundir.ConfigError as e:
             raise ValueError(f"--resume {args.resume}: {e}") from None
         if code == 0 and args.render:
@@ -194,7 +195,8 @@ def _run(args, argv) -> int:
     else:
         code = run_training(cfg, out, seeds=args.seeds, base_seed=args.seed,
                             design_init=design_init, progress_every=args.progress_every,
-                            quiet=args.quiet, argv=argv, devices=args.devices)
+                            quiet=args.quiet, argv=argv, devices=args.devices,
+                            draw=write_curves)
     if code == 0 and args.render:
         render_run(out, quiet=args.quiet)
     return code
@@ -215,4 +217,4 @@ def _run_search(args, cfg: TrainConfig, out, argv) -> int:
                                     base_seed=args.seed, refit_steps=refit)
     return run_search(inner, search, out, quiet=args.quiet, argv=redact_argv(argv),
                       storage=args.storage, study_name=args.study_name,
-                      heartbeat_s=args.heartbeat, devices=args.devices)
+                      heartbeat_s=args.heartbeat, devices=args.devices, draw=write_curves)

@@ -49,13 +49,17 @@ import json
 import os
 import pathlib
 import pickle
+import platform
 import re
 import sys
 from typing import Any, Optional
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.experimental import serialize_executable
+from jax.experimental.compilation_cache import compilation_cache
+from jaxlib import lapack
 
 from orchid_jax.runs import rundir
 from orchid_jax.compile.xla_cache import cache_root
@@ -80,9 +84,33 @@ _JAX_SETTINGS = (
     "jax_exec_time_optimization_effort", "jax_memory_fitting_effort")
 
 
+# JAX's private API, the only place orchid_jax touches it: the trace context jax keys its
+# own jit cache by (part of a program's key), and a compiled program's unloaded executable
+# (what tells whether it can be serialised). Without either the cache turns itself off.
+try:
+    from jax._src.config import trace_context as _trace_context
+except (ImportError, AttributeError):
+    _trace_context = None
+_PRIVATE = "jax._src.config.trace_context"
+_UNLOADED = "Compiled._executable._unloaded_executable"
+_off: list[str] = []  # why the cache turned itself off in this process (said once)
+
+
+def _turn_off(missing: str) -> None:
+    if not _off:
+        _off.append(missing)
+        _warn(f"the program cache is off: this JAX has no {missing} (a private API it "
+              "relies on); programs are compiled as usual")
+
+
 def enabled() -> bool:
-    """False when ``$ORCHID_JAX_PROGRAM_CACHE`` is ``0`` (or off/false/no)."""
-    return os.environ.get(ENV_VAR, "1").strip().lower() not in ("0", "off", "false", "no")
+    """False when ``$ORCHID_JAX_PROGRAM_CACHE`` is ``0`` (or off/false/no), or when the
+    private JAX API the cache relies on is missing (said once, on stderr)."""
+    if os.environ.get(ENV_VAR, "1").strip().lower() in ("0", "off", "false", "no"):
+        return False
+    if _trace_context is None:
+        _turn_off(_PRIVATE)
+    return not _off
 
 
 def directory() -> pathlib.Path:
@@ -246,7 +274,6 @@ def _host_cpu() -> str:
             return " ".join(sorted(m.group(2).split()))
     except OSError:
         pass
-    import platform
     return f"{platform.machine()} {platform.processor()}"
 
 
@@ -262,11 +289,8 @@ def _versions() -> dict[str, str]:
 
 def _jax_settings() -> dict[str, str]:
     out = {n: repr(getattr(jax.config, n, "<absent>")) for n in _JAX_SETTINGS}
-    try:  # the values jax keys its own in-memory jit cache by; private, hence guarded
-        from jax._src import config as _config
-        out["trace_context"] = repr(_config.trace_context())
-    except (ImportError, AttributeError):
-        out["trace_context"] = "<unavailable>"
+    # the values jax keys its own in-memory jit cache by (private: see _trace_context)
+    out["trace_context"] = "<unavailable>" if _trace_context is None else repr(_trace_context())
     return out
 
 
@@ -331,14 +355,12 @@ def _register_kernels() -> None:
     one whose kernels were not registered segfaults the process.
     """
     try:
-        from jaxlib import lapack
         lapack._lapack.initialize()
     except (ImportError, AttributeError):
         # a jaxlib that moved the hook: lowering a factorisation registers the kernels
-        import jax.numpy as jnp
         jax.jit(jnp.linalg.cholesky).trace(jax.ShapeDtypeStruct((1, 1), np.float32)).lower(
             lowering_platforms=("cpu",))
-    try:
+    try:  # only in jaxlib's GPU builds
         from jaxlib import gpu_solver
         gpu_solver.initialize_hybrid_kernels()
     except (ImportError, AttributeError):
@@ -403,8 +425,6 @@ def fresh_compile():
     compiled kernels (jaxlib 0.9.2 on CPU: the copy loaded from such an entry fails with
     "Function ... not found"), so a program meant for :func:`store` is compiled afresh.
     """
-    from jax.experimental.compilation_cache import compilation_cache
-
     was = jax.config.jax_enable_compilation_cache
     jax.config.update("jax_enable_compilation_cache", False)
     compilation_cache.reset_cache()  # JAX decides once per process whether the cache is used
@@ -429,7 +449,11 @@ def store(k: str, compiled, out_info, name: str) -> bool:
       whether it was stored (False for programs with host callbacks or effects, constants
       kept outside the executable, or outputs that cannot be pickled).
     """
-    unloaded = getattr(getattr(compiled, "_executable", None), "_unloaded_executable", None)
+    executable = getattr(compiled, "_executable", None)
+    if executable is not None and not hasattr(executable, "_unloaded_executable"):
+        _turn_off(_UNLOADED)
+        return False
+    unloaded = getattr(executable, "_unloaded_executable", None)
     if unloaded is None or any(getattr(unloaded, f, None) for f in (
             "host_callbacks", "keepalive", "ordered_effects", "unordered_effects")):
         return False

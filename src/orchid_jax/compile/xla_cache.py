@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 import pathlib
 
+import jax
+
 __all__ = ["cache_root", "setup_compilation_cache"]
 
 
@@ -27,8 +29,6 @@ def setup_compilation_cache() -> pathlib.Path:
     Returns:
       the directory of the compilation cache.
     """
-    import jax
-
     path = cache_root() / "jax"
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)

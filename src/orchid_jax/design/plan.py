@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from orchid_jax.design import geometry as geo
+from orchid_jax.design.traced import combined_inertia, scales_at
 from orchid_jax.design.primitives import (MASS_MODES, Gear, Length, Mass, Mount, Primitive,
                                           Radius)
 
@@ -386,8 +387,6 @@ def _geom_plan(m, g, axis, shaped, length_p, radius_p, bname, geom_specs, explic
 def _check_geom_inertia(plan: BodyPlan, m, slot):
     """The body's inertia as MuJoCo derives it from its geoms must be reproduced at the
     default, and its principal frame must stay put over the design's range."""
-    from orchid_jax.design.traced import combined_inertia, scales_at
-
     with jax.enable_x64(True):
         mass, com, tensor = (np.asarray(x) for x in combined_inertia(plan, 1.0, 1.0, None))
         want = plan.rot_i @ np.diag(plan.inertia0) @ plan.rot_i.T

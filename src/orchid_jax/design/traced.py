@@ -11,7 +11,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from orchid_jax.design import geometry as geo
-from orchid_jax.design.plan import BodyPlan
 
 __all__ = ["design_fields", "body_values", "combined_inertia", "geom_masses", "scales_at",
            "stretch"]
@@ -21,7 +20,7 @@ FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "ge
           "geom_rbound", "geom_aabb", "site_pos", "jnt_pos", "actuator_gear")
 
 
-def stretch(p, plan: BodyPlan, s):
+def stretch(p, plan, s):
     """Stretch point(s) p (body frame) by s along the link axis about its proximal end."""
     dtype = jnp.result_type(p, s)
     # both cast: jax lowers a numpy constant first met under x64 as float64 later too
@@ -29,14 +28,14 @@ def stretch(p, plan: BodyPlan, s):
     return p + (s - 1.0) * jnp.dot(p - p0, axis)[..., None] * axis
 
 
-def _scales(plan: BodyPlan, v, dtype):
+def _scales(plan, v, dtype):
     one = jnp.asarray(1.0, dtype)
     s = one if plan.length_index is None else v[plan.length_index] / plan.length0
     rho = one if plan.radius_index is None else v[plan.radius_index] / plan.radius0
     return s, rho
 
 
-def _sizes(plan: BodyPlan, s, rho, dtype):
+def _sizes(plan, s, rho, dtype):
     out = []
     for gp in plan.geoms:
         size = jnp.asarray(gp.size0, dtype)
@@ -49,7 +48,7 @@ def _sizes(plan: BodyPlan, s, rho, dtype):
     return out
 
 
-def geom_masses(plan: BodyPlan, s, rho, mass, dtype):
+def geom_masses(plan, s, rho, mass, dtype):
     """Each geom's mass: scaled uniformly to a designed body mass, or following the volume
     in the dimensions whose mode is "density"."""
     if mass is not None:
@@ -63,7 +62,7 @@ def geom_masses(plan: BodyPlan, s, rho, mass, dtype):
             for gp, size in zip(plan.geoms, _sizes(plan, s_d, rho_d, dtype))]
 
 
-def combined_inertia(plan: BodyPlan, s, rho, mass, dtype=jnp.float64):
+def combined_inertia(plan, s, rho, mass, dtype=jnp.float64):
     """(mass, centre of mass, inertia tensor about it) of the body's geoms, in the body frame,
     combined as MuJoCo's compiler does (``inertiafromgeom``)."""
     s, rho = jnp.asarray(s, dtype), jnp.asarray(rho, dtype)
@@ -81,7 +80,7 @@ def combined_inertia(plan: BodyPlan, s, rho, mass, dtype=jnp.float64):
     return total, com, tensor
 
 
-def body_values(plan: BodyPlan, v, base_ipos, dtype):
+def body_values(plan, v, base_ipos, dtype):
     """(s, rho, mass, ipos, principal inertia, geom sizes) of one body for design v."""
     s, rho = _scales(plan, v, dtype)
     mass = None if plan.mass_index is None else v[plan.mass_index]
@@ -115,7 +114,7 @@ def body_values(plan: BodyPlan, v, base_ipos, dtype):
     return s, rho, mass, ipos, inertia, sizes
 
 
-def scales_at(plan: BodyPlan, slot):
+def scales_at(plan, slot):
     """(s, rho) at the corners and centre of the body's shape parameters' box."""
     def grid(kind, ref):
         if kind not in slot:

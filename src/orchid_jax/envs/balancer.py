@@ -71,10 +71,6 @@ class Balancer(Env):
     pid_reference = (0.0,)
     solved_threshold = 900.0
     obs_scale = (1 / 2.0, 1.0, 1 / 0.4, 1 / 4.0)
-    #: Measured (benchmarks/RESULTS.md): mlp "analytic" 989 at 500k steps ("orchid" collapsed
-    #: to 13); over 10 seeds (results/ablation.md) median 570, seeds 73-990 ("orchid": 50).
-    train_defaults = {"common": dict(num_envs=64, window=16, total_steps=500_000),
-                      "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)}
 
     def _init_q(self, key, sys):
         k1, k2 = jax.random.split(key)

@@ -9,7 +9,7 @@ into every ``reset`` and ``step``, so ``jax.grad`` and ``jax.vmap`` reach the de
 from __future__ import annotations
 
 import functools
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -58,8 +58,10 @@ class Env:
     Subclasses set ``name``, ``xml_file`` (or override :meth:`mjcf`), ``design_params``,
     ``episode_length`` and implement ``_init_q``, ``_obs``, ``_reward`` and ``_terminated``.
     What a system says about itself for training lives here too, once: the controllers it
-    supports (PID when it sets ``pid_obs_index``), ``solved_threshold`` and its tuned
-    ``train_defaults``. A user's own system is a subclass in their own module, run with
+    supports (PID when it sets ``pid_obs_index``) and ``solved_threshold``; the tuned
+    training settings of orchid_jax's systems live apart, in :mod:`orchid_jax.learn.tuned`
+    (a user's system may set ``train_defaults``). A user's own system is a subclass in
+    their own module, run with
     ``python -m orchid_jax.train --env my_module:MyRobot`` or registered with
     :func:`orchid_jax.register`.
     """
@@ -82,9 +84,11 @@ class Env:
     controllers: tuple[str, ...] = ("mlp", "pid")
     #: why the system has no PID controller, when ``controllers`` leaves it out.
     no_pid_reason: str = ""
-    #: tuned :class:`orchid_jax.train.TrainConfig` fields: ``{"common": {...}, "mlp": {...},
-    #: "pid": {...}}`` (controller entries override common ones; read, never written).
-    train_defaults: Mapping[str, Mapping[str, Any]] = {}
+    #: a user system's tuned :class:`orchid_jax.train.TrainConfig` fields, an
+    #: :class:`orchid_jax.learn.tuned.Tuned` or ``{"common": {...}, "mlp": {...}, "pid":
+    #: {...}}`` (controller entries override common ones); empty: orchid_jax's own for
+    #: ``name`` (``orchid_jax/learn/tuned/<name>.py``), else TrainConfig's defaults.
+    train_defaults: Any = {}
     #: how :meth:`step` advances the physics: "auto" takes the lean step of
     #: ``physics/tree_step.py`` when the model allows it (``tree_step.unsupported``) and
     #: ``mjx.step`` otherwise; "mjx" always ``mjx.step``; "lean" the lean step or an error.
@@ -99,13 +103,6 @@ class Env:
                                "{choices}", system=cls.name or cls.__name__,
                                kind=controller.upper(), why=why,
                                choices=" or ".join(cls.controllers))
-
-    @classmethod
-    def tuned_defaults(cls, controller: str) -> dict[str, Any]:
-        """The system's tuned training settings for ``controller`` (a fresh dict)."""
-        out = dict(cls.train_defaults.get("common", {}))
-        out.update(cls.train_defaults.get(controller, {}))
-        return out
 
     def mjcf(self) -> str:
         """The system's MJCF text (default: ``xml_file`` from orchid_jax's assets)."""

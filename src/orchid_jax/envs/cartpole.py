@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from orchid_jax.design import Length, Mass
@@ -52,20 +53,8 @@ class CartPole(Env):
     pid_reference = (0.0,)
     solved_threshold = 450.0
     obs_scale = (1 / 2.4, 1.0, 1 / 0.26, 1.0)
-    #: Measured (benchmarks/RESULTS.md; 2-core CPU, eval return of the deterministic policy):
-    #: mlp, 4 seeds at 300k steps, "hybrid" 496, 164, 491, 491 (3 of 4 above the threshold;
-    #: cart 1.29-1.41 kg, pole 0.27-0.68 m), the paper's "orchid" 483, 416, 492, 79,
-    #: "complete" 1 of 4, "analytic" 0 of 3 (its pathwise controller update fails here even
-    #: with the design frozen: 124, 126). Over 10 seeds (results/ablation.md) median 488
-    #: ("orchid": 294). pid: window 32 (results/tuning.md, 10 seeds each): median 496.7
-    #: [494.9-497.1] against 492.2 [488.6-493.3] with window 16; lr_actor 1e-1, lr_design 1e-3
-    #: or 1e-2, "analytic" and a linear learning-rate schedule all scored lower.
-    train_defaults = {"common": dict(num_envs=64, window=16, total_steps=300_000,
-                                     estimator="hybrid"),
-                      "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2, window=32)}
 
     def _init_q(self, key, sys):
-        import jax
         s = jax.random.uniform(key, (4,), minval=-0.05, maxval=0.05)
         return jnp.stack([s[0], s[2]]), jnp.stack([s[1], s[3]])
 

@@ -58,9 +58,6 @@ class Fast(Env):
     pid_reference = (0.0,)
     solved_threshold = -10.0
     obs_scale = (1.0, 1.0)
-    # seconds of compute: what the plumbing tests and a first try of the CLI need
-    train_defaults = {"common": dict(num_envs=16, window=8, total_steps=16 * 8 * 150,
-                                     eval_episodes=8)}
 
     def _dummy_data(self):
         z = jnp.zeros((1,))

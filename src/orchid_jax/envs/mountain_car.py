@@ -41,11 +41,6 @@ class MountainCar(Env):
     obs_scale = (1 / 1.2, 1 / 0.07)
     controllers = ("mlp",)
     no_pid_reason = "the task needs path planning; the paper uses the MLP only"
-    #: Measured (benchmarks/RESULTS.md): mlp "analytic" 97 at 300k steps ("orchid" and
-    #: "complete" never reached the goal); over 10 seeds (results/ablation.md) median 98
-    #: ("orchid": 0).
-    train_defaults = {"common": dict(num_envs=64, window=32, total_steps=300_000),
-                      "mlp": dict(lr_actor=1e-3)}
 
     def _init_q(self, key, sys):
         x = jax.random.uniform(key, (1,), minval=-0.6, maxval=-0.4)

@@ -47,10 +47,6 @@ class Pendulum(Env):
     )
     solved_threshold = -200.0
     obs_scale = (1.0, 1.0, 1 / 8.0)
-    #: Measured (benchmarks/RESULTS.md): mlp "analytic" -35 at 500k steps ("orchid" -1024 at
-    #: 1M); over 10 seeds (results/ablation.md) median -42 ("orchid": -1130).
-    train_defaults = {"common": dict(num_envs=64, window=16, total_steps=500_000),
-                      "mlp": dict(lr_actor=1e-3), "pid": dict(lr_actor=3e-2)}
 
     def _init_q(self, key, sys):
         k1, k2 = jax.random.split(key)

@@ -38,29 +38,13 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from flax import struct
-
-from orchid_jax.envs.base import Env, State
+from orchid_jax.envs.base import Env
 from orchid_jax.learn.networks import gaussian_entropy, gaussian_log_prob
+from orchid_jax.learn.rollout import EnvCarry, unroll
 
 ESTIMATORS = ("orchid", "analytic", "complete", "hybrid")
 
 sg = jax.lax.stop_gradient
-
-
-@struct.dataclass
-class EnvCarry:
-    """What one environment carries from window to window.
-
-    Attributes:
-      state: environment state.
-      policy_carry: controller memory (PID integral; empty for the MLP).
-      episode_return: undiscounted return of the running episode so far.
-    """
-
-    state: State
-    policy_carry: Any
-    episode_return: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,31 +94,26 @@ class Objective:
 
     def _rollout(self, actor, sys, carry: EnvCarry, key):
         """K steps of one environment; returns (final carry, per-step records)."""
-        env, policy = self.env, self.policy
         k_reset, k_steps = jax.random.split(key)
         reset = sg(self.init_carry(sys, k_reset))
-        fixed_actions = self.estimator == "complete"
 
-        def step(c: EnvCarry, k):
-            state = c.state
-            mean, log_std, pcarry = policy.apply(actor, state.obs, c.policy_carry, env.dt)
-            eps = jax.random.normal(k, mean.shape, mean.dtype)
-            a_raw = mean + jnp.exp(log_std).astype(mean.dtype) * eps
-            drive = sg(a_raw) if fixed_actions else a_raw
-            nxt = env.step(sys, state, jnp.tanh(drive))
+        def after(c: EnvCarry, extra, t):
+            nxt = t.next
             done = jnp.logical_or(nxt.terminated, nxt.truncated)
             ep_ret = c.episode_return + nxt.reward
-            record = dict(obs=state.obs, mean=mean, log_std=log_std, a=sg(a_raw),
+            record = dict(obs=c.state.obs, mean=t.mean, log_std=t.log_std, a=sg(t.action),
                           reward=nxt.reward, terminated=nxt.terminated,
                           truncated=nxt.truncated, final_obs=nxt.obs,
                           finished_return=jnp.where(done, sg(ep_ret), 0.0),
                           finished=done)
-            cont = EnvCarry(state=nxt, policy_carry=pcarry, episode_return=ep_ret)
+            cont = EnvCarry(state=nxt, policy_carry=t.policy_carry, episode_return=ep_ret)
             new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
-            return new, record
+            return new, extra, record
 
         keys = jax.random.split(k_steps, self.window)
-        return jax.lax.scan(step, carry, keys)
+        final, _, records = unroll(self.env, self.policy, actor, sys, carry, after, keys=keys,
+                                   fixed_actions=self.estimator == "complete")
+        return final, records
 
     def _returns(self, rewards, terminated, truncated, v_final, v_end):
         """n-step returns R_t (eq. 3) by a backward pass over the window."""

@@ -19,9 +19,11 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from orchid_jax.envs import Env, make
+from orchid_jax.envs import Env, env_class, make
 from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
 from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
+from orchid_jax.learn.rollout import deterministic_return
+from orchid_jax.learn.tuned import tuned_for
 
 __all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "TrainConfig",
            "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
@@ -87,7 +89,6 @@ class TrainConfig:
     pid_init_gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        from orchid_jax.envs import env_class
         system = env_class(self.env)  # ValueError naming the valid systems
         for field, allowed in (("controller", CONTROLLERS), ("method", METHODS),
                                ("estimator", ESTIMATORS), ("lr_schedule", LR_SCHEDULES)):
@@ -130,20 +131,22 @@ class TrainConfig:
     def steps_per_update(self) -> int:
         return self.num_envs * self.window
 
-    # Each system's tuned defaults live on its class (``Env.train_defaults``, with the
-    # measurements behind them). The design update of every default is "analytic"'s, the one
+    # The design update of every tuned default is "analytic"'s, the one
     # results/gradient_check.md finds uphill.
     @classmethod
     def for_env(cls, env: str, controller: str = "mlp", **overrides) -> "TrainConfig":
-        """The tuned defaults of one system and controller (its class's ``train_defaults``),
+        """The tuned defaults of one system and controller (:mod:`orchid_jax.learn.tuned`),
         with overrides.
+
+        Args:
+          env: system name or ``"module:Class"``.
+          controller: "mlp" or "pid".
+          **overrides: TrainConfig fields.
 
         Raises:
           ValueError: for an unknown system or a controller it does not support.
         """
-        from orchid_jax.envs import env_class
-
-        base = env_class(env).tuned_defaults(controller)
+        base = tuned_for(env_class(env)).for_controller(controller)
         base.update(overrides)
         return cls(env=env, controller=controller, **base)
 
@@ -308,27 +311,12 @@ class Trainer:
         Returns:
           per-episode undiscounted returns, shape (episodes,).
         """
-        env, policy = self.env, self.objective.policy
         n = episodes or self.cfg.eval_episodes
-        v = self.space.bound(params["design"])
-        sys = env.step_system(v)
+        sys = self.env.step_system(self.space.bound(params["design"]))
 
         def episode(k):
-            c0 = self.objective.init_carry(sys, k)
-
-            def step(c, _):
-                carry, ret, alive = c
-                mean, _, pc = policy.apply(params["actor"], carry.state.obs, carry.policy_carry,
-                                           env.dt)
-                nxt = env.step(sys, carry.state, jnp.tanh(mean))
-                ret = ret + jnp.where(alive, nxt.reward, 0.0)
-                alive = jnp.logical_and(alive, jnp.logical_not(nxt.done))
-                return (EnvCarry(nxt, pc, carry.episode_return), ret, alive), None
-
-            (_, ret, _), _ = jax.lax.scan(step, (c0, jnp.zeros((), c0.state.obs.dtype),
-                                                 jnp.ones((), bool)), None,
-                                          length=env.episode_length)
-            return ret
+            return deterministic_return(self.env, self.objective.policy, params["actor"], sys,
+                                        self.objective.init_carry(sys, k))
 
         return jax.vmap(episode)(jax.random.split(key, n))
 

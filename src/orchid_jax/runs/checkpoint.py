@@ -17,7 +17,7 @@ name for readers such as :func:`load_run`.
 from __future__ import annotations
 
 import csv
-import dataclasses
+
 import json
 import pathlib
 from typing import Any

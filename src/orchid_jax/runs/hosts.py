@@ -19,6 +19,8 @@ from typing import Any, Optional
 
 import jax
 import numpy as np
+from jax._src import distributed as jax_distributed  # no public barrier in JAX 0.9
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from orchid_jax.errors import SettingError
@@ -113,8 +115,6 @@ def to_host(tree: Any) -> Any:
     """NumPy copies of (possibly sharded, possibly other processes') arrays; every process
     must call it when there are several."""
     if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
         _barrier()
         return multihost_utils.process_allgather(tree, tiled=True)
     return jax.tree.map(np.asarray, tree)
@@ -128,8 +128,6 @@ BARRIER_TIMEOUT_S = 3600
 def _barrier() -> None:
     """Wait for every process at the coordination service. JAX's CPU collectives (Gloo)
     give up after 30 s, and a process that compiles more slowly arrives later than that."""
-    from jax._src import distributed as jax_distributed  # no public barrier in JAX 0.9
-
     jax_distributed.global_state.client.wait_at_barrier(
         f"orchid_jax_gather_{next(_BARRIERS)}", BARRIER_TIMEOUT_S * 1000)
 

@@ -6,11 +6,10 @@ with the same key schedule, so a CLI run and ``jax.vmap(make_train(cfg))`` agree
 
 from __future__ import annotations
 
-import dataclasses
 import pathlib
 import sys
 import time
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import jax
 import jax.numpy as jnp
@@ -21,7 +20,6 @@ from orchid_jax.runs import hosts
 from orchid_jax.runs import rundir
 from orchid_jax.runs import tables
 from orchid_jax.learn.seeds import first_solved, seed_keys
-from orchid_jax.viz import plots
 from orchid_jax.compile import program_store
 from orchid_jax.compile import compiler
 from orchid_jax.learn.trainer import Trainer, TrainConfig
@@ -44,7 +42,8 @@ def chunk_length(num_updates: int, chunks: int) -> int:
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                  design_init=None, progress_every: int = 20, quiet: bool = False,
                  argv=(), extra_summary=None, resume: bool = False,
-                 devices: Optional[int] = None) -> int:
+                 devices: Optional[int] = None,
+                 draw: Optional[Callable[[pathlib.Path], Any]] = None) -> int:
     """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
 
     Args:
@@ -53,6 +52,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
       devices: split the seeds over this many devices (None: all JAX sees, see
         :func:`orchid_jax.runs.hosts.device_count`); with several processes, each trains
         its share and process 0 writes the files.
+      draw: ``draw(out)`` after the final files are written: the run's pictures from its
+        files (the command line passes :func:`orchid_jax.viz.plots.write_curves`; the run
+        layer draws nothing itself).
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
@@ -74,8 +76,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
     v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
                          (seeds, space.size)).astype(np.float32)
-    run_config = dict(
-        dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
+    run_config = rundir.run_config(
+        cfg, seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
         progress_every=progress_every, argv=list(argv))
     n_up = cfg.num_updates
@@ -87,7 +89,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             raise rundir.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
                                      f"end of a chunk of {clen} updates of this run")
     elif writer:
-        rundir.atomic_write_json(out / "config.json", run_config)
+        rundir.write_config(out, run_config)
 
     def save(state):  # every process gathers, process 0 writes
         state = hosts.to_host(state)
@@ -172,7 +174,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                     _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
                     wall_time_s=time.perf_counter() - t_start,
                     compile_time_s=compile_s))
-                plots.write_curves(out)
+                if draw:
+                    draw(out)
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
@@ -214,7 +217,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if extra_summary:
         summary.update(extra_summary)
     rundir.atomic_write_json(out / "summary.json", summary)
-    plots.write_curves(out)
+    if draw:
+        draw(out)
     if not quiet:
         tables.print_table(summary, space)
     return 0
@@ -229,7 +233,7 @@ def program_description(cfg: TrainConfig, env) -> Optional[dict]:
     code = program_store.code_digest(type(env))
     if code is None:
         return None
-    return dict(config=dataclasses.asdict(cfg), env_class=type(env).__qualname__,
+    return dict(config=cfg.to_dict(), env_class=type(env).__qualname__,
                 env_code=code, mjcf=env.mjcf(), design_space=env.design_space,
                 step_flags=env.step_flags,
                 physics="mjx" if env.lean_tree is None else "lean")  # the step in use

@@ -69,3 +69,4 @@ def fail_mine(study, trials, reason: str) -> None:
             pass
 
 
+

@@ -41,6 +41,10 @@ import warnings
 from typing import Optional
 
 import optuna
+import sqlalchemy
+from optuna.storages import JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.storages._rdb import models
+from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
 
 from orchid_jax.errors import SettingError
@@ -57,8 +61,6 @@ ABANDONED = "abandoned"
 def redact(url: str) -> str:
     """``url`` with its password (if any) replaced by ``***``."""
     try:
-        import sqlalchemy
-
         parsed = sqlalchemy.engine.make_url(url)
     except Exception:
         return "<storage URL>"
@@ -143,12 +145,8 @@ class Storage:
         self.heartbeat_s = int(heartbeat_s)
         self.label = STORAGE_FILE if url is None else redact(url)
         if url is None:
-            from optuna.storages import JournalStorage
-            from optuna.storages.journal import JournalFileBackend
-
             self.optuna = JournalStorage(JournalFileBackend(str(self.out / STORAGE_FILE)))
             return
-        from optuna.storages import RDBStorage
 
         try:
             with warnings.catch_warnings():
@@ -170,8 +168,6 @@ class Storage:
         """``text`` with this storage's password hidden."""
         if self.url is None:
             return text
-        import sqlalchemy
-
         pw = sqlalchemy.engine.make_url(self.url).password
         return text.replace(self.url, self.label).replace(pw, "***") if pw else text
 
@@ -184,8 +180,6 @@ class Storage:
             with _file_lock(self.out / LOCK_FILE):
                 yield
             return
-        import sqlalchemy
-
         url = sqlalchemy.engine.make_url(self.url)
         if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
             with _file_lock(pathlib.Path(url.database + ".lock")):
@@ -222,7 +216,6 @@ class Storage:
         """Give a first heartbeat to running trials that never had one and started a grace
         period ago: their worker died between Optuna's ask and its first heartbeat, and
         Optuna never fails a trial without one. After another grace period they are stale."""
-        from optuna.storages._rdb import models
 
         grace = datetime.timedelta(seconds=GRACE_FACTOR * self.heartbeat_s)
         old = [t._trial_id for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
@@ -277,7 +270,6 @@ class Storage:
 
 def _retry():
     """Optuna's callback that queues a lost trial again (same parameters, WAITING)."""
-    from optuna.storages import RetryHeartbeatStaleTrialCallback
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)

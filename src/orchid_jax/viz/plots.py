@@ -2,7 +2,7 @@
 environment steps, one line per seed, the solved threshold marked.
 
 It reads the run's own files (``metrics.csv``, ``summary.json``), so it draws any run,
-finished or stopped: ``python -m orchid_jax.viz.plots RUN_DIR``. Training runs plot each
+finished or stopped: ``python -m orchid_jax.cli.plots RUN_DIR``. Training runs plot each
 update's ``episode_return`` against ``env_steps``; search runs (``--method cmaes|random``)
 plot each candidate's ``score`` against ``cum_env_steps``.
 """

@@ -28,10 +28,10 @@ import tempfile
 from typing import Optional, Sequence
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from orchid_jax.learn.rollout import deterministic_qpos
 from orchid_jax.learn.trainer import Trainer
 from orchid_jax.runs import rundir
 from orchid_jax.runs.checkpoint import load_run
@@ -199,20 +199,11 @@ def render_design(env, v, path=None, camera: Optional[Camera] = None, width: int
 
 def _rollout_qpos(trainer, params, key) -> np.ndarray:
     """qpos of one episode of the deterministic policy (a = tanh(mu)), until it ends."""
-    env, policy = trainer.env, trainer.objective.policy
-    sys = env.system(trainer.space.bound(params["design"]))
+    sys = trainer.env.system(trainer.space.bound(params["design"]))
 
     def run(params, key):
-        c0 = trainer.objective.init_carry(sys, key)
-
-        def step(c, _):
-            state, pc, alive = c
-            mean, _, pc = policy.apply(params["actor"], state.obs, pc, env.dt)
-            nxt = env.step(sys, state, jnp.tanh(mean))
-            return (nxt, pc, jnp.logical_and(alive, ~nxt.done)), (nxt.data.qpos, alive)
-
-        init = (c0.state, c0.policy_carry, jnp.ones((), bool))
-        return jax.lax.scan(step, init, None, length=env.episode_length)[1]
+        return deterministic_qpos(trainer.env, trainer.objective.policy, params["actor"], sys,
+                                  trainer.objective.init_carry(sys, key))
 
     qpos, alive = jax.jit(run)(params, key)
     qpos, alive = np.asarray(qpos), np.asarray(alive)

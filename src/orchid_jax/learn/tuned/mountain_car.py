@@ -1,0 +1,13 @@
+"""Mountain car's tuned settings: "analytic", a window of 32, 300k steps (MLP only).
+
+The measurements behind them: benchmarks/RESULTS.md and results/ablation.md (10 seeds).
+"""
+
+from orchid_jax.learn.tuned.settings import Settings, Tuned
+
+TUNED = Tuned(
+    system="mountain_car",
+    common=Settings(num_envs=64, window=32, total_steps=300_000),
+    mlp=Settings(lr_actor=1e-3),
+    evidence=("benchmarks/RESULTS.md", "results/ablation.md"),
+)
