@@ -6,6 +6,7 @@ with the same key schedule, so a CLI run and ``jax.vmap(make_train(cfg))`` agree
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import sys
 import time
@@ -101,19 +102,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s) on "
               f"{hosts.used(sharding)} device(s), {n_up} updates of "
               f"{cfg.steps_per_update} env steps each", flush=True)
-    # Initialisation and evaluation run seed by seed: their programs serve any seed count.
-    about = program_description(cfg, env)
-    with compiler.Compiler(quiet=quiet) as comp:
-        init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]),
-                           description=about)
-        ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
-                               init_fn.out_shapes)
-        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
-                          (ts_spec,), sharding,
-                          description=about and dict(about, chunk_updates=clen, seeds=seeds))
-        eval_fn = comp.add("evaluation", trainer.evaluate,
-                           (init_fn.out_shapes.params, k_eval[0]), description=about)
-    compile_s = comp.wall_s
+    progs = _programs(trainer, k_init[0], v0[0], k_eval[0], seeds, clen, sharding, quiet)
+    init_fn, run_fn, eval_fn, ts_spec = progs.init, progs.run, progs.evaluate, progs.state
+    compile_s = progs.compile_s
     if resume:
         ts = checkpoint.restore(stored, ts_spec, out)
     else:
@@ -163,12 +154,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         save(good_ts if bad.any() else ts)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
-            what = next((k for k in CHECK_ORDER
-                         if not np.all(np.isfinite(m[k][seed, stop_at]))), "parameters")
-            update = c * clen + stop_at + 1
-            msg = (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
-                   f"up to update {update - 1} are in {out}. Lower the learning rates "
-                   f"(lr_actor/lr_critic/lr_design) or the window.")
+            msg = _nonfinite_message(m, seed, stop_at, c * clen + stop_at + 1, out)
             if writer:
                 rundir.atomic_write_json(out / "summary.json", dict(
                     _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
@@ -180,38 +166,20 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             return 1
         good_ts = ts
         if not quiet:
-            # "-" until an episode has finished: there is no return to report yet
-            recent = (f"{np.nanmean(m['episode_return']):9.2f}"
-                      if np.isfinite(m["episode_return"]).any() else f"{'–':>9}")
-            dmean = m["design"][:, -1].mean(axis=0)
-            design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
-                                   zip(names, dmean, space.units))
-            print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
-                  f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
+            print(_progress_line(m, space, n_up * cfg.steps_per_update, elapsed), flush=True)
     run_s = time.perf_counter() - t_run
     ts = save(ts)  # on the host from here on
     if not writer:
         return 0
     returns = evaluate(ts.params)
-    chunk_end_wall = np.repeat(np.cumsum(chunk_times), clen)
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         rundir.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
-    solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
-    wall = time.perf_counter() - t_start
     summary = dict(
-        _summary_base(cfg, trainer, seeds), status="ok",
-        eval_return=returns.mean(axis=1), eval_returns=returns,
-        design=[space.as_dict(final[s]) for s in range(seeds)],
-        env_steps=n_up * cfg.steps_per_update,
-        env_steps_total=n_up * cfg.steps_per_update * seeds,
-        solved=[bool(r >= env.solved_threshold) for r in returns.mean(axis=1)],
-        first_solved_env_steps=[None if i is None else (i + 1) * cfg.steps_per_update
-                                for i in solved_idx],
-        first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
-                             for i in solved_idx],
-        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s,
+        _final_summary(trainer, seeds, returns, final, curves,
+                       np.repeat(np.cumsum(chunk_times), clen)),
+        wall_time_s=time.perf_counter() - t_start, compile_time_s=compile_s, run_time_s=run_s,
         resumed_at_update=done if resume else None,
         devices=hosts.used(sharding), processes=jax.process_count())
     if extra_summary:
@@ -222,6 +190,82 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if not quiet:
         tables.print_table(summary, space)
     return 0
+
+
+def _final_summary(trainer: Trainer, seeds: int, returns, final, curves,
+                   chunk_end_wall) -> dict:
+    """summary.json of a finished run, up to its timings: evaluation, designs, solved.
+
+    Args:
+      returns: evaluation returns, shape (seeds, episodes).
+      final: final designs, shape (seeds, n).
+      curves: each update's finished-episode return, shape (seeds, updates).
+      chunk_end_wall: wall seconds at the end of each update's chunk (NaN before a resume).
+    """
+    cfg, env, space = trainer.cfg, trainer.env, trainer.space
+    solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
+    return dict(
+        _summary_base(cfg, trainer, seeds), status="ok",
+        eval_return=returns.mean(axis=1), eval_returns=returns,
+        design=[space.as_dict(final[s]) for s in range(seeds)],
+        env_steps=cfg.num_updates * cfg.steps_per_update,
+        env_steps_total=cfg.num_updates * cfg.steps_per_update * seeds,
+        solved=[bool(r >= env.solved_threshold) for r in returns.mean(axis=1)],
+        first_solved_env_steps=[None if i is None else (i + 1) * cfg.steps_per_update
+                                for i in solved_idx],
+        first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
+                             for i in solved_idx])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Programs:
+    """A run's three compiled programs, its batched state's shapes and the compile time."""
+
+    init: compiler.Program
+    run: compiler.Program
+    evaluate: compiler.Program
+    state: object
+    compile_s: float
+
+
+def _programs(trainer: Trainer, k_init, v0, k_eval, seeds: int, clen: int, sharding,
+              quiet: bool) -> _Programs:
+    """Compile (or load) the initialisation, training-chunk and evaluation programs.
+
+    Initialisation and evaluation run seed by seed: their programs serve any seed count.
+    """
+    about = program_description(trainer.cfg, trainer.env)
+    with compiler.Compiler(quiet=quiet) as comp:
+        init_fn = comp.add("initialisation", trainer.init, (k_init, v0), description=about)
+        ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
+                               init_fn.out_shapes)
+        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
+                          (ts_spec,), sharding,
+                          description=about and dict(about, chunk_updates=clen, seeds=seeds))
+        eval_fn = comp.add("evaluation", trainer.evaluate,
+                           (init_fn.out_shapes.params, k_eval), description=about)
+    return _Programs(init_fn, run_fn, eval_fn, ts_spec, comp.wall_s)
+
+
+def _nonfinite_message(m: dict, seed: int, i: int, update: int, out) -> str:
+    """Which value of seed ``seed`` went non-finite at chunk index ``i`` (update ``update``)."""
+    what = next((k for k in CHECK_ORDER if not np.all(np.isfinite(m[k][seed, i]))),
+                "parameters")
+    return (f"update {update} (seed {seed}): non-finite {what}; run stopped. Files "
+            f"up to update {update - 1} are in {out}. Lower the learning rates "
+            f"(lr_actor/lr_critic/lr_design) or the window.")
+
+
+def _progress_line(m: dict, space, total_steps: int, elapsed: float) -> str:
+    """The progress line after a chunk: steps, recent return, mean design, wall time."""
+    # "-" until an episode has finished: there is no return to report yet
+    recent = (f"{np.nanmean(m['episode_return']):9.2f}"
+              if np.isfinite(m["episode_return"]).any() else f"{'–':>9}")
+    dmean = m["design"][:, -1].mean(axis=0)
+    design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
+                           zip(space.names, dmean, space.units))
+    return (f"  steps {int(m['env_steps'][0, -1]):>10,}/{total_steps:,}"
+            f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)")
 
 
 def program_description(cfg: TrainConfig, env) -> Optional[dict]:
