@@ -40,6 +40,7 @@ from orchid_jax.cli.gradcheck import main as gradcheck_main
 from orchid_jax.design import DesignableModel, Mass
 from orchid_jax.envs.fast import Fast
 from orchid_jax.analysis.gradcheck import DesignGradientCheck, ZeroCritic
+from orchid_jax.runs.checkpoint import load_run
 from orchid_jax.runs.rundir import CheckpointError
 
 XML = """
@@ -341,7 +342,7 @@ def test_cli_bad_run_directory(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert "error:" in err and "\n" not in err, err
     with pytest.raises(CheckpointError):
-        gradcheck.load_run(tmp_path / "corrupt")
+        load_run(tmp_path / "corrupt")
 
 
 def _fake_run(tmp_path, seeds=2):
@@ -366,7 +367,7 @@ def _fake_run(tmp_path, seeds=2):
 
 def test_load_run_picks_the_seed(tmp_path, capsys):
     cfg = _fake_run(tmp_path)
-    got, params, raw = gradcheck.load_run(tmp_path, seed_index=1)
+    got, params, raw = load_run(tmp_path, seed_index=1)
     assert got == cfg and raw["seeds"] == 2
     assert all(np.all(np.asarray(x) == 1) for x in jax.tree.leaves(params))
     with pytest.raises(SystemExit) as e:

@@ -61,7 +61,8 @@ def write_curves(run_dir) -> pathlib.Path | None:
 def curves_figure(run_dir):
     """The matplotlib Figure of :func:`write_curves` (None without metrics rows): axes 0 is
     the return, axes 1.. the design parameters in the order of the design space."""
-    from matplotlib.figure import Figure  # no pyplot: no GUI backend, no global state
+    # matplotlib (heavy) only when a picture is drawn; no pyplot: no GUI backend or state
+    from matplotlib.figure import Figure
 
     run_dir = pathlib.Path(run_dir)
     try:

@@ -157,7 +157,8 @@ def _label(env, v) -> str:
 
 
 def _png(image: np.ndarray, title: str) -> bytes:
-    from matplotlib.figure import Figure  # no pyplot: no GUI backend, no global state
+    # matplotlib (heavy) only when a picture is drawn; no pyplot: no GUI backend or state
+    from matplotlib.figure import Figure
 
     h, w = image.shape[:2]
     fig = Figure(figsize=(w / 100, h / 100 + 0.3), dpi=100)
@@ -215,7 +216,7 @@ def _ffmpeg() -> Optional[str]:
     if exe:
         return exe
     try:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # optional dependency: an ffmpeg binary from pip
         return imageio_ffmpeg.get_ffmpeg_exe()
     except (ImportError, RuntimeError):
         return None
@@ -240,7 +241,7 @@ def _write_video(frames: Sequence[np.ndarray], path: pathlib.Path, fps: float) -
             pathlib.Path(tmp).unlink(missing_ok=True)
             raise
         return path
-    from PIL import Image
+    from PIL import Image  # only for the GIF fallback, without ffmpeg
 
     path = path.with_suffix(".gif")
     imgs = [Image.fromarray(f) for f in frames]
