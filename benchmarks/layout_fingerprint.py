@@ -26,7 +26,9 @@ import tempfile
 
 # Compile afresh: a program cached by another version must not stand in for this one's.
 os.environ["ORCHID_JAX_PROGRAM_CACHE"] = "0"
-os.environ["ORCHID_JAX_CACHE"] = tempfile.mkdtemp(prefix="fingerprint-cache-")
+# JAX's own compilation cache: a fresh one unless given (a rerun of the same tree may reuse
+# its earlier cache: an executable loaded from it computes what a fresh compile does)
+os.environ.setdefault("ORCHID_JAX_CACHE", tempfile.mkdtemp(prefix="fingerprint-cache-"))
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -36,6 +38,9 @@ import orchid_jax  # noqa: E402
 from orchid_jax.train import TrainConfig, make_train  # noqa: E402
 
 VOLATILE = re.compile(r"wall|time|seconds|argv|_s$|compile|host|date|pid|path|storage|out$")
+# text that differs between two runs of one tree: a trial's worker token and end time, the
+# gradient check's label (it names the run directory)
+VOLATILE_TEXT = ("batch", "complete", "policy")
 
 
 def _digest(b: bytes) -> str:
@@ -64,7 +69,8 @@ def _tree_bytes(tree) -> bytes:
 def _clean(obj):
     """A JSON object without its volatile keys."""
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items() if not VOLATILE.search(k.lower())}
+        return {k: _clean(v) for k, v in obj.items() if not VOLATILE.search(k.lower())
+                and not (k in VOLATILE_TEXT and isinstance(v, str))}
     if isinstance(obj, list):
         return [_clean(v) for v in obj]
     return obj
@@ -75,7 +81,8 @@ def _file_hash(path: pathlib.Path) -> str:
         return _digest(json.dumps(_clean(json.loads(path.read_text())), sort_keys=True).encode())
     if path.suffix == ".csv":
         rows = list(csv.reader(io.StringIO(path.read_text())))
-        keep = [i for i, h in enumerate(rows[0]) if not VOLATILE.search(h.lower())]
+        keep = [i for i, h in enumerate(rows[0]) if not VOLATILE.search(h.lower())
+                and h not in VOLATILE_TEXT]
         return _digest("\n".join(",".join(r[i] for i in keep) for r in rows).encode())
     if path.suffix == ".msgpack":
         return _digest(_tree_bytes(serialization.msgpack_restore(path.read_bytes())))
@@ -129,8 +136,11 @@ def interrupted_after(saves: int):
 
 
 def gradcheck_cli(argv):
-    _cli(["orchid_jax.cli.train", "orchid_jax.cli.gradcheck", "orchid_jax.cli"],
-         "gradcheck_main", argv)
+    try:
+        importlib.import_module("orchid_jax.cli.gradcheck")  # after the layout step
+        _cli(["orchid_jax.cli.gradcheck"], "main", argv)
+    except ImportError:
+        _cli(["orchid_jax.cli.train", "orchid_jax.cli"], "gradcheck_main", argv)
 
 
 def trained(env: str, controller: str) -> str:
@@ -149,11 +159,11 @@ def render_rollout(run: pathlib.Path) -> str:
     except ImportError:
         from orchid_jax.gradcheck import load_run
     try:
-        from orchid_jax.learn.rollout import episode_qpos  # after the layout step
+        from orchid_jax.viz.render import _rollout_qpos  # after the layout step
     except ImportError:
-        from orchid_jax.render import _rollout_qpos as episode_qpos
+        from orchid_jax.render import _rollout_qpos
     cfg, params, _ = load_run(run, 0)
-    return _digest(np.asarray(episode_qpos(Trainer(cfg), params,
+    return _digest(np.asarray(_rollout_qpos(Trainer(cfg), params,
                                            jax.random.PRNGKey(3))).tobytes())
 
 
@@ -163,7 +173,7 @@ def main() -> int:
         for c in orchid_jax.envs.env_class(env).controllers:
             out[f"train/{env}/{c}"] = trained(env, c)
     # one fixed place: paths appear in the files (the gradient check's label, say)
-    tmp = pathlib.Path("/tmp/orchid-layout-fingerprint")
+    tmp = pathlib.Path(os.environ.get("FINGERPRINT_DIR", "/tmp/orchid-layout-fingerprint"))
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     common = ["--env", "fast", "--num-envs", "4", "--window", "4", "--eval-episodes", "2",

@@ -20,7 +20,7 @@ from flax import serialization
 
 from orchid_jax.errors import SettingError
 
-CHECKPOINT_FORMAT = "orchid_jax.runs.checkpoint.v1"
+CHECKPOINT_FORMAT = "orchid_jax.checkpoint.v1"  # a file format, kept from before the layout
 
 
 class CheckpointError(ValueError):
