@@ -36,10 +36,11 @@ import pytest
 
 import orchid_jax
 from orchid_jax.analysis import gradcheck
-from orchid_jax.cli.train import gradcheck_main
+from orchid_jax.cli.gradcheck import main as gradcheck_main
 from orchid_jax.design import DesignableModel, Mass
 from orchid_jax.envs.fast import Fast
 from orchid_jax.analysis.gradcheck import DesignGradientCheck, ZeroCritic
+from orchid_jax.runs.checkpoint import load_run
 from orchid_jax.runs.rundir import CheckpointError
 
 XML = """
@@ -233,7 +234,7 @@ def test_truth_and_estimators_match_closed_forms():
 def test_window_one():
     """K = 1: ORCHID exactly zero; analytic == complete == the one-step reward path."""
     check, env = _check()
-    keys = gradcheck._episode_keys(0, 0, 2048)
+    keys = gradcheck.episode_keys(0, 0, 2048)
     g = {e: check.estimator_gradients(e, 1, keys)[0][:, 0]
          for e in ("orchid", "analytic", "complete")}
     assert np.all(g["orchid"] == 0.0)
@@ -341,7 +342,7 @@ def test_cli_bad_run_directory(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert "error:" in err and "\n" not in err, err
     with pytest.raises(CheckpointError):
-        gradcheck.load_run(tmp_path / "corrupt")
+        load_run(tmp_path / "corrupt")
 
 
 def _fake_run(tmp_path, seeds=2):
@@ -366,7 +367,7 @@ def _fake_run(tmp_path, seeds=2):
 
 def test_load_run_picks_the_seed(tmp_path, capsys):
     cfg = _fake_run(tmp_path)
-    got, params, raw = gradcheck.load_run(tmp_path, seed_index=1)
+    got, params, raw = load_run(tmp_path, seed_index=1)
     assert got == cfg and raw["seeds"] == 2
     assert all(np.all(np.asarray(x) == 1) for x in jax.tree.leaves(params))
     with pytest.raises(SystemExit) as e:

@@ -9,7 +9,7 @@ into every ``reset`` and ``step``, so ``jax.grad`` and ``jax.vmap`` reach the de
 from __future__ import annotations
 
 import functools
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +18,7 @@ from flax import struct
 from mujoco import mjx
 
 from orchid_jax import _assets
+from orchid_jax.errors import SettingError
 from orchid_jax.design import DesignableModel, DesignSpace, Primitive
 from orchid_jax.physics import constraint_step
 from orchid_jax.physics.step_flags import exact_disable_flags, with_flags
@@ -63,8 +64,10 @@ class Env:
     Subclasses set ``name``, ``xml_file`` (or override :meth:`mjcf`), ``design_params``,
     ``episode_length`` and implement ``_init_q``, ``_obs``, ``_reward`` and ``_terminated``.
     What a system says about itself for training lives here too, once: the controllers it
-    supports (PID when it sets ``pid_obs_index``), ``solved_threshold`` and its tuned
-    ``train_defaults``. A user's own system is a subclass in their own module, run with
+    supports (PID when it sets ``pid_obs_index``) and ``solved_threshold``; the tuned
+    training settings of orchid_jax's systems live apart, in :mod:`orchid_jax.learn.tuned`
+    (a user's system may set ``train_defaults``). A user's own system is a subclass in
+    their own module, run with
     ``python -m orchid_jax.train --env my_module:MyRobot`` or registered with
     :func:`orchid_jax.register`.
 
@@ -96,9 +99,11 @@ class Env:
     #: the units of the design optimizer's steps (``TrainConfig.design_units``): "range",
     #: a fraction of each parameter's bounds, moves parameters of every unit alike.
     design_units: str = "range"
-    #: tuned :class:`orchid_jax.train.TrainConfig` fields: ``{"common": {...}, "mlp": {...},
-    #: "pid": {...}}`` (controller entries override common ones; read, never written).
-    train_defaults: Mapping[str, Mapping[str, Any]] = {}
+    #: a user system's tuned :class:`orchid_jax.train.TrainConfig` fields, an
+    #: :class:`orchid_jax.learn.tuned.Tuned` or ``{"common": {...}, "mlp": {...}, "pid":
+    #: {...}}`` (controller entries override common ones); empty: orchid_jax's own for
+    #: ``name`` (``orchid_jax/learn/tuned/<name>.py``), else TrainConfig's defaults.
+    train_defaults: Any = {}
     #: how :meth:`step` advances the physics: "auto" takes the lean step
     #: (``physics/constraint_step.py``) for a model without constraint rows that it can step
     #: (``constraint_step.unsupported``) and whose observation reads only what it computes,
@@ -113,22 +118,16 @@ class Env:
         """Raise ValueError (saying what to use instead) when ``controller`` is unsupported."""
         if (controller == "pid" and "pid" in cls.controllers and not cls.pid_obs_index
                 and cls.pid_error is Env.pid_error):
-            raise ValueError(f"{cls.name or cls.__name__} has no PID controller: it sets no "
-                             f"pid_obs_index and pid_reference (which observation entries the "
-                             f"PID drives to which set points); set both, or use --controller "
-                             f"mlp")
+            raise SettingError("{system} has no PID controller: it sets no pid_obs_index and "
+                               "pid_reference (which observation entries the PID drives to "
+                               "which set points); set both, or use {controller} mlp",
+                               system=cls.name or cls.__name__)
         if controller not in cls.controllers:
             why = f" ({cls.no_pid_reason})" if controller == "pid" and cls.no_pid_reason else ""
-            raise ValueError(f"{cls.name or cls.__name__} has no {controller.upper()} "
-                             f"controller{why}; use --controller {' or '.join(cls.controllers)}")
-
-    @classmethod
-    def tuned_defaults(cls, controller: str) -> dict[str, Any]:
-        """The system's tuned training settings for ``controller`` (a fresh dict)."""
-        out = {"design_units": cls.design_units}
-        out.update(cls.train_defaults.get("common", {}))
-        out.update(cls.train_defaults.get(controller, {}))
-        return out
+            raise SettingError("{system} has no {kind} controller{why}; use {controller} "
+                               "{choices}", system=cls.name or cls.__name__,
+                               kind=controller.upper(), why=why,
+                               choices=" or ".join(cls.controllers))
 
     def mjcf(self) -> str:
         """The system's MJCF text (default: ``xml_file`` from orchid_jax's assets)."""

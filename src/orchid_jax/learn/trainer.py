@@ -12,7 +12,6 @@ Run ``python -m orchid_jax.train --help`` for the command line.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Optional
 
 import jax
@@ -20,9 +19,11 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from orchid_jax.envs import Env, make
+from orchid_jax.envs import Env, env_class, make
 from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
 from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
+from orchid_jax.learn.rollout import deterministic_return
+from orchid_jax.learn.tuned import tuned_for
 
 __all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS", "TrainConfig",
            "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
@@ -99,7 +100,6 @@ class TrainConfig:
     pid_init_gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        from orchid_jax.envs import env_class
         system = env_class(self.env)  # ValueError naming the valid systems
         for field, allowed in (("controller", CONTROLLERS), ("method", METHODS),
                                ("estimator", ESTIMATORS), ("lr_schedule", LR_SCHEDULES),
@@ -115,6 +115,26 @@ class TrainConfig:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
 
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict (what a run's config.json starts with)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        """The configuration in ``d`` (a run's config.json); other entries are ignored.
+
+        Args:
+          d: the fields, as :meth:`to_dict` gives them (lists for tuples).
+
+        Raises:
+          TypeError, ValueError: missing or bad fields.
+        """
+        fields = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in fields}
+        if "pid_init_gains" in kw:
+            kw["pid_init_gains"] = tuple(kw["pid_init_gains"])
+        return cls(**kw)
+
     @property
     def num_updates(self) -> int:
         return self.total_steps // (self.num_envs * self.window)
@@ -123,20 +143,24 @@ class TrainConfig:
     def steps_per_update(self) -> int:
         return self.num_envs * self.window
 
-    # Each system's tuned defaults live on its class (``Env.train_defaults``, with the
-    # measurements behind them). The design update of every default is "analytic"'s, the one
+    # The design update of every tuned default is "analytic"'s, the one
     # results/gradient_check.md finds uphill.
     @classmethod
     def for_env(cls, env: str, controller: str = "mlp", **overrides) -> "TrainConfig":
-        """The tuned defaults of one system and controller (its class's ``train_defaults``),
+        """The tuned defaults of one system and controller (:mod:`orchid_jax.learn.tuned`),
         with overrides.
+
+        Args:
+          env: system name or ``"module:Class"``.
+          controller: "mlp" or "pid".
+          **overrides: TrainConfig fields.
 
         Raises:
           ValueError: for an unknown system or a controller it does not support.
         """
-        from orchid_jax.envs import env_class
-
-        base = env_class(env).tuned_defaults(controller)
+        system = env_class(env)
+        base = {"design_units": system.design_units}
+        base.update(tuned_for(system).for_controller(controller))
         base.update(overrides)
         return cls(env=env, controller=controller, **base)
 
@@ -318,27 +342,12 @@ class Trainer:
         Returns:
           per-episode undiscounted returns, shape (episodes,).
         """
-        env, policy = self.env, self.objective.policy
         n = episodes or self.cfg.eval_episodes
-        v = self.space.bound(params["design"])
-        sys = env.step_system(v)
+        sys = self.env.step_system(self.space.bound(params["design"]))
 
         def episode(k):
-            c0 = self.objective.init_carry(sys, k)
-
-            def step(c, _):
-                carry, ret, alive = c
-                mean, _, pc = policy.apply(params["actor"], carry.state.obs, carry.policy_carry,
-                                           env.dt)
-                nxt = env.step(sys, carry.state, jnp.tanh(mean))
-                ret = ret + jnp.where(alive, nxt.reward, 0.0)
-                alive = jnp.logical_and(alive, jnp.logical_not(nxt.done))
-                return (EnvCarry(nxt, pc, carry.episode_return), ret, alive), None
-
-            (_, ret, _), _ = jax.lax.scan(step, (c0, jnp.zeros((), c0.state.obs.dtype),
-                                                 jnp.ones((), bool)), None,
-                                          length=env.episode_length)
-            return ret
+            return deterministic_return(self.env, self.objective.policy, params["actor"], sys,
+                                        self.objective.init_carry(sys, k))
 
         return jax.vmap(episode)(jax.random.split(key, n))
 

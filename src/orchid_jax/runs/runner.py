@@ -10,7 +10,7 @@ import dataclasses
 import pathlib
 import sys
 import time
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import jax
 import jax.numpy as jnp
@@ -21,7 +21,8 @@ from orchid_jax.runs import hosts
 from orchid_jax.runs import metrics_log
 from orchid_jax.runs import progress
 from orchid_jax.runs import rundir
-from orchid_jax.viz import plots
+from orchid_jax.runs import tables
+from orchid_jax.learn.seeds import first_solved, seed_keys
 from orchid_jax.compile import program_store
 from orchid_jax.compile import compiler
 from orchid_jax.learn.trainer import Trainer, TrainConfig
@@ -30,12 +31,6 @@ LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss
                 "actor_loss", "critic_loss", "entropy", "mean_reward")
 CHECK_ORDER = ("loss", "actor_loss", "critic_loss", "entropy", "grad_norm_actor",
                "grad_norm_critic", "grad_norm_design", "design")
-
-
-def seed_keys(base_seed: int, seeds: int) -> jax.Array:
-    """Key of seed k: ``fold_in(PRNGKey(base_seed), k)``."""
-    base = jax.random.PRNGKey(base_seed)
-    return jnp.stack([jax.random.fold_in(base, k) for k in range(seeds)])
 
 
 def chunk_length(num_updates: int, chunks: int) -> int:
@@ -47,17 +42,12 @@ def chunk_length(num_updates: int, chunks: int) -> int:
     return 1
 
 
-def first_solved(curve: np.ndarray, threshold: float):
-    """Index of the first update whose finished-episode mean return reaches threshold."""
-    hit = np.nonzero(np.nan_to_num(curve, nan=-np.inf) >= threshold)[0]
-    return int(hit[0]) if hit.size else None
-
-
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                  design_init=None, progress_every: int = 20, quiet: bool = False,
                  argv=(), extra_summary=None, resume: bool = False,
                  devices: Optional[int] = None,
-                 progress_fn: Optional[progress.ProgressFn] = None) -> int:
+                 progress_fn: Optional[progress.ProgressFn] = None,
+                 draw: Optional[Callable[[pathlib.Path], Any]] = None) -> int:
     """Train ``seeds`` seeds of ``cfg`` together and write the run files into ``out``.
 
     Args:
@@ -69,6 +59,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
       progress_fn: called as ``progress_fn(env_steps, metrics, designs)`` for every update
         and after the final evaluation (see :mod:`orchid_jax.runs.progress`), before the
         chunk's checkpoint is saved; on process 0 only.
+      draw: ``draw(out)`` after the final files are written: the run's pictures from its
+        files (the command line passes :func:`orchid_jax.viz.plots.write_curves`; the run
+        layer draws nothing itself).
 
     Returns:
       the process exit code (0 ok, 1 stopped on a non-finite value).
@@ -90,8 +83,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     k_init, k_eval = jax.vmap(jax.random.split, out_axes=1)(keys)
     v0 = np.broadcast_to(space.default if design_init is None else np.asarray(design_init),
                          (seeds, space.size)).astype(np.float32)
-    run_config = dict(
-        dataclasses.asdict(cfg), seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
+    run_config = rundir.run_config(
+        cfg, seeds=seeds, base_seed=base_seed, design_init=v0.tolist(),
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
         progress_every=progress_every, argv=list(argv))
     n_up = cfg.num_updates
@@ -103,7 +96,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
             raise rundir.CheckpointError(f"the checkpoint in {out} is at update {done}, not at the "
                                      f"end of a chunk of {clen} updates of this run")
     elif writer:
-        rundir.atomic_write_json(out / "config.json", run_config)
+        rundir.write_config(out, run_config)
 
     def save(state):  # every process gathers, process 0 writes
         state = hosts.to_host(state)
@@ -115,19 +108,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         print(f"[{cfg.env}/{cfg.controller}/{cfg.method}/{cfg.estimator}] {seeds} seed(s) on "
               f"{hosts.used(sharding)} device(s), {n_up} updates of "
               f"{cfg.steps_per_update} env steps each", flush=True)
-    # Initialisation and evaluation run seed by seed: their programs serve any seed count.
-    about = program_description(cfg, env)
-    with compiler.Compiler(quiet=quiet) as comp:
-        init_fn = comp.add("initialisation", trainer.init, (k_init[0], v0[0]),
-                           description=about)
-        ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
-                               init_fn.out_shapes)
-        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
-                          (ts_spec,), sharding,
-                          description=about and dict(about, chunk_updates=clen, seeds=seeds))
-        eval_fn = comp.add("evaluation", trainer.evaluate,
-                           (init_fn.out_shapes.params, k_eval[0]), description=about)
-    compile_s = comp.wall_s
+    progs = _programs(trainer, k_init[0], v0[0], k_eval[0], seeds, clen, sharding, quiet)
+    init_fn, run_fn, eval_fn, ts_spec = progs.init, progs.run, progs.evaluate, progs.state
+    compile_s = progs.compile_s
     if resume:
         ts = checkpoint.restore(stored, ts_spec, out)
     else:
@@ -183,43 +166,28 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         save(good_ts if bad.any() else ts)
         if bad.any():
             seed = int(np.nonzero(bad[:, stop_at])[0][0])
-            what = next((k for k in CHECK_ORDER
-                         if not np.all(np.isfinite(m[k][seed, stop_at]))), "parameters")
-            update = c * clen + stop_at + 1
             # the design the failing update's rollouts ran at: the one before its step
             used = (m["design"][seed, stop_at - 1] if stop_at else np.asarray(space.bound(
                 jnp.asarray(hosts.to_host(good_ts.params["design"])[seed]))))
-            design_txt = ", ".join(f"{n}={float(x):.6g} {u}" for n, x, u in
-                                   zip(names, used, space.units))
-            msg = (f"update {update} (seed {seed}, env steps {(update - 1) * cfg.steps_per_update:,}"
-                   f" to {update * cfg.steps_per_update:,}, design {design_txt}): non-finite "
-                   f"{what}; run stopped. Files up to update {update - 1} are in {out}. Lower "
-                   f"the learning rates (--lr-actor/--lr-critic/--lr-design) or the window "
-                   f"(--window).")
+            msg = _nonfinite_message(m, seed, stop_at, c * clen + stop_at + 1, out,
+                                     cfg.steps_per_update, space, used)
             if writer:
                 rundir.atomic_write_json(out / "summary.json", dict(
                     _summary_base(cfg, trainer, seeds), status="nonfinite", error=msg,
                     wall_time_s=time.perf_counter() - t_start,
                     compile_time_s=compile_s))
-                plots.write_curves(out)
+                if draw:
+                    draw(out)
             print(f"error: {msg}", file=sys.stderr)
             return 1
         good_ts = ts
         if not quiet:
-            # "-" until an episode has finished: there is no return to report yet
-            recent = (f"{np.nanmean(m['episode_return']):9.2f}"
-                      if np.isfinite(m["episode_return"]).any() else f"{'–':>9}")
-            dmean = m["design"][:, -1].mean(axis=0)
-            design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
-                                   zip(names, dmean, space.units))
-            print(f"  steps {int(m['env_steps'][0, -1]):>10,}/{n_up * cfg.steps_per_update:,}"
-                  f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)", flush=True)
+            print(_progress_line(m, space, n_up * cfg.steps_per_update, elapsed), flush=True)
     run_s = time.perf_counter() - t_run
     ts = save(ts)  # on the host from here on
     if not writer:
         return 0
     returns = evaluate(ts.params)
-    chunk_end_wall = np.repeat(np.cumsum(chunk_times), clen)
     final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
@@ -227,29 +195,101 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     if progress_fn is not None:
         progress.report_eval(progress_fn, n_up * cfg.steps_per_update, returns.mean(axis=1),
                              final, names)
-    solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
-    wall = time.perf_counter() - t_start
     summary = dict(
-        _summary_base(cfg, trainer, seeds), status="ok",
-        eval_return=returns.mean(axis=1), eval_returns=returns,
-        design=[space.as_dict(final[s]) for s in range(seeds)],
-        env_steps=n_up * cfg.steps_per_update,
-        env_steps_total=n_up * cfg.steps_per_update * seeds,
-        solved=[bool(r >= env.solved_threshold) for r in returns.mean(axis=1)],
-        first_solved_env_steps=[None if i is None else (i + 1) * cfg.steps_per_update
-                                for i in solved_idx],
-        first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
-                             for i in solved_idx],
-        wall_time_s=wall, compile_time_s=compile_s, run_time_s=run_s,
+        _final_summary(trainer, seeds, returns, final, curves,
+                       np.repeat(np.cumsum(chunk_times), clen)),
+        wall_time_s=time.perf_counter() - t_start, compile_time_s=compile_s, run_time_s=run_s,
         resumed_at_update=done if resume else None,
         devices=hosts.used(sharding), processes=jax.process_count())
     if extra_summary:
         summary.update(extra_summary)
     rundir.atomic_write_json(out / "summary.json", summary)
-    plots.write_curves(out)
+    if draw:
+        draw(out)
     if not quiet:
-        print_table(summary, space)
+        tables.print_table(summary, space)
     return 0
+
+
+def _final_summary(trainer: Trainer, seeds: int, returns, final, curves,
+                   chunk_end_wall) -> dict:
+    """summary.json of a finished run, up to its timings: evaluation, designs, solved.
+
+    Args:
+      returns: evaluation returns, shape (seeds, episodes).
+      final: final designs, shape (seeds, n).
+      curves: each update's finished-episode return, shape (seeds, updates).
+      chunk_end_wall: wall seconds at the end of each update's chunk (NaN before a resume).
+    """
+    cfg, env, space = trainer.cfg, trainer.env, trainer.space
+    solved_idx = [first_solved(curves[s], env.solved_threshold) for s in range(seeds)]
+    return dict(
+        _summary_base(cfg, trainer, seeds), status="ok",
+        eval_return=returns.mean(axis=1), eval_returns=returns,
+        design=[space.as_dict(final[s]) for s in range(seeds)],
+        env_steps=cfg.num_updates * cfg.steps_per_update,
+        env_steps_total=cfg.num_updates * cfg.steps_per_update * seeds,
+        solved=[bool(r >= env.solved_threshold) for r in returns.mean(axis=1)],
+        first_solved_env_steps=[None if i is None else (i + 1) * cfg.steps_per_update
+                                for i in solved_idx],
+        first_solved_wall_s=[None if i is None else float(chunk_end_wall[i])
+                             for i in solved_idx])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Programs:
+    """A run's three compiled programs, its batched state's shapes and the compile time."""
+
+    init: compiler.Program
+    run: compiler.Program
+    evaluate: compiler.Program
+    state: object
+    compile_s: float
+
+
+def _programs(trainer: Trainer, k_init, v0, k_eval, seeds: int, clen: int, sharding,
+              quiet: bool) -> _Programs:
+    """Compile (or load) the initialisation, training-chunk and evaluation programs.
+
+    Initialisation and evaluation run seed by seed: their programs serve any seed count.
+    """
+    about = program_description(trainer.cfg, trainer.env)
+    with compiler.Compiler(quiet=quiet) as comp:
+        init_fn = comp.add("initialisation", trainer.init, (k_init, v0), description=about)
+        ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
+                               init_fn.out_shapes)
+        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
+                          (ts_spec,), sharding,
+                          description=about and dict(about, chunk_updates=clen, seeds=seeds))
+        eval_fn = comp.add("evaluation", trainer.evaluate,
+                           (init_fn.out_shapes.params, k_eval), description=about)
+    return _Programs(init_fn, run_fn, eval_fn, ts_spec, comp.wall_s)
+
+
+def _nonfinite_message(m: dict, seed: int, i: int, update: int, out, steps_per_update: int,
+                       space, design) -> str:
+    """Which value of seed ``seed`` went non-finite at chunk index ``i`` (update ``update``),
+    with the env steps and the design (SI units) that update ran at."""
+    what = next((k for k in CHECK_ORDER if not np.all(np.isfinite(m[k][seed, i]))),
+                "parameters")
+    design_txt = ", ".join(f"{n}={float(x):.6g} {u}" for n, x, u in
+                           zip(space.names, design, space.units))
+    return (f"update {update} (seed {seed}, env steps {(update - 1) * steps_per_update:,} to "
+            f"{update * steps_per_update:,}, design {design_txt}): non-finite {what}; run "
+            f"stopped. Files up to update {update - 1} are in {out}. Lower the learning rates "
+            f"(lr_actor/lr_critic/lr_design) or the window.")
+
+
+def _progress_line(m: dict, space, total_steps: int, elapsed: float) -> str:
+    """The progress line after a chunk: steps, recent return, mean design, wall time."""
+    # "-" until an episode has finished: there is no return to report yet
+    recent = (f"{np.nanmean(m['episode_return']):9.2f}"
+              if np.isfinite(m["episode_return"]).any() else f"{'–':>9}")
+    dmean = m["design"][:, -1].mean(axis=0)
+    design_txt = "  ".join(f"{n}={x:.4g} {u}" for n, x, u in
+                           zip(space.names, dmean, space.units))
+    return (f"  steps {int(m['env_steps'][0, -1]):>10,}/{total_steps:,}"
+            f"  return {recent}  {design_txt}  ({elapsed:5.1f} s)")
 
 
 def program_description(cfg: TrainConfig, env) -> Optional[dict]:
@@ -261,7 +301,7 @@ def program_description(cfg: TrainConfig, env) -> Optional[dict]:
     code = program_store.code_digest(type(env))
     if code is None:
         return None
-    return dict(config=dataclasses.asdict(cfg), env_class=type(env).__qualname__,
+    return dict(config=cfg.to_dict(), env_class=type(env).__qualname__,
                 env_code=code, mjcf=env.mjcf(), design_space=env.design_space,
                 step_flags=env.step_flags,
                 physics="mjx" if env.lean_tree is None else "lean")  # the step in use
@@ -275,25 +315,3 @@ def _summary_base(cfg, trainer, seeds):
                 design_default=space.as_dict(space.default),
                 design_units=dict(zip(space.names, space.units)),
                 solved_threshold=trainer.env.solved_threshold)
-
-
-def print_rows(head: list[str], rows: list[list[str]]) -> None:
-    """A right-aligned plain-text table: header, rule, rows."""
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
-    line = "  ".join(h.rjust(w) for h, w in zip(head, widths))
-    print(line)
-    print("-" * len(line))
-    for r in rows:
-        print("  ".join(x.rjust(w) for x, w in zip(r, widths)))
-
-
-def print_table(summary: dict, space) -> None:
-    """The end-of-run table: one row per seed."""
-    names = list(space.names)
-    head = ["seed", "eval return", *[f"{n} [{u}]" for n, u in zip(names, space.units)]]
-    rows = [[str(s), f"{r:.2f}", *[f"{d[n]:.4g}" for n in names]]
-            for s, (r, d) in enumerate(zip(summary["eval_return"], summary["design"]))]
-    rows.append(["default", "", *[f"{summary['design_default'][n]:.4g}" for n in names]])
-    print_rows(head, rows)
-    print(f"wall {summary['wall_time_s']:.1f} s (compile {summary['compile_time_s']:.1f} s); "
-          f"{summary['env_steps']:,} env steps per seed")

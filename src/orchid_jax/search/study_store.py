@@ -56,7 +56,13 @@ import warnings
 from typing import Optional
 
 import optuna
+import sqlalchemy
+from optuna.storages import JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.storages._rdb import models
+from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
+
+from orchid_jax.errors import SettingError
 
 STORAGE_FILE = "study.journal"
 LOCK_FILE = ".study.lock"
@@ -74,26 +80,10 @@ DESIGN_RECORDED = "orchid_jax:design_recorded"
 def redact(url: str) -> str:
     """``url`` with its password (if any) replaced by ``***``."""
     try:
-        import sqlalchemy
-
         parsed = sqlalchemy.engine.make_url(url)
     except Exception:
         return "<storage URL>"
     return parsed.render_as_string(hide_password=True) if parsed.password else url
-
-
-def redact_argv(argv) -> list[str]:
-    """A command line with the password of any ``--storage`` URL hidden."""
-    out, hide = [], False
-    for a in argv:
-        if hide:
-            a, hide = redact(a), False
-        elif a == "--storage":
-            hide = True
-        elif a.startswith("--storage="):
-            a = "--storage=" + redact(a.split("=", 1)[1])
-        out.append(a)
-    return out
 
 
 def key_number(trial) -> int:
@@ -174,12 +164,8 @@ class Storage:
         self.heartbeat_s = int(heartbeat_s)
         self.label = STORAGE_FILE if url is None else redact(url)
         if url is None:
-            from optuna.storages import JournalStorage
-            from optuna.storages.journal import JournalFileBackend
-
             self.optuna = JournalStorage(JournalFileBackend(str(self.out / STORAGE_FILE)))
             return
-        from optuna.storages import RDBStorage
 
         try:
             with warnings.catch_warnings():
@@ -190,8 +176,8 @@ class Storage:
                     heartbeat_stale_trial_callback=_retry(),
                     engine_kwargs={"pool_pre_ping": True})
         except Exception as e:
-            raise ValueError(f"--storage {self.label}: cannot open the database "
-                             f"({self.hide(_first_line(e))})") from None
+            raise SettingError("{storage} {label}: cannot open the database ({why})",
+                               label=self.label, why=self.hide(_first_line(e))) from None
 
     @property
     def is_database(self) -> bool:
@@ -201,8 +187,6 @@ class Storage:
         """``text`` with this storage's password hidden."""
         if self.url is None:
             return text
-        import sqlalchemy
-
         pw = sqlalchemy.engine.make_url(self.url).password
         return text.replace(self.url, self.label).replace(pw, "***") if pw else text
 
@@ -215,8 +199,6 @@ class Storage:
             with _file_lock(self.out / LOCK_FILE):
                 yield
             return
-        import sqlalchemy
-
         url = sqlalchemy.engine.make_url(self.url)
         if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
             with _file_lock(pathlib.Path(url.database + ".lock")):
@@ -253,7 +235,6 @@ class Storage:
         """Give a first heartbeat to running trials that never had one and started a grace
         period ago: their worker died between Optuna's ask and its first heartbeat, and
         Optuna never fails a trial without one. After another grace period they are stale."""
-        from optuna.storages._rdb import models
 
         grace = datetime.timedelta(seconds=GRACE_FACTOR * self.heartbeat_s)
         old = [t._trial_id for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
@@ -312,7 +293,6 @@ def _retry():
     """The callback that queues a lost trial again (WAITING): Optuna's, which copies the
     trial's parameters, except that a trial not marked ``DESIGN_RECORDED`` (its worker died
     inside ``ask``) is queued without parameters, so that its retry samples a whole design."""
-    from optuna.storages import RetryHeartbeatStaleTrialCallback
 
     class Retry(RetryHeartbeatStaleTrialCallback):
         def __call__(self, study, trial) -> None:

@@ -2,7 +2,7 @@
 environment steps, one line per seed, the solved threshold marked.
 
 It reads the run's own files (``metrics.csv``, ``summary.json``), so it draws any run,
-finished or stopped: ``python -m orchid_jax.viz.plots RUN_DIR``. Training runs plot each
+finished or stopped: ``python -m orchid_jax.cli.plots RUN_DIR``. Training runs plot each
 update's ``episode_return`` against ``env_steps``; search runs (``--method cmaes|random``)
 plot each candidate's ``score`` against ``cum_env_steps``.
 """
@@ -14,7 +14,6 @@ import io as _io
 import json
 import math
 import pathlib
-import sys
 
 import numpy as np
 
@@ -62,7 +61,8 @@ def write_curves(run_dir) -> pathlib.Path | None:
 def curves_figure(run_dir):
     """The matplotlib Figure of :func:`write_curves` (None without metrics rows): axes 0 is
     the return, axes 1.. the design parameters in the order of the design space."""
-    from matplotlib.figure import Figure  # no pyplot: no GUI backend, no global state
+    # matplotlib (heavy) only when a picture is drawn; no pyplot: no GUI backend or state
+    from matplotlib.figure import Figure
 
     run_dir = pathlib.Path(run_dir)
     try:
@@ -108,23 +108,3 @@ def curves_figure(run_dir):
     if len(seeds) <= 10:
         axes[0].legend(fontsize=7, ncol=min(4, len(seeds) + 1))
     return fig
-
-
-def main(argv=None) -> int:
-    """``python -m orchid_jax.viz.plots RUN_DIR...``: (re)draw each run's curves.png."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print("usage: python -m orchid_jax.viz.plots RUN_DIR [RUN_DIR ...]")
-        return 0 if argv else 2
-    for d in argv:
-        try:
-            path = write_curves(d)
-        except ValueError as e:
-            print(f"python -m orchid_jax.viz.plots: error: {e}", file=sys.stderr)
-            return 2
-        print(f"wrote {path}" if path else f"{d}: no metrics rows yet")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -16,7 +16,6 @@ import); when none works, :class:`RenderError` names the Debian packages to inst
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib
 import io as _io
@@ -29,11 +28,13 @@ import tempfile
 from typing import Optional, Sequence
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from orchid_jax.learn.rollout import deterministic_qpos
+from orchid_jax.learn.trainer import Trainer
 from orchid_jax.runs import rundir
+from orchid_jax.runs.checkpoint import load_run
 
 __all__ = ["RenderError", "Camera", "frame_designs", "render_design", "render_rollout",
            "render_run"]
@@ -156,7 +157,8 @@ def _label(env, v) -> str:
 
 
 def _png(image: np.ndarray, title: str) -> bytes:
-    from matplotlib.figure import Figure  # no pyplot: no GUI backend, no global state
+    # matplotlib (heavy) only when a picture is drawn; no pyplot: no GUI backend or state
+    from matplotlib.figure import Figure
 
     h, w = image.shape[:2]
     fig = Figure(figsize=(w / 100, h / 100 + 0.3), dpi=100)
@@ -198,20 +200,11 @@ def render_design(env, v, path=None, camera: Optional[Camera] = None, width: int
 
 def _rollout_qpos(trainer, params, key) -> np.ndarray:
     """qpos of one episode of the deterministic policy (a = tanh(mu)), until it ends."""
-    env, policy = trainer.env, trainer.objective.policy
-    sys = env.system(trainer.space.bound(params["design"]))
+    sys = trainer.env.system(trainer.space.bound(params["design"]))
 
     def run(params, key):
-        c0 = trainer.objective.init_carry(sys, key)
-
-        def step(c, _):
-            state, pc, alive = c
-            mean, _, pc = policy.apply(params["actor"], state.obs, pc, env.dt)
-            nxt = env.step(sys, state, jnp.tanh(mean))
-            return (nxt, pc, jnp.logical_and(alive, ~nxt.done)), (nxt.data.qpos, alive)
-
-        init = (c0.state, c0.policy_carry, jnp.ones((), bool))
-        return jax.lax.scan(step, init, None, length=env.episode_length)[1]
+        return deterministic_qpos(trainer.env, trainer.objective.policy, params["actor"], sys,
+                                  trainer.objective.init_carry(sys, key))
 
     qpos, alive = jax.jit(run)(params, key)
     qpos, alive = np.asarray(qpos), np.asarray(alive)
@@ -223,7 +216,7 @@ def _ffmpeg() -> Optional[str]:
     if exe:
         return exe
     try:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # optional dependency: an ffmpeg binary from pip
         return imageio_ffmpeg.get_ffmpeg_exe()
     except (ImportError, RuntimeError):
         return None
@@ -248,7 +241,7 @@ def _write_video(frames: Sequence[np.ndarray], path: pathlib.Path, fps: float) -
             pathlib.Path(tmp).unlink(missing_ok=True)
             raise
         return path
-    from PIL import Image
+    from PIL import Image  # only for the GIF fallback, without ffmpeg
 
     path = path.with_suffix(".gif")
     imgs = [Image.fromarray(f) for f in frames]
@@ -321,9 +314,6 @@ def render_run(run_dir, seeds: Optional[Sequence[int]] = None, video: bool = Tru
       RenderError: no checkpoint in ``run_dir``, or no OpenGL backend.
       orchid_jax.runs.rundir.CheckpointError: unreadable run files.
     """
-    from orchid_jax.analysis.gradcheck import load_run
-    from orchid_jax.learn.trainer import Trainer
-
     run_dir = pathlib.Path(run_dir)
     if not (run_dir / "checkpoint.msgpack").is_file():
         raise RenderError(f"{run_dir} has no checkpoint.msgpack: render needs the directory "
@@ -358,32 +348,3 @@ def render_run(run_dir, seeds: Optional[Sequence[int]] = None, video: bool = Tru
     if not quiet:
         print(f"wrote {len(written)} files into {out}", flush=True)
     return written
-
-
-def main(argv=None) -> int:
-    """``python -m orchid_jax.render RUN_DIR`` (exit code 0 ok, 2 bad input)."""
-    p = argparse.ArgumentParser(prog="python -m orchid_jax.render",
-                                description="Pictures of a run's robots: the default design, "
-                                            "each seed's final design, and a video of each "
-                                            "seed's final policy, into RUN_DIR/render/.")
-    p.add_argument("run_dir", help="directory of a finished run")
-    p.add_argument("--seeds", default=None,
-                   help="comma-separated seed indices (default: all)")
-    p.add_argument("--no-video", action="store_true", help="pictures only")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    args = p.parse_args(argv)
-    try:
-        seeds = None if args.seeds is None else [int(x) for x in args.seeds.split(",")]
-    except ValueError:
-        p.exit(2, f"{p.prog}: error: --seeds must be comma-separated integers, got "
-                  f"{args.seeds!r}\n")
-    try:
-        render_run(args.run_dir, seeds, video=not args.no_video, quiet=args.quiet)
-    except ValueError as e:  # includes RenderError and rundir.CheckpointError
-        print(f"{p.prog}: error: {e}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
