@@ -43,8 +43,9 @@ shin 0.3065, foot 0.1955 m; front thigh 0.2719, shin 0.217, foot 0.1532 m.
   (computed with MuJoCo as for the hopper; 2-10 % at the default design).
 - Not designed: the gears, for the hopper's reason (the control cost is on the action).
 
-Training: :attr:`HalfCheetah.train_defaults` are conservative settings copied from the
-contact-free systems, not tuned (the tuning waits for a contact-capable lean step).
+Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are conservative ones
+copied from the contact-free systems, not tuned (the tuning waits for a contact-capable
+lean step).
 """
 
 from __future__ import annotations
@@ -74,8 +75,6 @@ class HalfCheetah(Legged):
     solved_threshold = 4800.0
     obs_scale = (1.0,) * 8 + (0.1,) * 9
     #: Not tuned (see the module docstring): the balancer's settings.
-    train_defaults = {"common": dict(num_envs=64, window=16, total_steps=1_000_000),
-                      "mlp": dict(lr_actor=1e-3)}
 
     def _reset_noise(self, key, nq, nv):
         k1, k2 = jax.random.split(key)

@@ -49,9 +49,9 @@ toe 0.26 m (the heel, 0.13 m behind the ankle, scales with it).
   larger gear costs nothing in the task and an optimiser would take the largest allowed;
   a gear is a design variable once motor mass or power enters the task.
 
-Training: :attr:`Hopper.train_defaults` are conservative settings copied from the
-contact-free systems, not tuned for the hopper (the tuning waits for a contact-capable lean
-step; ``mjx.step`` of this model compiles and runs slowly).
+Training: its settings (``orchid_jax/learn/tuned/hopper.py``) are conservative ones
+copied from the contact-free systems, not tuned for the hopper (the tuning waits for a
+contact-capable lean step; ``mjx.step`` of this model compiles and runs slowly).
 """
 
 from __future__ import annotations
@@ -94,8 +94,6 @@ class Hopper(Legged):
     solved_threshold = 3800.0
     obs_scale = (1.0,) * 5 + (1.0 / OBS_VEL_CLIP,) * 6
     #: Not tuned (see the module docstring): the balancer's settings.
-    train_defaults = {"common": dict(num_envs=64, window=16, total_steps=1_000_000),
-                      "mlp": dict(lr_actor=1e-3)}
 
     def _reset_noise(self, key, nq, nv):
         k1, k2 = jax.random.split(key)

@@ -6,7 +6,7 @@ fields that differ from its defaults, common to every controller and per control
 the results files whose measurements chose them. :meth:`TrainConfig.for_env` reads them
 through :func:`tuned_for`.
 
-A new system adds ``learn/tuned/<name>.py`` with its ``TUNED`` and one line in ``_BUILT_IN``.
+A new system adds ``learn/tuned/<name>.py`` with its ``TUNED`` and its module in ``BUILT_IN``.
 A user's own system (``--env my_module:MyRobot``) sets ``train_defaults`` on its class,
 to a :class:`Tuned` or to the equivalent dict ``{"common": {...}, "mlp": {...}, "pid":
 {...}}``.
@@ -16,14 +16,15 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Optional, Union
 
-from orchid_jax.learn.tuned import balancer, cartpole, fast, mountain_car, pendulum
+from orchid_jax.learn.tuned import (balancer, cartpole, fast, half_cheetah, hopper,
+                                    mountain_car, pendulum)
 from orchid_jax.learn.tuned.settings import Settings, Tuned
 
 __all__ = ["Settings", "Tuned", "tuned_for", "BUILT_IN"]
 
 #: the tuned settings of orchid_jax's systems, by ``Env.name``.
 BUILT_IN: dict[str, Tuned] = {m.TUNED.system: m.TUNED for m in (
-    cartpole, pendulum, mountain_car, balancer, fast)}
+    cartpole, pendulum, mountain_car, balancer, fast, hopper, half_cheetah)}
 
 
 def _from_mapping(d: Mapping[str, Mapping[str, Any]]) -> Tuned:

@@ -1,0 +1,15 @@
+"""half_cheetah's training settings: untuned placeholders, copied from the contact-free systems.
+
+No measurement has chosen them yet: tuning waits for a contact-capable lean step (with
+``mjx.step`` this model's differentiated window compiles and runs slowly; see
+benchmarks/RESULTS.md). Design steps take the system's default units ("range").
+"""
+
+from orchid_jax.learn.tuned.settings import Settings, Tuned
+
+TUNED = Tuned(
+    system="half_cheetah",
+    common=Settings(num_envs=64, window=16, total_steps=1_000_000),
+    mlp=Settings(lr_actor=1e-3),
+    evidence=(),
+)
