@@ -31,18 +31,11 @@ ARM = """
 """
 
 
-class TinyArm(Env):
-    """One link on a hinge, from inline MJCF: what a user writes in their own module."""
+class SmallestArm(Env):
+    """The least a user writes: MJCF, one primitive, ``_init_q``, ``_obs``, ``_reward``;
+    every other attribute takes its default."""
 
-    name = "tiny_arm"
-    episode_length = 20
-    design_params = (Length("link_length", "link", 0.1, 0.6),
-                     Mass("link_mass", "link", 0.1, 5.0))
-    controllers = ("mlp",)
-    no_pid_reason = "no set point"
-    train_defaults = {"common": dict(num_envs=4, window=5, total_steps=1000),
-                      "mlp": dict(lr_actor=2e-3)}
-    obs_scale = (1.0, 1.0)
+    design_params = (Length("link_length", "link", 0.1, 0.6),)
 
     def mjcf(self):
         return ARM
@@ -55,6 +48,21 @@ class TinyArm(Env):
 
     def _reward(self, prev_obs, obs, action, terminated):
         return -obs[0] ** 2
+
+
+class TinyArm(SmallestArm):
+    """The same arm with what a user may say about it too: a second primitive, its
+    controllers, tuned settings and observation scale."""
+
+    name = "tiny_arm"
+    episode_length = 20
+    design_params = (Length("link_length", "link", 0.1, 0.6),
+                     Mass("link_mass", "link", 0.1, 5.0))
+    controllers = ("mlp",)
+    no_pid_reason = "no set point"
+    train_defaults = {"common": dict(num_envs=4, window=5, total_steps=1000),
+                      "mlp": dict(lr_actor=2e-3)}
+    obs_scale = (1.0, 1.0)
 
 
 SPEC = f"{__name__}:TinyArm"
@@ -112,25 +120,6 @@ def test_command_line_accepts_module_class():
     args = build_parser().parse_args(["--env", SPEC, "--steps", "500"])
     cfg = config_from_args(args)
     assert cfg.env == SPEC and cfg.total_steps == 500 and cfg.window == 5
-
-
-class SmallestArm(Env):
-    """The least a user writes: MJCF, one primitive, ``_init_q``, ``_obs``, ``_reward``;
-    every other attribute takes its default."""
-
-    design_params = (Length("link_length", "link", 0.1, 0.6),)
-
-    def mjcf(self):
-        return ARM
-
-    def _init_q(self, key, sys):
-        return jnp.zeros(1), jnp.zeros(1)
-
-    def _obs(self, data):
-        return jnp.stack([data.qpos[0], data.qvel[0]])
-
-    def _reward(self, prev_obs, obs, action, terminated):
-        return -obs[0] ** 2
 
 
 def test_the_smallest_user_system_trains_from_the_command_line(tmp_path):

@@ -149,7 +149,8 @@ class Env:
         if not self.xml_file and cls.mjcf is Env.mjcf:
             raise ValueError(f"{who}: set xml_file (an MJCF file in orchid_jax's assets) or "
                              f"override mjcf() to return the MJCF text")
-        missing = [f for f in _REQUIRED if getattr(cls, f) is getattr(Env, f)]
+        required = [f for f in _REQUIRED if f != "_reward" or cls._outcome is Env._outcome]
+        missing = [f for f in required if getattr(cls, f) is getattr(Env, f)]
         if missing:
             raise ValueError(f"{who} must define {', '.join(_REQUIRED[f] for f in missing)}")
         if not self.design_params:
@@ -280,9 +281,7 @@ class Env:
             raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
                              f"got {action.shape}")
         data = self._advance(sys, state.data, action)
-        obs = self._obs(data)
-        terminated = self._terminated(obs)
-        reward = self._reward(state.obs, obs, action, terminated).astype(obs.dtype)
+        obs, reward, terminated = self._outcome(state, data, action)
         t = state.info["t"] + 1
         truncated = jnp.logical_and(t >= self.episode_length, jnp.logical_not(terminated))
         info = dict(state.info, t=t, prev_obs=state.obs)
@@ -308,6 +307,15 @@ class Env:
         return self._post_step(sys, data)
 
     # -- per-system hooks ----------------------------------------------------------------
+
+    def _outcome(self, prev: State, data, action):
+        """(observation, reward, terminated) of the step from ``prev`` to ``data``: from
+        ``_obs``, ``_terminated`` and ``_reward``. A system whose reward or termination reads
+        the physics state, not only the observations, overrides this instead."""
+        obs = self._obs(data)
+        terminated = self._terminated(obs)
+        reward = self._reward(prev.obs, obs, action, terminated).astype(obs.dtype)
+        return obs, reward, terminated
 
     def _init_q(self, key, sys):
         raise NotImplementedError

@@ -5,7 +5,7 @@ conventions, written once for any design.
   (Gymnasium's ``do_simulation``); ``dt`` is ``frame_skip`` times the MJCF's timestep.
 - **Reward and termination read the physics state**, not only the observation: the forward
   reward is the torso's x displacement over the control step divided by ``dt`` (x is not
-  observed), and the hopper's health checks the unclipped velocities. :meth:`Legged.step`
+  observed), and the hopper's health checks the unclipped velocities. :meth:`Legged._outcome`
   therefore calls :meth:`Legged.outcome` ``(prev_data, data, action)`` where the base class
   calls ``_reward(prev_obs, obs, ...)`` and ``_terminated(obs)``; everything else (action
   check, truncation, info) is as in :meth:`Env.step`.
@@ -172,27 +172,9 @@ class Legged(Env):
         terminated = jnp.logical_and(jnp.logical_not(healthy), self.terminate_when_unhealthy)
         return obs, reward.astype(obs.dtype), terminated
 
-    def step(self, sys, state: State, action) -> State:
-        """Advance one control step (``frame_skip`` physics steps); see :meth:`Env.step`.
-
-        Raises:
-          ValueError: when the action has the wrong shape.
-        """
-        action = jnp.asarray(action)
-        if action.shape != (self.action_size,):
-            raise ValueError(f"{self.name}: action must have shape ({self.action_size},), "
-                             f"got {action.shape}")
-        data = self._advance(sys, state.data, action)
-        obs, reward, terminated = self.outcome(state.data, data, action)
-        t = state.info["t"] + 1
-        truncated = jnp.logical_and(t >= self.episode_length, jnp.logical_not(terminated))
-        info = dict(state.info, t=t, prev_obs=state.obs)
-        return State(data=data, obs=obs, reward=reward, terminated=terminated,
-                     truncated=truncated, info=info)
+    def _outcome(self, prev: State, data, action):
+        return self.outcome(prev.data, data, action)
 
     def _advance(self, sys, data, action):
         one = super()._advance
         return jax.lax.fori_loop(0, self.frame_skip, lambda _, d: one(sys, d, action), data)
-
-    def _reward(self, prev_obs, obs, action, terminated):
-        raise NotImplementedError("legged systems compute the reward in outcome()")
