@@ -48,6 +48,7 @@ import pytest
 import scipy.stats
 
 import orchid_jax
+from _mjmodel import model_fields
 from _rollout import FIELDS
 
 pytestmark = pytest.mark.usefixtures("x64_module")
@@ -121,31 +122,14 @@ def _gym(name, mj_model):
     return g
 
 
-def _fields(m: mujoco.MjModel, kinds="fiu") -> dict[str, np.ndarray]:
-    out = {}
-    for obj, prefix in ((m, ""), (m.opt, "opt."), (m.stat, "stat.")):
-        for k in dir(obj):
-            if k.startswith("_"):
-                continue
-            try:
-                x = getattr(obj, k)
-            except Exception:  # noqa: BLE001 (some properties raise)
-                continue
-            if isinstance(x, (int, float, np.number)) and not isinstance(x, bool):
-                x = np.asarray(x)
-            if isinstance(x, np.ndarray) and x.dtype.kind in kinds:
-                out[prefix + k] = x
-    return out
-
-
 @pytest.mark.parametrize("name", GYM_ID)
 def test_mjcf_is_gymnasiums_but_for_the_options(name):
     env = orchid_jax.make(name)
-    ours = _fields(env.model.mj_model)
+    ours = model_fields(env.model.mj_model)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # MuJoCo's settotalmass deprecation (half_cheetah)
         theirs_model = gym.make(GYM_ID[name]).unwrapped.model  # untouched
-    theirs = _fields(theirs_model)
+    theirs = model_fields(theirs_model)
     changed = {"opt." + k for k in OPTIONS}
     # Gymnasium's hopper integrates with RK4, the half-cheetah with Euler; both have MuJoCo's
     # default 100 iterations and 50 line-search iterations

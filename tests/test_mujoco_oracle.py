@@ -46,6 +46,7 @@ from mujoco import mjx
 
 import orchid_jax
 from orchid_jax import DesignableModel, Length, Mass
+from _mjmodel import model_fields
 from _rollout import FIELDS, STEPS, env_rollout
 from conftest import systems
 
@@ -102,20 +103,8 @@ ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets" / "mjcf"
 
 
 def _float_arrays(m: mujoco.MjModel) -> dict[str, np.ndarray]:
-    """Every floating-point array of an MjModel, and its opt and stat numbers."""
-    out = {}
-    for obj, prefix in ((m, ""), (m.opt, "opt."), (m.stat, "stat.")):
-        for k in dir(obj):
-            if k.startswith("_"):
-                continue
-            try:
-                x = getattr(obj, k)
-            except Exception:  # noqa: BLE001 (some properties raise on empty models)
-                continue
-            if isinstance(x, (float, np.floating)) or (
-                    isinstance(x, np.ndarray) and x.dtype.kind == "f"):
-                out[prefix + k] = np.asarray(x, np.float64)
-    return out
+    """Every floating-point array of an MjModel, and its opt and stat numbers (float64)."""
+    return {k: np.asarray(x, np.float64) for k, x in model_fields(m, "f").items()}
 
 
 def _assert_same_model(a: mujoco.MjModel, b: mujoco.MjModel, label, rtol=1e-12):
