@@ -184,6 +184,15 @@ def cell_dir(results: pathlib.Path, mode: str, cell: Cell) -> pathlib.Path:
     return pathlib.Path(results) / "raw" / mode / cell.name
 
 
+def physics(env: str) -> str:
+    """The physics step the system trains with today: "lean" (``physics/``) or "mjx.step". A
+    cell records it, and one computed with the other step (or before the step was recorded,
+    when every cell used ``mjx.step``) is trained again."""
+    from orchid_jax.envs import make
+
+    return "lean" if make(env).lean_tree is not None else "mjx.step"
+
+
 def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
     """The cell's summary.json if it finished with this mode's budget, else None."""
     path = cell_dir(results, mode, cell) / "summary.json"
@@ -194,7 +203,8 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
     exp = s.get("experiment") or {}
     if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
             or not same_config(exp.get("train_config"), train_config(mode, cell))
-            or exp.get("design_space") != design_space(cell.env)):
+            or exp.get("design_space") != design_space(cell.env)
+            or exp.get("physics") != physics(cell.env)):
         return None
     return s
 
@@ -238,6 +248,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     s["experiment"] = dict(mode=mode, cell=dataclasses.asdict(cell), budget=budget(mode, cell),
                            train_config=train_config(mode, cell),
                            design_space=design_space(cell.env),
+                           physics=physics(cell.env),
                            command="python -m orchid_jax.train " + " ".join(
                                shlex.quote(a) for a in argv_for(mode, cell, out, quiet)),
                            script_wall_s=time.perf_counter() - t)

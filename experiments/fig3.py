@@ -26,13 +26,13 @@ from common import Cell  # noqa: E402
 SCRIPT = "experiments/fig3.py"
 
 
-def cells_for(envs, controllers=None):
+def cells_for(envs, controllers=None, methods=None):
     out = []
     for env in envs:
         for c in common.controllers(env):
             if controllers and c not in controllers:
                 continue
-            out.extend(Cell(env, c, m) for m in common.METHODS)
+            out.extend(Cell(env, c, m) for m in common.METHODS if not methods or m in methods)
     return out
 
 
@@ -129,11 +129,14 @@ def main():
     p.add_argument("--controller", action="append", choices=("mlp", "pid"), default=None,
                    help="controller(s) (default: both in full mode, mlp in quick mode; "
                         "mountain_car has the MLP only)")
+    p.add_argument("--method", action="append", choices=common.METHODS, default=None,
+                   help="train only these methods' cells (repeatable; default: all; the "
+                        "table still shows every cached cell)")
     args = common.parse_common(p)
     t0 = time.perf_counter()
     if args.controller is None and args.quick:
         args.controller = ["mlp"]
-    cells = cells_for(args.envs, args.controller)
+    cells = cells_for(args.envs, args.controller, args.method)
     common.run_and_report(args, cells, shown_cells(args), report, t0)
     print(f"wrote {args.results / 'fig3.md'} and {args.results / 'fig3.png'}")
 

@@ -44,7 +44,8 @@ def fake_summary(mode, cell, returns, design=None, solved_at=None, wall=100.0):
              first_solved_wall_s=[solved_at] * n, wall_time_s=wall, compile_time_s=10.0,
              experiment=dict(mode=mode, cell=vars(cell), budget=common.budget(mode, cell),
                              train_config=common.train_config(mode, cell),
-                             design_space=common.design_space(cell.env)))
+                             design_space=common.design_space(cell.env),
+                             physics=common.physics(cell.env)))
     if cell.method in ("cmaes", "random"):
         s.update(search_wall_s=wall * 3, refit=dict(wall_s=wall), env_steps_per_seed=[4000] * n,
                  wall_time_s=wall * 4)
@@ -95,6 +96,12 @@ def test_cache_keys_on_mode_and_budget(tmp_path):
     s["experiment"]["design_space"]["upper"][0] *= 2
     put(tmp_path, "quick", cell, s)
     assert common.load_cell(tmp_path, "quick", cell) is None  # other bounds: rerun
+    assert common.physics("cartpole") == "lean"
+    for recorded in ("mjx.step", None):    # another physics step, or none recorded: rerun
+        s = fake_summary("quick", cell, [1.0])
+        s["experiment"]["physics"] = recorded
+        put(tmp_path, "quick", cell, s)
+        assert common.load_cell(tmp_path, "quick", cell) is None
 
 
 def test_recommended_cell_runs_the_library_defaults():
