@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import json
 import os
 import pathlib
@@ -184,6 +185,7 @@ def cell_dir(results: pathlib.Path, mode: str, cell: Cell) -> pathlib.Path:
     return pathlib.Path(results) / "raw" / mode / cell.name
 
 
+@functools.lru_cache(maxsize=None)
 def physics(env: str) -> str:
     """The physics step the system trains with today: "lean" (``physics/``) or "mjx.step". A
     cell records it, and one computed with the other step (or before the step was recorded,

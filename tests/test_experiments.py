@@ -7,6 +7,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import runpy
 import subprocess
 import sys
 import types
@@ -207,16 +208,18 @@ def test_table2_rows_include_the_recommended_cell(tmp_path):
     assert "| pid | recommended (library defaults) | pending |" in md  # no cell yet
 
 
-def test_one_system_at_a_time_keeps_the_other_rows(tmp_path):
+def test_one_system_at_a_time_keeps_the_other_rows(tmp_path, monkeypatch, capsys):
     """`--env X` trains only X but rewrites the whole table: the other systems' cached cells
     stay in it (and missing ones show as pending) instead of being dropped."""
     populate(tmp_path, "full")
     for script, row in (("fig3", "| balancer | pid | orchid | 3 | 120.0 |"),
                         ("table1", "| balancer | pid | orchid |"),
                         ("ablation", "| pendulum | orchid | analytic | yes | – | pending |")):
-        subprocess.run([sys.executable, str(EXP / f"{script}.py"), "--env", "cartpole",
-                        "--report-only", "--results-dir", str(tmp_path)], check=True,
-                       capture_output=True)
+        # in-process, as `python experiments/<script>.py ...` would run it
+        with monkeypatch.context() as m:
+            m.setattr(sys, "argv", [str(EXP / f"{script}.py"), "--env", "cartpole",
+                                    "--report-only", "--results-dir", str(tmp_path)])
+            runpy.run_path(str(EXP / f"{script}.py"), run_name="__main__")
         assert row in (tmp_path / f"{script}.md").read_text(), script
 
 

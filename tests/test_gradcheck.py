@@ -231,6 +231,7 @@ def test_truth_and_estimators_match_closed_forms():
     assert est["orchid"]["cosine_interval"] == [-1.0, -1.0]
 
 
+@pytest.mark.slow  # tests/test_train.py::test_window_one_gives_no_design_gradient by default
 def test_window_one():
     """K = 1: ORCHID exactly zero; analytic == complete == the one-step reward path."""
     check, env = _check()

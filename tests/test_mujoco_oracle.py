@@ -118,7 +118,7 @@ def _assert_same_model(a: mujoco.MjModel, b: mujoco.MjModel, label, rtol=1e-12):
             assert np.nanmax(err) <= rtol, f"{label}: {k} {fa[k]} != {fb[k]}"
 
 
-@pytest.mark.parametrize("name", ENVS)
+@pytest.mark.parametrize("name", systems())
 def test_default_design_is_the_asset_as_mujoco_compiles_it(name):
     """The model is the MJCF file as written, at full precision: no lossy text round trip
     (MjSpec.to_xml prints 6 digits; 1/R = 28.571428571428573 in the balancer's tendon must

@@ -23,7 +23,7 @@ import pytest
 from mujoco import mjx
 
 import orchid_jax
-from conftest import ALL_SYSTEMS
+from conftest import systems
 from orchid_jax.physics import tree_step
 
 pytestmark = pytest.mark.usefixtures("x64_module")
@@ -175,7 +175,7 @@ def test_lean_derivative_matches_central_differences_of_mj_step():
                                    atol=1e-6 * np.max(np.abs(fd)))
 
 
-@pytest.mark.parametrize("name", ALL_SYSTEMS)
+@pytest.mark.parametrize("name", systems())
 def test_systems_step_as_mj_step_at_random_designs(name):
     """The env steps with the lean step; one step from random states, controls and applied
     forces equals mj_step on MuJoCo's compile of the same design."""
