@@ -48,3 +48,26 @@ def x64_module():
     jax.config.update("jax_enable_x64", True)
     yield
     jax.config.update("jax_enable_x64", old)
+
+
+if os.environ.get("ORCHID_TEST_COMPILE_LOG"):
+    # Where the suite's time goes: per test, seconds of JAX tracing, lowering and XLA
+    # compiling in this process (subprocesses not counted), appended to the named file.
+    import collections
+
+    from jax import monitoring
+
+    _compile_s = collections.Counter()
+    monitoring.register_event_duration_secs_listener(
+        lambda event, duration, **_: _compile_s.update({event.rsplit("/", 1)[-1]: duration}))
+
+    @pytest.fixture(autouse=True)
+    def _log_compile_time(request):
+        before = dict(_compile_s)
+        yield
+        spent = {k: v - before.get(k, 0.0) for k, v in _compile_s.items()}
+        with open(os.environ["ORCHID_TEST_COMPILE_LOG"], "a") as f:
+            f.write(f"{request.node.nodeid}\t" + "\t".join(
+                f"{k}={spent.get(k, 0.0):.2f}" for k in (
+                    "backend_compile_duration", "jaxpr_trace_duration",
+                    "jaxpr_to_mlir_module_duration")) + "\n")

@@ -195,8 +195,10 @@ def _apg(name, randomize):
     assert np.isfinite(float(metrics["eval/episode_reward"]))
 
 
+# under -m slow: Brax's PPO on our env and the rollout equality above run by default, and
+# tests/test_gradients.py differentiates the same step
 @pytest.mark.parametrize("name, randomize", [
-    ("fast", False),
+    pytest.param("fast", False, marks=pytest.mark.slow),
     pytest.param("cartpole", False, marks=pytest.mark.slow),
     pytest.param("cartpole", True, marks=pytest.mark.slow),
 ])

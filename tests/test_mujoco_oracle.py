@@ -313,6 +313,7 @@ def _arm_rollout():
     return jax.jit(rollout)
 
 
+@pytest.mark.slow  # by default test_user_mjcf_fields_match_compiler checks dof_invweight0 itself
 def test_user_mjcf_limited_trajectory_matches_mj_step(arm):
     """A rollout that rests on the shoulder limit must follow MuJoCo: the limit's impedance
     uses dof_invweight0, so this checks the recomputed constants (docs/design.md section 3:

@@ -235,20 +235,24 @@ def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction():
 
 
 def test_vmapped_seeds_equal_separate_runs():
-    cfg = TrainConfig.for_env("fast", "mlp", **TINY)
-    train = make_train(cfg)
+    """A seed sweep is one vmapped program: each seed's updates equal its own run's, from its
+    own initial design (the chunk of _tiny_chunk, vmapped over seeds and initial designs)."""
+    tr, chunk = _tiny_chunk("orchid")
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
     designs = jnp.array([[1.0], [2.0]])
-    batched = jax.jit(jax.vmap(train))(keys, designs)
-    single = jax.jit(train)
-    for i in range(2):
-        r = single(keys[i], designs[i])
-        np.testing.assert_allclose(np.asarray(batched.design_history[i]),
-                                   np.asarray(r.design_history), rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(float(batched.eval_return[i]), float(r.eval_return),
-                                   rtol=1e-4, atol=1e-3)
+    starts = [tr.init(k, d) for k, d in zip(keys, designs)]
+    batched, bm = jax.jit(jax.vmap(lambda ts: tr.run(ts, 2)))(
+        jax.tree.map(lambda *x: jnp.stack(x), *starts))
+    for i, ts in enumerate(starts):
+        single, m = chunk(ts)
+        for a, b in zip(jax.tree.leaves(single.params), jax.tree.leaves(batched.params)):
+            np.testing.assert_allclose(np.asarray(b[i]), np.asarray(a), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(bm["design"][i]), np.asarray(m["design"]),
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(bm["loss"][i]), np.asarray(m["loss"]),
+                                   rtol=1e-4, atol=1e-5)
     # The second seed started from its own design.
-    assert abs(float(batched.design_history[1, 0, 0]) - 2.0) < 0.05
+    assert abs(float(bm["design"][1, 0, 0]) - 2.0) < 0.05
 
 
 def _curve_mean(result, frac):
