@@ -29,6 +29,18 @@ setup_compilation_cache()
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+# The files that compile the most, first: pytest-xdist (--dist loadfile) hands out files in
+# collection order, so the two workers end together instead of one finishing a long file alone.
+HEAVY_FIRST = ("test_train.py", "test_user_models.py", "test_brax.py", "test_distributed.py",
+               "test_user_system.py", "test_program_cache.py", "test_search_storage.py",
+               "test_mujoco_oracle.py", "test_gradcheck.py", "test_baselines.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 ALL_SYSTEMS = ("cartpole", "pendulum", "mountain_car", "balancer")
 
 

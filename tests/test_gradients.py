@@ -166,8 +166,10 @@ def test_vmap_rollouts_over_designs_equal_one_at_a_time(name):
     assert batched._cache_size() == 1
 
 
+# under -m slow: by default the forward vmap above, test_train's vmapped seeds and the
+# search's batched candidates compare batched with single programs
 @pytest.mark.parametrize("name", [
-    "mountain_car",  # the cheapest to compile, and it has env hooks (force, wall clamp)
+    pytest.param("mountain_car", marks=pytest.mark.slow),  # the cheapest to compile
     pytest.param("cartpole", marks=pytest.mark.slow),
     pytest.param("pendulum", marks=pytest.mark.slow),
     pytest.param("balancer", marks=pytest.mark.slow),

@@ -268,6 +268,7 @@ def _child(mode, out):
     return np.load(out)
 
 
+@pytest.mark.slow  # by default test_cli_warm_run_loads_all_programs_... loads in a fresh process
 def test_fresh_process_loads_a_program_with_lapack_calls(cache, tmp_path):
     """Three pitfalls, each of which once broke loading: jaxlib registers its LAPACK
     kernels when a factorisation is first lowered, and a loaded program is not lowered
