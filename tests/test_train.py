@@ -196,17 +196,23 @@ def _tiny_chunk(method):
 
 
 def test_fixed_method_freezes_design_and_optimizer_groups():
-    for method in ("fixed", "orchid"):
-        tr, chunk = _tiny_chunk(method)
-        ts = tr.init(jax.random.PRNGKey(1))
-        w0 = np.asarray(ts.params["design"])
-        ts2, m = chunk(ts)
-        w1 = np.asarray(ts2.params["design"])
-        if method == "fixed":
-            assert np.array_equal(w0, w1)
-        else:
-            assert not np.array_equal(w0, w1)
-        assert np.all(np.asarray(m["finite"]))
+    """"fixed" zeroes the design's updates and only those; "orchid" moves the design in the
+    same chunk (the fixed method's optimizer on that chunk's gradients)."""
+    from orchid_jax.train import make_optimizer
+
+    tr, chunk = _tiny_chunk("orchid")
+    ts = tr.init(jax.random.PRNGKey(1))
+    ts2, m = chunk(ts)
+    assert not np.array_equal(np.asarray(ts.params["design"]), np.asarray(ts2.params["design"]))
+    assert np.all(np.asarray(m["finite"]))
+    grads = jax.tree.map(lambda a, b: a - b, ts2.params, ts.params)  # nonzero in every group
+    fixed = make_optimizer(TrainConfig.for_env("fast", "mlp", **dict(TINY, method="fixed")))
+    updates, _ = fixed.update(grads, fixed.init(ts.params), ts.params)
+    assert all(float(jnp.abs(u).max()) == 0.0 for u in jax.tree.leaves(updates["design"]))
+    for group in ("actor", "critic"):
+        assert max(float(jnp.abs(u).max()) for u in jax.tree.leaves(updates[group])) > 0.0
+    with pytest.raises(ValueError):
+        _tiny_chunk("nope")
 
 
 def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction():

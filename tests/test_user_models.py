@@ -393,6 +393,11 @@ def _check_model(name, euler=False):
         assert np.abs(d.qpos - qpos).max() > 0.05  # the rollout did move
 
 
+# Under -m slow with the other models (30 s of compiling MJX's constrained step and its
+# derivative). By default: a user's MJCF against the compiler in test_mujoco_oracle.py,
+# Gymnasium's hopper in test_legged_oracle.py, and the lean step's trajectory and design
+# derivative against mj_step and central differences in test_tree_step.py.
+@pytest.mark.slow
 def test_system_matches_compiler_and_mj_step():
     _check_model(DEFAULT_MODEL, euler=True)
 
@@ -444,6 +449,7 @@ def _check_gradient(name, euler=False):
             assert abs(g) > 0, (name, dm.space.names[i])  # the parameter reaches the cost
 
 
+@pytest.mark.slow  # shares the program above
 def test_rollout_gradient_matches_central_differences():
     _check_gradient(DEFAULT_MODEL, euler=True)
 
