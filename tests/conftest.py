@@ -29,24 +29,16 @@ setup_compilation_cache()
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
-# The files that compile the most, first: pytest-xdist hands out files (groups) in
+# The files that compile the most, first: pytest-xdist (--dist loadfile) hands out files in
 # collection order, so the two workers end together instead of one finishing a long file alone.
 HEAVY_FIRST = ("test_train.py", "test_user_models.py", "test_brax.py", "test_distributed.py",
                "test_user_system.py", "test_program_cache.py", "test_search_storage.py",
                "test_mujoco_oracle.py", "test_gradcheck.py", "test_baselines.py")
 
 
-# Files whose tests compile the same programs in-process run in one worker (the search's tiny
-# studies); every other file is a group of its own (pyproject's --dist loadgroup).
-SAME_WORKER = {"test_baselines.py": "search", "test_search_storage.py": "search"}
-
-
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
-    for item in items:
-        item.add_marker(pytest.mark.xdist_group(SAME_WORKER.get(item.path.name,
-                                                                item.path.name)))
 
 
 ALL_SYSTEMS = ("cartpole", "pendulum", "mountain_car", "balancer")
