@@ -133,7 +133,7 @@ def test_eq8_by_hand(x64, name):
 
 @pytest.mark.parametrize("name", SYSTEMS)
 def test_window_one_gives_no_design_gradient(x64, name):
-    for window, zero in ((1, True), (2, False)):
+    for window, zero in ((1, True), (3, False)):  # window 3: eq8's program
         obj = _objective(name, window=window)
         params, carries, key = _setup(obj)
         g, _ = _design_grad(obj, params, carries, key)
