@@ -195,8 +195,10 @@ def physics(env: str) -> str:
     return "lean" if make(env).lean_tree is not None else "mjx.step"
 
 
-def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
-    """The cell's summary.json if it finished with this mode's budget, else None."""
+def load_cell(results: pathlib.Path, mode: str, cell: Cell,
+              any_physics: bool = False) -> Optional[dict]:
+    """The cell's summary.json if it finished with this mode's budget, else None
+    (``any_physics``: whichever physics step it was trained with)."""
     path = cell_dir(results, mode, cell) / "summary.json"
     try:
         s = json.loads(path.read_text())
@@ -206,7 +208,7 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell) -> Optional[dict]:
     if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
             or not same_config(exp.get("train_config"), train_config(mode, cell))
             or exp.get("design_space") != design_space(cell.env)
-            or exp.get("physics") != physics(cell.env)):
+            or (not any_physics and exp.get("physics") != physics(cell.env))):
         return None
     return s
 

@@ -326,3 +326,33 @@ def test_recommended_claim_flags_a_close_call():
     assert "Close calls (P < 0.75" in c5
     assert "cartpole/pid (+0.5 over fixed, P = 0.72)" in c5    # 6 of 9 pairs, one tie
     assert "cartpole/mlp (" not in c5.split("Close calls")[1]
+
+
+def test_reliability_counts_solved_seeds_and_the_late_design_move(tmp_path):
+    """Solved = final evaluation >= threshold; the late move is the design's change over the
+    last 10 % of updates over the range (cartpole's pole_length: 0.05-2 m, 1.95 wide)."""
+    import reliability
+    from orchid_jax.train import TrainConfig
+
+    space = make("cartpole").design_space
+    run = tmp_path / "raw" / "reliability" / "cp"
+    run.mkdir(parents=True)
+    cfg = dataclasses.asdict(TrainConfig.for_env("cartpole", "mlp"))
+    cfg["pid_init_gains"] = list(cfg["pid_init_gains"])
+    (run / "config.json").write_text(json.dumps(cfg))
+    (run / "summary.json").write_text(json.dumps(dict(
+        env="cartpole", controller="mlp", solved_threshold=450.0,
+        eval_return=[500.0, 449.0], first_solved_env_steps=[100, None])))
+    names = list(space.names)
+    width = float(space.upper[1] - space.lower[1])
+    with open(run / "metrics.csv", "w") as f:
+        f.write("seed,update," + ",".join(names) + "\n")
+        for seed, drift in ((0, 0.0), (1, 0.1 * width)):   # seed 1 moves in its last 10 %
+            for u in range(1, 21):
+                length = 1.0 + (drift * (u - 18) / 2 if u > 18 else 0.0)
+                f.write(f"{seed},{u},1.0,{length}\n")
+    moves = reliability.late_move(run, json.loads((run / "summary.json").read_text()))
+    assert moves[0] == 0.0 and moves[1] == pytest.approx(0.1, rel=1e-6)
+    md = reliability.build(tmp_path)
+    assert "| defaults | 1/2 | 474.5 | 449.0 | 1/2 | 0.050 / 0.100 |" in md
+    assert "| cartpole / mlp | 1/2 | – (none tried) |" in md

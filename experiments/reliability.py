@@ -1,0 +1,127 @@
+"""How reliable the recommended method is with the lean step: seeds solved per group, and levers.
+
+Issue 23 asks that ``recommended`` solve every system x controller group on at least 9 of 10
+seeds, with its final design converged. This script reports, from the run files under
+``results/raw/reliability/<name>/`` (config.json with the exact argv, summary.json,
+metrics.csv), for each group: the defaults (``python -m orchid_jax.train --env E
+--controller C --seeds 10 --steps B``, B the system's tuned budget) and each lever tried (the
+same command with one setting changed, labelled by what its config.json trains differently
+from today's defaults).
+
+Every run in that directory was trained with the lean physics step (``physics/``), which the
+four systems take by default; the older runs in ``results/raw/tuning/`` and the fig3 cells
+were computed with ``mjx.step`` before it existed. Columns:
+
+- solved: seeds whose final deterministic evaluation reaches the system's solved threshold;
+- median, min: of those final evaluation returns;
+- reached: seeds whose training episodes reached the threshold at some update;
+- late move: how far the design still moved over the last 10 % of updates, as a fraction of
+  each parameter's range (the largest parameter), median and largest over seeds.
+
+    python experiments/reliability.py          # rewrites results/reliability.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pathlib
+import statistics
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import common  # noqa: E402
+from tuning import changes  # noqa: E402
+
+#: a design is converged when its last 10 % of updates moved it less than this fraction of
+#: each parameter's range
+CONVERGED = 0.02
+
+
+def late_move(run: pathlib.Path, summary: dict, fraction: float = 0.1) -> list[float]:
+    """Per seed: max over parameters of |v(N) - v(N - fraction N)| / (upper - lower)."""
+    from orchid_jax.envs import make
+
+    space = make(summary["env"]).design_space
+    names = list(space.names)
+    width = [float(u - l) for l, u in zip(space.lower, space.upper)]
+    by_seed: dict[int, list[list[float]]] = {}
+    with open(run / "metrics.csv") as f:
+        for r in csv.DictReader(f):
+            by_seed.setdefault(int(r["seed"]), []).append([float(r[n]) for n in names])
+    out = []
+    for s in sorted(by_seed):
+        rows = by_seed[s]
+        n = len(rows)
+        back = rows[max(0, n - 1 - max(1, round(fraction * n)))]
+        out.append(max(abs(a - b) / w for a, b, w in zip(rows[-1], back, width)))
+    return out
+
+
+def row(label: str, run: pathlib.Path, s: dict) -> str:
+    r = s["eval_return"]
+    th = s["solved_threshold"]
+    reached = sum(x is not None for x in s.get("first_solved_env_steps", []))
+    moves = late_move(run, s)
+    return (f"| {label} | {sum(x >= th for x in r)}/{len(r)} | {statistics.median(r):.1f} | "
+            f"{min(r):.1f} | {reached}/{len(r)} | {statistics.median(moves):.3f} / "
+            f"{max(moves):.3f} |")
+
+
+def build(results: pathlib.Path) -> str:
+    runs = []
+    for p in sorted((results / "raw" / "reliability").glob("*/summary.json")):
+        s = json.loads(p.read_text())
+        cfg = json.loads((p.parent / "config.json").read_text())
+        runs.append((s["env"], s["controller"], p.parent, s, cfg))
+    head = ["# Reliability of the recommended method with the lean step", "",
+             "Written by `python experiments/reliability.py` from the runs in "
+             "`results/raw/reliability/` (each run's exact argv is in its config.json; 10 "
+             "seeds, the system's tuned budget). All were trained with the lean physics step. "
+             "Solved: final deterministic evaluation >= the solved threshold. Reached: the "
+             "training episodes reached it at some update. Late move: the design's change "
+             "over the last 10 % of updates as a fraction of the range (largest parameter), "
+             f"median / largest over seeds; converged means below {CONVERGED}.", ""]
+    lines = []
+    groups = sorted({(e, c) for e, c, *_ in runs},
+                    key=lambda g: (common.ENVS.index(g[0]), g[1]))
+    summary = ["| group | defaults solved | best lever |", "|---|---|---|"]
+    for env, ctrl in groups:
+        lines += [f"## {env} / {ctrl}", "",
+                  "| run | solved | median | min | reached | late move |",
+                  "|---|---|---|---|---|---|"]
+        mine = [(run, s, cfg) for e, c, run, s, cfg in runs if (e, c) == (env, ctrl)]
+        mine.sort(key=lambda x: changes(env, ctrl, x[2]) != "")  # the defaults first
+        best = None
+        for run, s, cfg in mine:
+            diff = changes(env, ctrl, cfg)
+            th = s["solved_threshold"]
+            solved = sum(x >= th for x in s["eval_return"])
+            if diff and (best is None or solved > best[1]):
+                best = (diff, solved)
+            lines.append(row(f"`{diff}`" if diff else "defaults", run, s))
+        lines.append("")
+        d = next((s for run, s, cfg in mine if not changes(env, ctrl, cfg)), None)
+        solved_d = (f"{sum(x >= d['solved_threshold'] for x in d['eval_return'])}/"
+                    f"{len(d['eval_return'])}" if d else "–")
+        n_levers = len(mine) - (d is not None)
+        if best and d and best[1] <= sum(x >= d["solved_threshold"] for x in d["eval_return"]):
+            best_txt = f"none of {n_levers} solves more seeds"
+        else:
+            best_txt = f"`{best[0]}`: {best[1]}/10" if best else "– (none tried)"
+        summary.append(f"| {env} / {ctrl} | {solved_d} | {best_txt} |")
+    return "\n".join(head + ["## Overview", ""] + summary + [""] + lines)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--results-dir", default=str(common.RESULTS))
+    args = p.parse_args()
+    results = pathlib.Path(args.results_dir)
+    common.write_text(results / "reliability.md", build(results))
+    print(f"wrote {results / 'reliability.md'}")
+
+
+if __name__ == "__main__":
+    main()
