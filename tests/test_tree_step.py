@@ -240,7 +240,7 @@ def test_env_falls_back_to_mjx_step_and_says_why():
 def test_step_system_skips_only_what_the_lean_step_never_reads():
     """step_system(v) differs from system(v) only in the mj_setConst constants (not the
     subtree masses); the lean step gives the same next state from either."""
-    env = orchid_jax.make("balancer")
+    env = orchid_jax.make("cartpole")
     v = jnp.asarray(env.design_space.upper)
     full, lean = jax.jit(env.system)(v), jax.jit(env.step_system)(v)
     differ = {f for f in ("body_subtreemass", "dof_invweight0", "body_invweight0", "dof_M0",
