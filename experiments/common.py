@@ -332,6 +332,29 @@ def fmt(x, digits: int = 1) -> str:
     return f"{x:.{digits}f}"
 
 
+def load_runs(folder: pathlib.Path) -> list[tuple[str, str, pathlib.Path, dict, dict]]:
+    """The runs in ``folder/<name>/`` (summary.json and config.json each), by name, as
+    (env, controller, run directory, summary, config)."""
+    runs = []
+    for p in sorted(pathlib.Path(folder).glob("*/summary.json")):
+        s = json.loads(p.read_text())
+        runs.append((s["env"], s["controller"], p.parent, s,
+                     json.loads((p.parent / "config.json").read_text())))
+    return runs
+
+
+def rewrite_report(doc: str, name: str, build) -> None:
+    """The main of a script that only rewrites ``results/<name>`` from the files:
+    ``build(results_dir) -> markdown``; ``doc`` is the script's docstring (its --help)."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
+    p.add_argument("--results-dir", default=str(RESULTS))
+    results = pathlib.Path(p.parse_args().results_dir)
+    write_text(results / name, build(results))
+    print(f"wrote {results / name}")
+
+
 def write_text(path: pathlib.Path, text: str) -> None:
     from orchid_jax.runs import rundir
 

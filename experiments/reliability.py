@@ -23,9 +23,7 @@ were computed with ``mjx.step`` before it existed. Columns:
 
 from __future__ import annotations
 
-import argparse
 import csv
-import json
 import pathlib
 import statistics
 import sys
@@ -70,11 +68,7 @@ def row(label: str, run: pathlib.Path, s: dict) -> str:
 
 
 def build(results: pathlib.Path) -> str:
-    runs = []
-    for p in sorted((results / "raw" / "reliability").glob("*/summary.json")):
-        s = json.loads(p.read_text())
-        cfg = json.loads((p.parent / "config.json").read_text())
-        runs.append((s["env"], s["controller"], p.parent, s, cfg))
+    runs = common.load_runs(results / "raw" / "reliability")
     head = ["# Reliability of the recommended method with the lean step", "",
              "Written by `python experiments/reliability.py` from the runs in "
              "`results/raw/reliability/` (each run's exact argv is in its config.json; 10 "
@@ -115,12 +109,7 @@ def build(results: pathlib.Path) -> str:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--results-dir", default=str(common.RESULTS))
-    args = p.parse_args()
-    results = pathlib.Path(args.results_dir)
-    common.write_text(results / "reliability.md", build(results))
-    print(f"wrote {results / 'reliability.md'}")
+    common.rewrite_report(__doc__, "reliability.md", build)
 
 
 if __name__ == "__main__":

@@ -15,8 +15,6 @@ it over the 10 seeds; ``results/tuning.md`` says which did.
 
 from __future__ import annotations
 
-import argparse
-import json
 import pathlib
 import sys
 
@@ -48,11 +46,7 @@ def row(label: str, s: dict) -> str:
 
 
 def build(results: pathlib.Path) -> str:
-    runs = []
-    for d in sorted((results / "raw" / "tuning").glob("*/summary.json")):
-        s = json.loads(d.read_text())
-        cfg = json.loads((d.parent / "config.json").read_text())
-        runs.append((s["env"], s["controller"], d.parent.name, s, cfg))
+    runs = common.load_runs(results / "raw" / "tuning")
     lines = ["# Tuning the recommended defaults: what was tried", "",
              "Each row below the defaults is one 10-seed run with the system's tuned budget, "
              "labelled by the settings it trained with that differ from today's defaults "
@@ -85,12 +79,7 @@ def build(results: pathlib.Path) -> str:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--results-dir", default=str(common.RESULTS))
-    args = p.parse_args()
-    results = pathlib.Path(args.results_dir)
-    common.write_text(results / "tuning.md", build(results))
-    print(f"wrote {results / 'tuning.md'}")
+    common.rewrite_report(__doc__, "tuning.md", build)
 
 
 if __name__ == "__main__":
