@@ -57,12 +57,16 @@ def late_move(run: pathlib.Path, summary: dict, fraction: float = 0.1) -> list[f
     return out
 
 
+def solved(s: dict) -> int:
+    """Seeds whose final evaluation return reaches the system's solved threshold."""
+    return sum(x >= s["solved_threshold"] for x in s["eval_return"])
+
+
 def row(label: str, run: pathlib.Path, s: dict) -> str:
     r = s["eval_return"]
-    th = s["solved_threshold"]
     reached = sum(x is not None for x in s.get("first_solved_env_steps", []))
     moves = late_move(run, s)
-    return (f"| {label} | {sum(x >= th for x in r)}/{len(r)} | {statistics.median(r):.1f} | "
+    return (f"| {label} | {solved(s)}/{len(r)} | {statistics.median(r):.1f} | "
             f"{min(r):.1f} | {reached}/{len(r)} | {statistics.median(moves):.3f} / "
             f"{max(moves):.3f} |")
 
@@ -72,7 +76,7 @@ def build(results: pathlib.Path) -> str:
     head = ["# Reliability of the recommended method with the lean step", "",
              "Written by `python experiments/reliability.py` from the runs in "
              "`results/raw/reliability/` (each run's exact argv is in its config.json; 10 "
-             "seeds, the system's tuned budget). All were trained with the lean physics step. "
+             "seeds, the system's tuned budget unless its label changes total_steps). All were trained with the lean physics step. "
              "Solved: final deterministic evaluation >= the solved threshold. Reached: the "
              "training episodes reached it at some update. Late move: the design's change "
              "over the last 10 % of updates as a fraction of the range (largest parameter), "
@@ -90,20 +94,16 @@ def build(results: pathlib.Path) -> str:
         best = None
         for run, s, cfg in mine:
             diff = changes(env, ctrl, cfg)
-            th = s["solved_threshold"]
-            solved = sum(x >= th for x in s["eval_return"])
-            if diff and (best is None or solved > best[1]):
-                best = (diff, solved)
+            if diff and (best is None or solved(s) > best[1]):
+                best = (diff, solved(s), len(s["eval_return"]))
             lines.append(row(f"`{diff}`" if diff else "defaults", run, s))
         lines.append("")
         d = next((s for run, s, cfg in mine if not changes(env, ctrl, cfg)), None)
-        solved_d = (f"{sum(x >= d['solved_threshold'] for x in d['eval_return'])}/"
-                    f"{len(d['eval_return'])}" if d else "–")
-        n_levers = len(mine) - (d is not None)
-        if best and d and best[1] <= sum(x >= d["solved_threshold"] for x in d["eval_return"]):
-            best_txt = f"none of {n_levers} solves more seeds"
+        solved_d = f"{solved(d)}/{len(d['eval_return'])}" if d else "–"
+        if best and d and best[1] <= solved(d):
+            best_txt = f"none of {len(mine) - 1} solves more seeds"
         else:
-            best_txt = f"`{best[0]}`: {best[1]}/10" if best else "– (none tried)"
+            best_txt = f"`{best[0]}`: {best[1]}/{best[2]}" if best else "– (none tried)"
         summary.append(f"| {env} / {ctrl} | {solved_d} | {best_txt} |")
     return "\n".join(head + ["## Overview", ""] + summary + [""] + lines)
 
