@@ -89,21 +89,22 @@ def build(results: pathlib.Path) -> str:
         lines += [f"## {env} / {ctrl}", "",
                   "| run | solved | median | min | reached | late move |",
                   "|---|---|---|---|---|---|"]
-        mine = [(run, s, cfg) for e, c, run, s, cfg in runs if (e, c) == (env, ctrl)]
-        mine.sort(key=lambda x: changes(env, ctrl, x[2]) != "")  # the defaults first
-        best = None
-        for run, s, cfg in mine:
-            diff = changes(env, ctrl, cfg)
-            if diff and (best is None or solved(s) > best[1]):
-                best = (diff, solved(s), len(s["eval_return"]))
+        # (what the run changes from the defaults, its directory, its summary): defaults first
+        mine = sorted(((changes(env, ctrl, cfg), run, s) for e, c, run, s, cfg in runs
+                       if (e, c) == (env, ctrl)), key=lambda x: x[0] != "")
+        for diff, run, s in mine:
             lines.append(row(f"`{diff}`" if diff else "defaults", run, s))
         lines.append("")
-        d = next((s for run, s, cfg in mine if not changes(env, ctrl, cfg)), None)
+        levers = [(diff, s) for diff, _, s in mine if diff]
+        best = max(levers, key=lambda x: solved(x[1]), default=None)  # the first of a tie
+        d = next((s for diff, _, s in mine if not diff), None)
         solved_d = f"{solved(d)}/{len(d['eval_return'])}" if d else "–"
-        if best and d and best[1] <= solved(d):
-            best_txt = f"none of {len(mine) - 1} solves more seeds"
+        if best is None:
+            best_txt = "– (none tried)"
+        elif d and solved(best[1]) <= solved(d):
+            best_txt = f"none of {len(levers)} solves more seeds"
         else:
-            best_txt = f"`{best[0]}`: {best[1]}/{best[2]}" if best else "– (none tried)"
+            best_txt = f"`{best[0]}`: {solved(best[1])}/{len(best[1]['eval_return'])}"
         summary.append(f"| {env} / {ctrl} | {solved_d} | {best_txt} |")
     return "\n".join(head + ["## Overview", ""] + summary + [""] + lines)
 

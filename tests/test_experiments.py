@@ -208,7 +208,7 @@ def test_table2_rows_include_the_recommended_cell(tmp_path):
     assert "| pid | recommended (library defaults) | pending |" in md  # no cell yet
 
 
-def test_one_system_at_a_time_keeps_the_other_rows(tmp_path, monkeypatch, capsys):
+def test_one_system_at_a_time_keeps_the_other_rows(tmp_path, monkeypatch):
     """`--env X` trains only X but rewrites the whole table: the other systems' cached cells
     stay in it (and missing ones show as pending) instead of being dropped."""
     populate(tmp_path, "full")
@@ -342,17 +342,17 @@ def test_reliability_counts_solved_seeds_and_the_late_design_move(tmp_path):
     (run / "config.json").write_text(json.dumps(cfg))
     (run / "summary.json").write_text(json.dumps(dict(
         env="cartpole", controller="mlp", solved_threshold=450.0,
-        eval_return=[500.0, 449.0], first_solved_env_steps=[100, None])))
+        eval_return=[450.0, 449.0], first_solved_env_steps=[100, None])))  # 450: solved
     names = list(space.names)
     width = float(space.upper[1] - space.lower[1])
     with open(run / "metrics.csv", "w") as f:
         f.write("seed,update," + ",".join(names) + "\n")
-        for seed, drift in ((0, 0.0), (1, 0.1 * width)):   # seed 1 moves in its last 10 %
+        # seed 1's pole grows 0.05 of the range per update over all 20: 0.1 in the last 2
+        for seed, drift in ((0, 0.0), (1, 0.05 * width)):
             for u in range(1, 21):
-                length = 1.0 + (drift * (u - 18) / 2 if u > 18 else 0.0)
-                f.write(f"{seed},{u},1.0,{length}\n")
+                f.write(f"{seed},{u},1.0,{0.2 + drift * u}\n")
     moves = reliability.late_move(run, json.loads((run / "summary.json").read_text()))
     assert moves[0] == 0.0 and moves[1] == pytest.approx(0.1, rel=1e-6)
     md = reliability.build(tmp_path)
-    assert "| defaults | 1/2 | 474.5 | 449.0 | 1/2 | 0.050 / 0.100 |" in md
+    assert "| defaults | 1/2 | 449.5 | 449.0 | 1/2 | 0.050 / 0.100 |" in md
     assert "| cartpole / mlp | 1/2 | – (none tried) |" in md
