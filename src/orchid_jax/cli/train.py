@@ -81,6 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "design space (default: the MJCF's default design)")
     p.add_argument("--eval-episodes", type=positive_int, default=None,
                    help="episodes of the deterministic final evaluation")
+    p.add_argument("--snapshots", type=nonnegative_int, default=None,
+                   help="evaluate the deterministic policy this many times, evenly spaced, "
+                        "and return the best evaluated controller and design instead of the "
+                        "last (0: the last; default: the system's)")
+    p.add_argument("--snapshot-episodes", type=positive_int, default=None,
+                   help="episodes of each of those evaluations")
     p.add_argument("--progress-every", type=positive_int, default=20,
                    help="progress lines per run (default: 20)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -152,7 +158,8 @@ def config_from_args(args):
                         ("lr_critic", "lr_critic"), ("lr_design", "lr_design"),
                         ("lr_schedule", "lr_schedule"), ("design_units", "design_units"),
                         ("entropy_coef", "entropy_coef"), ("gamma", "gamma"),
-                        ("eval_episodes", "eval_episodes")):
+                        ("eval_episodes", "eval_episodes"), ("snapshots", "snapshots"),
+                        ("snapshot_episodes", "snapshot_episodes")):
         val = getattr(args, flag)
         if val is not None:
             overrides[field] = val

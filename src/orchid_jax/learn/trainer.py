@@ -26,7 +26,7 @@ from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
 
 __all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS", "TrainConfig",
-           "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
+           "Snapshot", "TrainState", "TrainResult", "divisor_at_most", "make_optimizer", "make_policy", "make_objective",
            "Trainer", "make_train"]
 
 CONTROLLERS = ("mlp", "pid")
@@ -71,6 +71,13 @@ class TrainConfig:
       critic_conditioning: feed the design to the critic (False: ablation).
       normalize_advantages: standardise advantages per update (A2C practice).
       eval_episodes: episodes of the deterministic final evaluation.
+      snapshots: 0, or how many evenly spaced evaluations select what the run returns: after
+        every ``snapshot_every`` updates (the last at the final update) the deterministic
+        policy is evaluated on ``snapshot_episodes`` episodes at the current design, and the
+        run returns the controller, critic and design of the best of them (the latest among
+        equals) instead of the last (see :class:`Snapshot`). Their episodes are env steps
+        the training does not count (``selection_env_steps``).
+      snapshot_episodes: episodes of each of those evaluations.
       init_log_std: initial log std of the Gaussian exploration.
       pid_init_gains: initial (Kp, Ki, Kd) of the PID controller.
     """
@@ -96,6 +103,8 @@ class TrainConfig:
     critic_conditioning: bool = True
     normalize_advantages: bool = True
     eval_episodes: int = 16
+    snapshots: int = 0
+    snapshot_episodes: int = 4
     init_log_std: float = -0.5
     pid_init_gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -108,7 +117,7 @@ class TrainConfig:
                 raise ValueError(f"{field} must be one of {', '.join(allowed)}; "
                                  f"got {getattr(self, field)!r}")
         system.check_controller(self.controller)
-        for field in ("num_envs", "window", "eval_episodes"):
+        for field in ("num_envs", "window", "eval_episodes", "snapshot_episodes"):
             if getattr(self, field) < 1:
                 raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
         if self.total_steps < self.num_envs * self.window:
@@ -143,6 +152,18 @@ class TrainConfig:
     def steps_per_update(self) -> int:
         return self.num_envs * self.window
 
+    @property
+    def snapshot_every(self) -> int:
+        """Updates between two snapshot evaluations (a divisor of ``num_updates``; 0: none)."""
+        return divisor_at_most(self.num_updates, self.snapshots) if self.snapshots else 0
+
+    @property
+    def selection_env_steps(self) -> int:
+        """Env steps per seed of the snapshot evaluations (at most: an episode that ends
+        early is counted whole)."""
+        n = self.num_updates // self.snapshot_every if self.snapshots else 0
+        return n * self.snapshot_episodes * env_class(self.env).episode_length
+
     # The design update of every tuned default is "analytic"'s, the one
     # results/gradient_check.md finds uphill.
     @classmethod
@@ -165,6 +186,32 @@ class TrainConfig:
         return cls(env=env, controller=controller, **base)
 
 
+def divisor_at_most(n: int, parts: int) -> int:
+    """The largest divisor of ``n`` not above ``n / parts`` (at least 1).
+
+    Args:
+      n: a positive count (updates).
+      parts: how many pieces it should be cut into at least.
+    """
+    target = max(1, n // max(1, parts))
+    return next(c for c in range(target, 0, -1) if n % c == 0)
+
+
+@struct.dataclass
+class Snapshot:
+    """The best parameters a run has evaluated so far (``TrainConfig.snapshots``).
+
+    Attributes:
+      params: actor, critic and raw design at that evaluation.
+      score: their mean deterministic return over ``snapshot_episodes`` episodes.
+      update: the number of updates done when they were evaluated.
+    """
+
+    params: Any
+    score: jax.Array
+    update: jax.Array
+
+
 @struct.dataclass
 class TrainState:
     """The carry of the training loop.
@@ -175,6 +222,7 @@ class TrainState:
       carries: per-environment :class:`EnvCarry` (leading axis: environments).
       key: PRNG key.
       update: number of updates done.
+      best: the best evaluated :class:`Snapshot` so far; None without snapshots.
     """
 
     params: Any
@@ -182,6 +230,7 @@ class TrainState:
     carries: EnvCarry
     key: jax.Array
     update: jax.Array
+    best: Optional[Snapshot] = None
 
 
 @struct.dataclass
@@ -189,13 +238,14 @@ class TrainResult:
     """What a run returns (leading axis of the per-update arrays: updates).
 
     Attributes:
-      params: final actor, critic and raw design.
-      design: final design v (SI units).
+      params: final actor, critic and raw design (with snapshots: the selected ones).
+      design: final design v (SI units; with snapshots: the selected one).
       design_history: v after every update, shape (num_updates, n).
       metrics: per-update dict: ``env_steps``, ``episode_return`` (mean over episodes that
         finished during the update; NaN if none did), ``episodes``, losses, gradient norms.
       eval_return: mean return of the deterministic final policy on the final design.
       eval_returns: per-episode returns of that evaluation.
+      selected_update: with snapshots, the update count of the selected parameters; else None.
     """
 
     params: Any
@@ -204,6 +254,7 @@ class TrainResult:
     metrics: dict
     eval_return: jax.Array
     eval_returns: jax.Array
+    selected_update: Optional[jax.Array] = None
 
 
 def _group(clip: float, lr: float) -> optax.GradientTransformation:
@@ -303,8 +354,12 @@ class Trainer:
         sys = self.env.step_system(self.space.bound(params["design"]))
         carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(
             sys, jax.random.split(k_env, self.cfg.num_envs))
+        best = None
+        if self.cfg.snapshots:
+            best = Snapshot(params=params, score=jnp.asarray(-jnp.inf, jnp.float32),
+                            update=jnp.zeros((), jnp.int32))
         return TrainState(params=params, opt_state=self.tx.init(params), carries=carries,
-                          key=key, update=jnp.zeros((), jnp.int32))
+                          key=key, update=jnp.zeros((), jnp.int32), best=best)
 
     def update(self, ts: TrainState):
         """One window and one optax update; returns (new state, metrics of this update)."""
@@ -328,13 +383,50 @@ class Trainer:
             finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x))
                                       for x in jax.tree.leaves((loss, params))])),
         )
-        ts = TrainState(params=params, opt_state=opt_state, carries=aux["carries"], key=key,
+        ts = ts.replace(params=params, opt_state=opt_state, carries=aux["carries"], key=key,
                         update=ts.update + 1)
         return ts, metrics
 
     def run(self, ts: TrainState, num_updates: int):
-        """``num_updates`` updates in one scan; returns (state, stacked metrics)."""
-        return jax.lax.scan(lambda s, _: self.update(s), ts, None, length=num_updates)
+        """``num_updates`` updates in one scan; returns (state, stacked metrics).
+
+        With snapshots, ``num_updates`` must be a multiple of ``cfg.snapshot_every`` and
+        starts at one of its multiples: a snapshot evaluation follows every
+        ``snapshot_every`` updates.
+        """
+        def updates(s, n):
+            return jax.lax.scan(lambda s, _: self.update(s), s, None, length=n)
+
+        every = self.cfg.snapshot_every
+        if not every:
+            return updates(ts, num_updates)
+        if num_updates % every:
+            raise ValueError(f"with snapshots, a run's chunk must be a multiple of "
+                             f"{every} updates, got {num_updates}")
+
+        def block(s, _):
+            s, m = updates(s, every)
+            return self.snapshot(s), m
+
+        ts, m = jax.lax.scan(block, ts, None, length=num_updates // every)
+        return ts, jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), m)
+
+    def snapshot(self, ts: TrainState) -> TrainState:
+        """Evaluate the current parameters and keep them in ``ts.best`` if they score at
+        least as high as the best so far. The evaluation's key is folded out of ``ts.key``,
+        so the training's own random stream is the same with or without snapshots."""
+        returns = self.evaluate(ts.params, jax.random.fold_in(ts.key, 1),
+                                self.cfg.snapshot_episodes)
+        score = jnp.mean(returns)
+        keep = score >= ts.best.score
+        best = jax.tree.map(lambda new, old: jnp.where(keep, new, old),
+                            Snapshot(params=ts.params, score=score, update=ts.update), ts.best)
+        return ts.replace(best=best)
+
+    @staticmethod
+    def selected(ts: TrainState):
+        """The parameters a run returns: the best snapshot's, or the last ones without."""
+        return ts.params if ts.best is None else ts.best.params
 
     def evaluate(self, params, key, episodes: Optional[int] = None):
         """Deterministic policy (a = tanh(mu)) on the design of ``params`` for full episodes.
@@ -356,10 +448,12 @@ class Trainer:
         k_init, k_eval = jax.random.split(key)
         ts = self.init(k_init, design_init)
         ts, metrics = self.run(ts, self.cfg.num_updates)
-        returns = self.evaluate(ts.params, k_eval)
-        design = self.space.bound(ts.params["design"])
-        return TrainResult(params=ts.params, design=design, design_history=metrics["design"],
-                           metrics=metrics, eval_return=jnp.mean(returns), eval_returns=returns)
+        params = self.selected(ts)
+        returns = self.evaluate(params, k_eval)
+        design = self.space.bound(params["design"])
+        return TrainResult(params=params, design=design, design_history=metrics["design"],
+                           metrics=metrics, eval_return=jnp.mean(returns), eval_returns=returns,
+                           selected_update=None if ts.best is None else ts.best.update)
 
 
 def make_train(cfg: TrainConfig):

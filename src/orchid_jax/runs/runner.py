@@ -25,7 +25,7 @@ from orchid_jax.runs import tables
 from orchid_jax.learn.seeds import first_solved, seed_keys
 from orchid_jax.compile import program_store
 from orchid_jax.compile import compiler
-from orchid_jax.learn.trainer import Trainer, TrainConfig
+from orchid_jax.learn.trainer import Trainer, TrainConfig, divisor_at_most
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
                 "actor_loss", "critic_loss", "entropy", "mean_reward")
@@ -33,13 +33,11 @@ CHECK_ORDER = ("loss", "actor_loss", "critic_loss", "entropy", "grad_norm_actor"
                "grad_norm_critic", "grad_norm_design", "design")
 
 
-def chunk_length(num_updates: int, chunks: int) -> int:
-    """Largest divisor of num_updates not above num_updates / chunks (at least 1)."""
-    target = max(1, num_updates // max(1, chunks))
-    for c in range(target, 0, -1):
-        if num_updates % c == 0:
-            return c
-    return 1
+def chunk_length(cfg: TrainConfig, chunks: int) -> int:
+    """Updates per chunk: the largest divisor of the run's updates not above updates /
+    chunks, and with snapshots a multiple of ``cfg.snapshot_every`` (at least 1)."""
+    every = cfg.snapshot_every or 1
+    return every * divisor_at_most(cfg.num_updates // every, chunks)
 
 
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
@@ -88,7 +86,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
         progress_every=progress_every, argv=list(argv))
     n_up = cfg.num_updates
-    clen = chunk_length(n_up, progress_every)
+    clen = chunk_length(cfg, progress_every)
     done = 0
     if resume:
         stored, done = checkpoint.read(out, run_config)
@@ -187,8 +185,8 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     ts = save(ts)  # on the host from here on
     if not writer:
         return 0
-    returns = evaluate(ts.params)
-    final = np.asarray(jax.vmap(space.bound)(ts.params["design"]), np.float64)
+    returns = evaluate(Trainer.selected(ts))
+    final = np.asarray(jax.vmap(space.bound)(Trainer.selected(ts)["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         rundir.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
@@ -200,6 +198,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
                        np.repeat(np.cumsum(chunk_times), clen)),
         wall_time_s=time.perf_counter() - t_start, compile_time_s=compile_s, run_time_s=run_s,
         resumed_at_update=done if resume else None,
+        **({} if ts.best is None else dict(
+            selected_update=np.asarray(ts.best.update).tolist(),
+            selection_env_steps=cfg.selection_env_steps)),
         devices=hosts.used(sharding), processes=jax.process_count())
     if extra_summary:
         summary.update(extra_summary)

@@ -31,6 +31,8 @@ class Settings:
     critic_conditioning: Optional[bool] = None
     normalize_advantages: Optional[bool] = None
     eval_episodes: Optional[int] = None
+    snapshots: Optional[int] = None
+    snapshot_episodes: Optional[int] = None
     init_log_std: Optional[float] = None
     pid_init_gains: Optional[tuple[float, float, float]] = None
 
