@@ -36,7 +36,7 @@ def _cli(*args):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    proc = _cli(*TINY, "--out", str(out))
+    proc = _cli(*TINY, "--snapshots", "2", "--out", str(out))
     return proc, out
 
 
@@ -54,6 +54,10 @@ def test_tiny_run_writes_every_file(tiny_run):
     assert summary["seeds"] == 2 and len(summary["eval_return"]) == 2
     assert set(summary["design"][0]) == {"mass"}
     assert summary["env_steps"] == 64
+    # two snapshots, one after each update: each seed returns one of them
+    assert set(summary["selected_update"]) <= {1, 2} and len(summary["selected_update"]) == 2
+    from orchid_jax.envs import env_class
+    assert summary["selection_env_steps"] == 2 * 4 * env_class("fast").episode_length
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert len(rows) == 2 * 2  # 2 updates x 2 seeds
     for col in ("env_steps", "episode_return", "mass", "grad_norm_actor",

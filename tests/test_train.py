@@ -326,6 +326,55 @@ def test_one_rollout_hybrid_equals_differentiating_its_definition(x64, name):
     assert float(jnp.linalg.norm(g_one["design"])) > 0.0
 
 
+@pytest.mark.parametrize("snapshots, total", [(1, 7), (3, 9), (20, 292), (20, 488), (5, 5)])
+def test_snapshots_are_evenly_spaced_and_the_last_ends_the_run(snapshots, total):
+    from orchid_jax.learn.trainer import snapshot_due
+
+    due = [u for u in range(1, total + 1) if snapshot_due(u, snapshots, total)]
+    assert len(due) == snapshots and due[-1] == total
+    gaps = np.diff([0, *due])
+    assert gaps.max() - gaps.min() <= 1
+
+
+def test_snapshots_return_the_best_evaluation_and_leave_training_alone():
+    """With snapshots a run's updates are those without (bitwise), and each snapshot keeps
+    the evaluated parameters when they score at least the best so far (the latest among
+    equals), else the best it had."""
+    import dataclasses
+
+    base, plain = _tiny_chunk("orchid")
+    cfg = dataclasses.replace(base.cfg, total_steps=8 * 4 * 2, snapshots=2, snapshot_episodes=2)
+    assert cfg.selection_env_steps == 2 * 2 * base.env.episode_length
+    tr = Trainer(cfg)
+    ts0 = tr.init(jax.random.PRNGKey(4))
+    ts, m = jax.jit(lambda s: tr.run(s, 2))(ts0)
+    ref, rm = plain(base.init(jax.random.PRNGKey(4)))
+    for a, b in zip(jax.tree.leaves(ts.params), jax.tree.leaves(ref.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.asarray(m["design"]), np.asarray(rm["design"]))
+    assert int(ts.best.update) in (1, 2) and np.isfinite(float(ts.best.score))
+
+    snap = jax.jit(tr.snapshot)
+    old = ts0.params  # a stand-in best, distinguishable from ts.params
+
+    def with_best(score):
+        return ts.replace(best=ts.best.replace(params=old, score=jnp.float32(score),
+                                               update=jnp.int32(-1)))
+
+    taken = snap(with_best(-np.inf))
+    score = float(taken.best.score)
+    assert int(taken.best.update) == 2 and np.isfinite(score)
+    for a, b in zip(jax.tree.leaves(taken.best.params), jax.tree.leaves(ts.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    kept = snap(with_best(np.nextafter(np.float32(score), np.float32(np.inf))))
+    assert int(kept.best.update) == -1
+    for a, b in zip(jax.tree.leaves(Trainer.selected(kept)), jax.tree.leaves(old)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert int(snap(with_best(score)).best.update) == 2  # equal: the later one
+    with pytest.raises(ValueError, match="snapshots must be between 0 and"):
+        dataclasses.replace(cfg, snapshots=3)
+
+
 def test_training_chunk_feeds_itself_without_retracing():
     """The carry a chunk returns has the types it was given (no weak-type or dtype drift),
     so the runner's loop reuses one compiled program: a second trace fails the test."""

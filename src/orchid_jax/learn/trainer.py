@@ -26,7 +26,7 @@ from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
 
 __all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS", "TrainConfig",
-           "Snapshot", "TrainState", "TrainResult", "divisor_at_most", "make_optimizer", "make_policy", "make_objective",
+           "Snapshot", "snapshot_due", "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
            "Trainer", "make_train"]
 
 CONTROLLERS = ("mlp", "pid")
@@ -72,11 +72,12 @@ class TrainConfig:
       normalize_advantages: standardise advantages per update (A2C practice).
       eval_episodes: episodes of the deterministic final evaluation.
       snapshots: 0, or how many evenly spaced evaluations select what the run returns: after
-        every ``snapshot_every`` updates (the last at the final update) the deterministic
-        policy is evaluated on ``snapshot_episodes`` episodes at the current design, and the
-        run returns the controller, critic and design of the best of them (the latest among
-        equals) instead of the last (see :class:`Snapshot`). Their episodes are env steps
-        the training does not count (``selection_env_steps``).
+        update u for the S values of u at which ``u * S // num_updates`` steps up (the last
+        at the final update) the deterministic policy is evaluated on ``snapshot_episodes``
+        episodes at the current design, and the run returns the controller, critic and
+        design of the best of them (the latest among equals) instead of the last (see
+        :class:`Snapshot`). Their episodes are env steps the training does not count
+        (``selection_env_steps``).
       snapshot_episodes: episodes of each of those evaluations.
       init_log_std: initial log std of the Gaussian exploration.
       pid_init_gains: initial (Kp, Ki, Kd) of the PID controller.
@@ -123,6 +124,9 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
+        if not 0 <= self.snapshots <= self.num_updates:
+            raise ValueError(f"snapshots must be between 0 and the number of updates "
+                             f"({self.num_updates}), got {self.snapshots}")
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a dict (what a run's config.json starts with)."""
@@ -153,16 +157,10 @@ class TrainConfig:
         return self.num_envs * self.window
 
     @property
-    def snapshot_every(self) -> int:
-        """Updates between two snapshot evaluations (a divisor of ``num_updates``; 0: none)."""
-        return divisor_at_most(self.num_updates, self.snapshots) if self.snapshots else 0
-
-    @property
     def selection_env_steps(self) -> int:
         """Env steps per seed of the snapshot evaluations (at most: an episode that ends
         early is counted whole)."""
-        n = self.num_updates // self.snapshot_every if self.snapshots else 0
-        return n * self.snapshot_episodes * env_class(self.env).episode_length
+        return self.snapshots * self.snapshot_episodes * env_class(self.env).episode_length
 
     # The design update of every tuned default is "analytic"'s, the one
     # results/gradient_check.md finds uphill.
@@ -186,15 +184,16 @@ class TrainConfig:
         return cls(env=env, controller=controller, **base)
 
 
-def divisor_at_most(n: int, parts: int) -> int:
-    """The largest divisor of ``n`` not above ``n / parts`` (at least 1).
+def snapshot_due(updates, snapshots: int, total: int):
+    """Whether a snapshot evaluation follows the update that brings the count to ``updates``:
+    true for ``snapshots`` evenly spaced counts in 1..``total``, the last of them ``total``.
 
     Args:
-      n: a positive count (updates).
-      parts: how many pieces it should be cut into at least.
+      updates: updates done (an int or an integer array).
+      snapshots: evaluations per run (``TrainConfig.snapshots``, 1..total).
+      total: the run's number of updates.
     """
-    target = max(1, n // max(1, parts))
-    return next(c for c in range(target, 0, -1) if n % c == 0)
+    return (updates * snapshots) // total > ((updates - 1) * snapshots) // total
 
 
 @struct.dataclass
@@ -387,29 +386,29 @@ class Trainer:
                         update=ts.update + 1)
         return ts, metrics
 
-    def run(self, ts: TrainState, num_updates: int):
+    def run(self, ts: TrainState, num_updates: int, start=None):
         """``num_updates`` updates in one scan; returns (state, stacked metrics).
 
-        With snapshots, ``num_updates`` must be a multiple of ``cfg.snapshot_every`` and
-        starts at one of its multiples: a snapshot evaluation follows every
-        ``snapshot_every`` updates.
+        Args:
+          ts: the state to continue from.
+          num_updates: updates to run (static).
+          start: the number of updates ``ts`` has done, unbatched: with snapshots it says
+            after which of this scan's updates an evaluation is due (``lax.cond`` on a
+            batched predicate would evaluate after every update). Default ``ts.update``,
+            unbatched in ``jax.vmap(make_train(cfg))``; a caller that vmaps ``run`` over
+            stacked states passes one seed's count (they are all equal).
         """
-        def updates(s, n):
-            return jax.lax.scan(lambda s, _: self.update(s), s, None, length=n)
+        snapshots, total = self.cfg.snapshots, self.cfg.num_updates
+        if not snapshots:
+            return jax.lax.scan(lambda s, _: self.update(s), ts, None, length=num_updates)
+        start = ts.update if start is None else start
 
-        every = self.cfg.snapshot_every
-        if not every:
-            return updates(ts, num_updates)
-        if num_updates % every:
-            raise ValueError(f"with snapshots, a run's chunk must be a multiple of "
-                             f"{every} updates, got {num_updates}")
+        def body(s, i):
+            s, m = self.update(s)
+            due = snapshot_due(start + i + 1, snapshots, total)
+            return jax.lax.cond(due, self.snapshot, lambda x: x, s), m
 
-        def block(s, _):
-            s, m = updates(s, every)
-            return self.snapshot(s), m
-
-        ts, m = jax.lax.scan(block, ts, None, length=num_updates // every)
-        return ts, jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), m)
+        return jax.lax.scan(body, ts, jnp.arange(num_updates, dtype=jnp.int32))
 
     def snapshot(self, ts: TrainState) -> TrainState:
         """Evaluate the current parameters and keep them in ``ts.best`` if they score at

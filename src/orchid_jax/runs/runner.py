@@ -25,7 +25,7 @@ from orchid_jax.runs import tables
 from orchid_jax.learn.seeds import first_solved, seed_keys
 from orchid_jax.compile import program_store
 from orchid_jax.compile import compiler
-from orchid_jax.learn.trainer import Trainer, TrainConfig, divisor_at_most
+from orchid_jax.learn.trainer import Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
                 "actor_loss", "critic_loss", "entropy", "mean_reward")
@@ -33,11 +33,13 @@ CHECK_ORDER = ("loss", "actor_loss", "critic_loss", "entropy", "grad_norm_actor"
                "grad_norm_critic", "grad_norm_design", "design")
 
 
-def chunk_length(cfg: TrainConfig, chunks: int) -> int:
-    """Updates per chunk: the largest divisor of the run's updates not above updates /
-    chunks, and with snapshots a multiple of ``cfg.snapshot_every`` (at least 1)."""
-    every = cfg.snapshot_every or 1
-    return every * divisor_at_most(cfg.num_updates // every, chunks)
+def chunk_length(num_updates: int, chunks: int) -> int:
+    """Largest divisor of num_updates not above num_updates / chunks (at least 1)."""
+    target = max(1, num_updates // max(1, chunks))
+    for c in range(target, 0, -1):
+        if num_updates % c == 0:
+            return c
+    return 1
 
 
 def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
@@ -86,7 +88,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         num_updates=cfg.num_updates, steps_per_update=cfg.steps_per_update,
         progress_every=progress_every, argv=list(argv))
     n_up = cfg.num_updates
-    clen = chunk_length(cfg, progress_every)
+    clen = chunk_length(n_up, progress_every)
     done = 0
     if resume:
         stored, done = checkpoint.read(out, run_config)
@@ -259,7 +261,9 @@ def _programs(trainer: Trainer, k_init, v0, k_eval, seeds: int, clen: int, shard
         init_fn = comp.add("initialisation", trainer.init, (k_init, v0), description=about)
         ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
                                init_fn.out_shapes)
-        run_fn = comp.add("training chunk", jax.vmap(lambda s: trainer.run(s, clen)),
+        # every seed has done as many updates as seed 0: one unbatched count for run's snapshots
+        run_fn = comp.add("training chunk",
+                          lambda ts: jax.vmap(lambda s: trainer.run(s, clen, ts.update[0]))(ts),
                           (ts_spec,), sharding,
                           description=about and dict(about, chunk_updates=clen, seeds=seeds))
         eval_fn = comp.add("evaluation", trainer.evaluate,
