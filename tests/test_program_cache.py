@@ -150,6 +150,18 @@ def test_sources_digest_sees_python_files_only(tmp_path):
     assert program_store.sources_digest(tmp_path) not in (before, edited)
 
 
+def test_the_key_covers_every_module_of_the_package():
+    """The package digest reads the whole orchid_jax package, not just the compile layer: a
+    changed trainer must not load programs compiled from the old one."""
+    import orchid_jax
+    from orchid_jax.learn import trainer
+
+    root = program_store.PACKAGE_ROOT
+    assert root == pathlib.Path(orchid_jax.__file__).resolve().parent
+    assert pathlib.Path(trainer.__file__).resolve().is_relative_to(root)
+    assert program_store._package_sources() == program_store.sources_digest(root)
+
+
 def test_code_digest_reads_user_classes_files(tmp_path, monkeypatch):
     mod = tmp_path / "_user_env_for_digest.py"
     mod.write_text("import orchid_jax\nclass Base(orchid_jax.Env):\n    pass\n"

@@ -236,9 +236,13 @@ def sources_digest(root) -> str:
     return h.hexdigest()
 
 
+#: The orchid_jax package directory: every module under it can change what a program computes.
+PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
 @functools.lru_cache(maxsize=None)
 def _package_sources() -> str:
-    return sources_digest(pathlib.Path(__file__).resolve().parent)
+    return sources_digest(PACKAGE_ROOT)
 
 
 def code_digest(cls: type) -> Optional[dict[str, str]]:

@@ -416,7 +416,7 @@ class Trainer:
         so the training's own random stream is the same with or without snapshots."""
         returns = self.evaluate(ts.params, jax.random.fold_in(ts.key, 1),
                                 self.cfg.snapshot_episodes)
-        score = jnp.mean(returns)
+        score = jnp.mean(returns).astype(ts.best.score.dtype)  # float64 returns under x64
         keep = score >= ts.best.score
         best = jax.tree.map(lambda new, old: jnp.where(keep, new, old),
                             Snapshot(params=ts.params, score=score, update=ts.update), ts.best)
