@@ -12,11 +12,14 @@ Every run in that directory was trained with the lean physics step (``physics/``
 four systems take by default; the older runs in ``results/raw/tuning/`` and the fig3 cells
 were computed with ``mjx.step`` before it existed. Columns:
 
-- solved: seeds whose final deterministic evaluation reaches the system's solved threshold;
+- solved: seeds whose final deterministic evaluation (of the parameters the run returns: the
+  last ones, or with snapshots the best evaluated snapshot) reaches the solved threshold;
 - median, min: of those final evaluation returns;
 - reached: seeds whose training episodes reached the threshold at some update;
-- late move: how far the design still moved over the last 10 % of updates, as a fraction of
-  each parameter's range (the largest parameter), median and largest over seeds.
+- late move: how far the training's design still moved over the last 10 % of updates, as a
+  fraction of each parameter's range (the largest parameter), median and largest over seeds;
+- returned: "last" (the final parameters), or with snapshots where in the run the returned
+  snapshot was taken (its update over the run's updates: median, and the earliest seed).
 
     python experiments/reliability.py          # rewrites results/reliability.md
 """
@@ -37,17 +40,25 @@ from tuning import changes  # noqa: E402
 CONVERGED = 0.02
 
 
+def _designs(run: pathlib.Path, summary: dict) -> dict[int, list[list[float]]]:
+    """Per seed, the design after every update (metrics.csv)."""
+    from orchid_jax.envs import make
+
+    names = list(make(summary["env"]).design_space.names)
+    by_seed: dict[int, list[list[float]]] = {}
+    with open(run / "metrics.csv") as f:
+        for r in csv.DictReader(f):
+            by_seed.setdefault(int(r["seed"]), []).append([float(r[n]) for n in names])
+    return by_seed
+
+
 def late_move(run: pathlib.Path, summary: dict, fraction: float = 0.1) -> list[float]:
     """Per seed: max over parameters of |v(N) - v(N - fraction N)| / (upper - lower)."""
     from orchid_jax.envs import make
 
     space = make(summary["env"]).design_space
-    names = list(space.names)
     width = [float(u - l) for l, u in zip(space.lower, space.upper)]
-    by_seed: dict[int, list[list[float]]] = {}
-    with open(run / "metrics.csv") as f:
-        for r in csv.DictReader(f):
-            by_seed.setdefault(int(r["seed"]), []).append([float(r[n]) for n in names])
+    by_seed = _designs(run, summary)
     out = []
     for s in sorted(by_seed):
         rows = by_seed[s]
@@ -62,13 +73,24 @@ def solved(s: dict) -> int:
     return sum(x >= s["solved_threshold"] for x in s["eval_return"])
 
 
+def returned(run: pathlib.Path, summary: dict) -> str:
+    """"last", or where the returned snapshots were taken: their update over the run's
+    updates, median and earliest over seeds."""
+    picked = summary.get("selected_update")
+    if picked is None:
+        return "last"
+    updates = {s: len(rows) for s, rows in _designs(run, summary).items()}
+    at = [u / updates[s] for s, u in enumerate(picked)]
+    return f"{statistics.median(at):.2f} / {min(at):.2f}"
+
+
 def row(label: str, run: pathlib.Path, s: dict) -> str:
     r = s["eval_return"]
     reached = sum(x is not None for x in s.get("first_solved_env_steps", []))
     moves = late_move(run, s)
     return (f"| {label} | {solved(s)}/{len(r)} | {statistics.median(r):.1f} | "
             f"{min(r):.1f} | {reached}/{len(r)} | {statistics.median(moves):.3f} / "
-            f"{max(moves):.3f} |")
+            f"{max(moves):.3f} | {returned(run, s)} |")
 
 
 def build(results: pathlib.Path) -> str:
@@ -76,19 +98,22 @@ def build(results: pathlib.Path) -> str:
     head = ["# Reliability of the recommended method with the lean step", "",
              "Written by `python experiments/reliability.py` from the runs in "
              "`results/raw/reliability/` (each run's exact argv is in its config.json; 10 "
-             "seeds, the system's tuned budget unless its label changes total_steps). All were trained with the lean physics step. "
+             "seeds, the system's tuned budget unless its label changes total_steps). All "
+             "were trained with the lean physics step. "
              "Solved: final deterministic evaluation >= the solved threshold. Reached: the "
              "training episodes reached it at some update. Late move: the design's change "
              "over the last 10 % of updates as a fraction of the range (largest parameter), "
-             f"median / largest over seeds; converged means below {CONVERGED}.", ""]
+             f"median / largest over seeds; converged means below {CONVERGED}. Returned: "
+             "'last', or where the returned snapshot was taken (its update over the run's, "
+             "median / earliest seed).", ""]
     lines = []
     groups = sorted({(e, c) for e, c, *_ in runs},
                     key=lambda g: (common.ENVS.index(g[0]), g[1]))
     summary = ["| group | defaults solved | best lever |", "|---|---|---|"]
     for env, ctrl in groups:
         lines += [f"## {env} / {ctrl}", "",
-                  "| run | solved | median | min | reached | late move |",
-                  "|---|---|---|---|---|---|"]
+                  "| run | solved | median | min | reached | late move | returned |",
+                  "|---|---|---|---|---|---|---|"]
         # (what the run changes from the defaults, its directory, its summary): defaults first
         mine = sorted(((changes(env, ctrl, cfg), run, s) for e, c, run, s, cfg in runs
                        if (e, c) == (env, ctrl)), key=lambda x: x[0] != "")

@@ -36,7 +36,7 @@ def _cli(*args):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    proc = _cli(*TINY, "--snapshots", "2", "--out", str(out))
+    proc = _cli(*TINY, "--out", str(out))
     return proc, out
 
 
@@ -54,10 +54,6 @@ def test_tiny_run_writes_every_file(tiny_run):
     assert summary["seeds"] == 2 and len(summary["eval_return"]) == 2
     assert set(summary["design"][0]) == {"mass"}
     assert summary["env_steps"] == 64
-    # two snapshots, one after each update: each seed returns one of them
-    assert set(summary["selected_update"]) <= {1, 2} and len(summary["selected_update"]) == 2
-    from orchid_jax.envs import env_class
-    assert summary["selection_env_steps"] == 2 * 4 * env_class("fast").episode_length
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert len(rows) == 2 * 2  # 2 updates x 2 seeds
     for col in ("env_steps", "episode_return", "mass", "grad_norm_actor",
@@ -98,9 +94,13 @@ def test_bad_program_cache_limit_is_one_line(tmp_path, monkeypatch):
     assert not (tmp_path / "x").exists()  # nothing written
 
 
-def test_nonfinite_stops_with_update_and_quantity(tmp_path):
+def test_nonfinite_stops_with_update_and_quantity(tiny_run, tmp_path):
+    """Also the program cache's promise for a learning-rate change: the chunk and evaluation
+    of tiny_run (the default rates) are loaded, and they train with the new rate (the state
+    carries it) into the non-finite stop."""
     proc = _cli(*TINY, "--lr-critic", "1e38", "--out", str(tmp_path))
     assert proc.returncode == 1, proc.stderr
+    assert "loaded 2 from the program cache" in proc.stdout, proc.stdout
     assert "non-finite" in proc.stderr and "update" in proc.stderr
     assert "Traceback" not in proc.stderr
     # one message, naming the steps and the design (a finite one: the design in use)

@@ -342,7 +342,8 @@ def test_reliability_counts_solved_seeds_and_the_late_design_move(tmp_path):
     (run / "config.json").write_text(json.dumps(cfg))
     (run / "summary.json").write_text(json.dumps(dict(
         env="cartpole", controller="mlp", solved_threshold=450.0,
-        eval_return=[450.0, 449.0], first_solved_env_steps=[100, None])))  # 450: solved
+        eval_return=[450.0, 449.0], first_solved_env_steps=[100, None],  # 450: solved
+        selected_update=[5, 15])))  # snapshots taken at 5/20 and 15/20 of the run
     names = list(space.names)
     width = float(space.upper[1] - space.lower[1])
     with open(run / "metrics.csv", "w") as f:
@@ -354,5 +355,5 @@ def test_reliability_counts_solved_seeds_and_the_late_design_move(tmp_path):
     moves = reliability.late_move(run, json.loads((run / "summary.json").read_text()))
     assert moves[0] == 0.0 and moves[1] == pytest.approx(0.1, rel=1e-6)
     md = reliability.build(tmp_path)
-    assert "| defaults | 1/2 | 449.5 | 449.0 | 1/2 | 0.050 / 0.100 |" in md
+    assert "| defaults | 1/2 | 449.5 | 449.0 | 1/2 | 0.050 / 0.100 | 0.50 / 0.25 |" in md
     assert "| cartpole / mlp | 1/2 | – (none tried) |" in md

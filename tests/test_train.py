@@ -326,12 +326,13 @@ def test_one_rollout_hybrid_equals_differentiating_its_definition(x64, name):
     assert float(jnp.linalg.norm(g_one["design"])) > 0.0
 
 
-@pytest.mark.parametrize("snapshots, total", [(1, 7), (3, 9), (20, 292), (20, 488), (5, 5)])
+@pytest.mark.parametrize("snapshots, total", [(1, 7), (3, 9), (20, 292), (20, 488), (5, 5),
+                                              (20, 3)])
 def test_snapshots_are_evenly_spaced_and_the_last_ends_the_run(snapshots, total):
     from orchid_jax.learn.trainer import snapshot_due
 
     due = [u for u in range(1, total + 1) if snapshot_due(u, snapshots, total)]
-    assert len(due) == snapshots and due[-1] == total
+    assert len(due) == min(snapshots, total) and due[-1] == total
     gaps = np.diff([0, *due])
     assert gaps.max() - gaps.min() <= 1
 
@@ -371,8 +372,9 @@ def test_snapshots_return_the_best_evaluation_and_leave_training_alone():
     for a, b in zip(jax.tree.leaves(Trainer.selected(kept)), jax.tree.leaves(old)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert int(snap(with_best(score)).best.update) == 2  # equal: the later one
-    with pytest.raises(ValueError, match="snapshots must be between 0 and"):
-        dataclasses.replace(cfg, snapshots=3)
+    assert dataclasses.replace(cfg, snapshots=5).selection_env_steps == cfg.selection_env_steps
+    with pytest.raises(ValueError, match="snapshots must be >= 0"):
+        dataclasses.replace(cfg, snapshots=-1)
 
 
 def test_training_chunk_feeds_itself_without_retracing():

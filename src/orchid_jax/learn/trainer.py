@@ -25,9 +25,10 @@ from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
 from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
 
-__all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS", "TrainConfig",
-           "Snapshot", "snapshot_due", "TrainState", "TrainResult", "make_optimizer", "make_policy", "make_objective",
-           "Trainer", "make_train"]
+__all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS",
+           "TRACED_HYPERPARAMETERS", "TrainConfig", "Snapshot", "snapshot_due", "TrainState",
+           "TrainResult", "make_optimizer", "make_policy", "make_objective", "Trainer",
+           "make_train"]
 
 CONTROLLERS = ("mlp", "pid")
 #: The default design-gradient estimator (see docs/library.md and results/gradient_check.md for the
@@ -73,7 +74,7 @@ class TrainConfig:
       eval_episodes: episodes of the deterministic final evaluation.
       snapshots: 0, or how many evenly spaced evaluations select what the run returns: after
         update u for the S values of u at which ``u * S // num_updates`` steps up (the last
-        at the final update) the deterministic policy is evaluated on ``snapshot_episodes``
+        at the final update; after every update when S >= num_updates) the deterministic policy is evaluated on ``snapshot_episodes``
         episodes at the current design, and the run returns the controller, critic and
         design of the best of them (the latest among equals) instead of the last (see
         :class:`Snapshot`). Their episodes are env steps the training does not count
@@ -124,9 +125,9 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
-        if not 0 <= self.snapshots <= self.num_updates:
-            raise ValueError(f"snapshots must be between 0 and the number of updates "
-                             f"({self.num_updates}), got {self.snapshots}")
+        if self.snapshots < 0:
+            raise ValueError(f"snapshots must be >= 0 (0: return the last parameters), "
+                             f"got {self.snapshots}")
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a dict (what a run's config.json starts with)."""
@@ -160,7 +161,8 @@ class TrainConfig:
     def selection_env_steps(self) -> int:
         """Env steps per seed of the snapshot evaluations (at most: an episode that ends
         early is counted whole)."""
-        return self.snapshots * self.snapshot_episodes * env_class(self.env).episode_length
+        return (min(self.snapshots, self.num_updates) * self.snapshot_episodes
+                * env_class(self.env).episode_length)
 
     # The design update of every tuned default is "analytic"'s, the one
     # results/gradient_check.md finds uphill.
@@ -186,11 +188,12 @@ class TrainConfig:
 
 def snapshot_due(updates, snapshots: int, total: int):
     """Whether a snapshot evaluation follows the update that brings the count to ``updates``:
-    true for ``snapshots`` evenly spaced counts in 1..``total``, the last of them ``total``.
+    true for ``min(snapshots, total)`` evenly spaced counts in 1..``total``, the last of them
+    ``total`` (every update when ``snapshots >= total``).
 
     Args:
       updates: updates done (an int or an integer array).
-      snapshots: evaluations per run (``TrainConfig.snapshots``, 1..total).
+      snapshots: evaluations per run (``TrainConfig.snapshots``, >= 1).
       total: the run's number of updates.
     """
     return (updates * snapshots) // total > ((updates - 1) * snapshots) // total
@@ -254,6 +257,13 @@ class TrainResult:
     eval_return: jax.Array
     eval_returns: jax.Array
     selected_update: Optional[jax.Array] = None
+
+
+#: TrainConfig fields that reach the optimizer as traced state (``_group``): only the
+#: initialisation's program bakes them in; the training chunk and the evaluation read them
+#: from the state they are given.
+TRACED_HYPERPARAMETERS = ("lr_actor", "lr_critic", "lr_design",
+                          "clip_actor", "clip_critic", "clip_design")
 
 
 def _group(clip: float, lr: float) -> optax.GradientTransformation:

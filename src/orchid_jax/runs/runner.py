@@ -25,7 +25,7 @@ from orchid_jax.runs import tables
 from orchid_jax.learn.seeds import first_solved, seed_keys
 from orchid_jax.compile import program_store
 from orchid_jax.compile import compiler
-from orchid_jax.learn.trainer import Trainer, TrainConfig
+from orchid_jax.learn.trainer import TRACED_HYPERPARAMETERS, Trainer, TrainConfig
 
 LOSS_COLUMNS = ("grad_norm_actor", "grad_norm_critic", "grad_norm_design", "loss",
                 "actor_loss", "critic_loss", "entropy", "mean_reward")
@@ -257,6 +257,10 @@ def _programs(trainer: Trainer, k_init, v0, k_eval, seeds: int, clen: int, shard
     Initialisation and evaluation run seed by seed: their programs serve any seed count.
     """
     about = program_description(trainer.cfg, trainer.env)
+    # The chunk and the evaluation take learning rates and clipping from the optimizer
+    # state: runs that differ only in those share them (a learning-rate sweep compiles once).
+    shared = about and dict(about, config={k: v for k, v in about["config"].items()
+                                           if k not in TRACED_HYPERPARAMETERS})
     with compiler.Compiler(quiet=quiet) as comp:
         init_fn = comp.add("initialisation", trainer.init, (k_init, v0), description=about)
         ts_spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct((seeds, *x.shape), x.dtype),
@@ -265,9 +269,9 @@ def _programs(trainer: Trainer, k_init, v0, k_eval, seeds: int, clen: int, shard
         run_fn = comp.add("training chunk",
                           lambda ts: jax.vmap(lambda s: trainer.run(s, clen, ts.update[0]))(ts),
                           (ts_spec,), sharding,
-                          description=about and dict(about, chunk_updates=clen, seeds=seeds))
+                          description=shared and dict(shared, chunk_updates=clen, seeds=seeds))
         eval_fn = comp.add("evaluation", trainer.evaluate,
-                           (init_fn.out_shapes.params, k_eval), description=about)
+                           (init_fn.out_shapes.params, k_eval), description=shared)
     return _Programs(init_fn, run_fn, eval_fn, ts_spec, comp.wall_s)
 
 

@@ -1,14 +1,17 @@
 """Pendulum's tuned settings: TrainConfig's "analytic" design update, 500k steps.
 
 The measurements behind them: benchmarks/RESULTS.md and results/ablation.md (10 seeds).
+
+The run returns the best of 20 evaluated snapshots (results/reliability.md: the seeds
+that collapse late keep what they had reached).
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
 
 TUNED = Tuned(
     system="pendulum",
-    common=Settings(num_envs=64, window=16, total_steps=500_000),
+    common=Settings(num_envs=64, window=16, total_steps=500_000, snapshots=20),
     mlp=Settings(lr_actor=1e-3),
     pid=Settings(lr_actor=3e-2),
-    evidence=("benchmarks/RESULTS.md", "results/ablation.md"),
+    evidence=("benchmarks/RESULTS.md", "results/reliability.md", "results/ablation.md"),
 )
