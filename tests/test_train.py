@@ -372,6 +372,10 @@ def test_snapshots_return_the_best_evaluation_and_leave_training_alone():
     for a, b in zip(jax.tree.leaves(Trainer.selected(kept)), jax.tree.leaves(old)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert int(snap(with_best(score)).best.update) == 2  # equal: the later one
+    # every snapshot evaluates the same episodes: the training key does not enter
+    moved = snap(with_best(-np.inf).replace(key=jax.random.PRNGKey(99)))
+    assert float(moved.best.score) == score
+    np.testing.assert_array_equal(np.asarray(taken.best.key), np.asarray(ts0.best.key))
     assert dataclasses.replace(cfg, snapshots=5).selection_env_steps == cfg.selection_env_steps
     with pytest.raises(ValueError, match="snapshots must be >= 0"):
         dataclasses.replace(cfg, snapshots=-1)

@@ -207,11 +207,15 @@ class Snapshot:
       params: actor, critic and raw design at that evaluation.
       score: their mean deterministic return over ``snapshot_episodes`` episodes.
       update: the number of updates done when they were evaluated.
+      key: the key of every snapshot's evaluation, fixed at initialisation: all snapshots
+        start their episodes from the same states (common random numbers), so they compare
+        controllers and designs, not the luck of the draws.
     """
 
     params: Any
     score: jax.Array
     update: jax.Array
+    key: jax.Array
 
 
 @struct.dataclass
@@ -366,7 +370,7 @@ class Trainer:
         best = None
         if self.cfg.snapshots:
             best = Snapshot(params=params, score=jnp.asarray(-jnp.inf, jnp.float32),
-                            update=jnp.zeros((), jnp.int32))
+                            update=jnp.zeros((), jnp.int32), key=jax.random.fold_in(key, 1))
         return TrainState(params=params, opt_state=self.tx.init(params), carries=carries,
                           key=key, update=jnp.zeros((), jnp.int32), best=best)
 
@@ -421,15 +425,16 @@ class Trainer:
         return jax.lax.scan(body, ts, jnp.arange(num_updates, dtype=jnp.int32))
 
     def snapshot(self, ts: TrainState) -> TrainState:
-        """Evaluate the current parameters and keep them in ``ts.best`` if they score at
-        least as high as the best so far. The evaluation's key is folded out of ``ts.key``,
-        so the training's own random stream is the same with or without snapshots."""
-        returns = self.evaluate(ts.params, jax.random.fold_in(ts.key, 1),
-                                self.cfg.snapshot_episodes)
+        """Evaluate the current parameters on the episodes of ``ts.best.key`` and keep them
+        in ``ts.best`` if they score at least as high as the best so far. That key was
+        folded out of the training key, so the training's own random stream is the same
+        with or without snapshots."""
+        returns = self.evaluate(ts.params, ts.best.key, self.cfg.snapshot_episodes)
         score = jnp.mean(returns).astype(ts.best.score.dtype)  # float64 returns under x64
         keep = score >= ts.best.score
         best = jax.tree.map(lambda new, old: jnp.where(keep, new, old),
-                            Snapshot(params=ts.params, score=score, update=ts.update), ts.best)
+                            Snapshot(params=ts.params, score=score, update=ts.update,
+                                     key=ts.best.key), ts.best)
         return ts.replace(best=best)
 
     @staticmethod
