@@ -134,3 +134,26 @@ def test_out_that_is_a_file_or_unwritable_is_one_line(tmp_path):
     f.write_text("x")
     _one_line_error([*RUN, "--out", str(f)], "is a file")
     _one_line_error([*RUN, "--out", str(f / "sub")], "cannot be written")
+
+
+def test_checkpoint_params_are_the_ones_the_run_returns(tmp_path):
+    """With snapshots the checkpoint's ``params`` (what load_run, pictures and the gradient
+    check read) are the best snapshot's, not the last update's; the whole state still
+    round-trips for a resume."""
+    import jax
+
+    from orchid_jax.train import TrainConfig, Trainer
+
+    tr = Trainer(TrainConfig.for_env("fast", "mlp", num_envs=8, window=4, total_steps=64,
+                                     snapshots=2))
+    ts = jax.tree.map(lambda x: x[None], tr.init(jax.random.PRNGKey(0)))  # one seed
+    best = jax.tree.map(lambda x: x + 1.0, ts.params)  # distinguishable from ts.params
+    ts = ts.replace(best=ts.best.replace(params=best))
+    checkpoint.save(tmp_path, ts, {"seeds": 1})
+    tree, _ = rundir.load_checkpoint(tmp_path / checkpoint.FILE)
+    for group in ("actor", "critic", "design"):
+        for a, b in zip(jax.tree.leaves(tree["params"][group]), jax.tree.leaves(best[group])):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    restored = checkpoint.restore(tree, ts)
+    for a, b in zip(jax.tree.leaves(restored), jax.tree.leaves(ts)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

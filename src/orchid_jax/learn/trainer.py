@@ -74,11 +74,11 @@ class TrainConfig:
       eval_episodes: episodes of the deterministic final evaluation.
       snapshots: 0, or how many evenly spaced evaluations select what the run returns: after
         update u for the S values of u at which ``u * S // num_updates`` steps up (the last
-        at the final update; after every update when S >= num_updates) the deterministic policy is evaluated on ``snapshot_episodes``
-        episodes at the current design, and the run returns the controller, critic and
-        design of the best of them (the latest among equals) instead of the last (see
-        :class:`Snapshot`). Their episodes are env steps the training does not count
-        (``selection_env_steps``).
+        at the final update; every update when S >= num_updates), the deterministic policy
+        is evaluated on ``snapshot_episodes`` episodes at the current design, always the
+        same episodes, and the run returns the controller, critic and design of the best
+        of them (the latest among equals) instead of the last (see :class:`Snapshot`).
+        Their episodes are env steps the training does not count (``selection_env_steps``).
       snapshot_episodes: episodes of each of those evaluations.
       init_log_std: initial log std of the Gaussian exploration.
       pid_init_gains: initial (Kp, Ki, Kd) of the PID controller.

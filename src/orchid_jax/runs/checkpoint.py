@@ -11,7 +11,9 @@ and resumed run computes what the uninterrupted one computes.
 The state is stored as its flattened leaves (``train_state``: ``{"0": leaf, ...}``); the
 tree structure comes from this code's own ``Trainer.init`` on resume, and the number,
 shapes and dtypes of the leaves must match it. ``params`` is stored once more under its
-name for readers such as :func:`load_run`.
+name for readers such as :func:`load_run`: the parameters the run returns (with snapshots
+the best snapshot's so far, :meth:`~orchid_jax.train.Trainer.selected`), so that a picture,
+a video or a gradient check of a finished run shows what its summary reports.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ def save(out, ts, config: dict) -> None:
       config: the run's config.json entries.
     """
     leaves = jax.tree.leaves(ts)
-    tree = {"params": ts.params, "update": ts.update,
+    tree = {"params": Trainer.selected(ts), "update": ts.update,
             "train_state": {str(i): x for i, x in enumerate(leaves)}}
     rundir.save_checkpoint(pathlib.Path(out) / FILE, tree,
                        dict(run=run_settings(config), update=int(np.max(ts.update)),
@@ -134,7 +136,8 @@ def metrics_rows(path, header, updates: int) -> list[list]:
 
 
 def load_run(run_dir, seed_index: int = 0):
-    """The configuration and one seed's parameters of a finished training run.
+    """The configuration and one seed's parameters of a finished training run (those it
+    returns: with snapshots, the selected snapshot's).
 
     Args:
       run_dir: directory with ``config.json`` and ``checkpoint.msgpack`` (as written by
