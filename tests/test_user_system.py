@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import orchid_jax
@@ -137,6 +138,7 @@ def test_the_smallest_user_system_trains_from_the_command_line(tmp_path):
     # the run returns one of its two snapshots (after updates 4 and 8) and counts their steps
     summary = json.loads((out / "summary.json").read_text())
     assert summary["selected_update"][0] in (4, 8)
+    assert np.isfinite(summary["selected_score"][0])
     assert summary["selection_env_steps"] == 2 * 1 * env.episode_length
 
 

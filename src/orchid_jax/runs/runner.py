@@ -202,6 +202,7 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
         resumed_at_update=done if resume else None,
         **({} if ts.best is None else dict(
             selected_update=np.asarray(ts.best.update).tolist(),
+            selected_score=np.asarray(ts.best.score, np.float64).tolist(),
             selection_env_steps=cfg.selection_env_steps)),
         devices=hosts.used(sharding), processes=jax.process_count())
     if extra_summary:
