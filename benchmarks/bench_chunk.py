@@ -1,11 +1,13 @@
 """Compile and run time of one training chunk, A/B over levers, alternating in one process.
 
     python benchmarks/bench_chunk.py [--env cartpole] [--updates 10] [--rounds 2]
-        [--variants plain checkpointed opt0 opt1 two_vjp_calls vmap_vjp] [--seeds N]
+        [--variants plain checkpointed opt0 opt1 two_vjp_calls vmap_vjp no_snapshots]
+        [--seeds N]
 
 The chunk is ``jax.jit(lambda s: trainer.run(s, n))`` of ``--updates`` updates of the
 system's default configuration; with ``--seeds N`` it is ``jax.vmap``-ped over N seeds, as
-the command line's runner builds it. Variants:
+the command line's runner builds it (with the unbatched update count that keeps the
+snapshots' ``lax.cond`` a branch). Variants:
 
 - ``plain``: as the trainer builds it, with XLA's default optimisation level;
 - ``checkpointed``: every ``env.step`` of the differentiated window wrapped in
@@ -15,7 +17,10 @@ the command line's runner builds it. Variants:
   ``--xla_backend_optimization_level`` 0 or 1;
 - ``two_vjp_calls`` / ``vmap_vjp``: "hybrid"'s two cotangents pulled back through the
   window by two calls of its vjp, or by one ``jax.vmap`` of it, instead of
-  ``objective._pull_back``'s ``jax.lax.map`` (see bench_hybrid.py).
+  ``objective._pull_back``'s ``jax.lax.map`` (see bench_hybrid.py);
+- ``no_snapshots``: the system's configuration with ``snapshots=0`` (what the snapshot
+  evaluations cost: with the tuned 20 snapshots a chunk of ``--updates 30`` of cart-pole's
+  292 updates holds two of them).
 
 Every variant's parameters after the chunk are compared with the first variant's (they
 must agree to float rounding: the levers change how, not what, is computed).
@@ -41,7 +46,7 @@ from bench_hybrid import PULL_BACKS, pull_back
 from orchid_jax.train import TrainConfig, Trainer
 
 OPT_LEVEL = {"opt0": 0, "opt1": 1}
-VARIANTS = ("plain", "checkpointed", *OPT_LEVEL, "two_vjp_calls", "vmap_vjp")
+VARIANTS = ("plain", "checkpointed", *OPT_LEVEL, "two_vjp_calls", "vmap_vjp", "no_snapshots")
 
 
 def checkpointed(env):
@@ -58,7 +63,8 @@ def checkpointed(env):
 
 
 def trainer(env_name: str, variant: str) -> Trainer:
-    tr = Trainer(TrainConfig.for_env(env_name, "mlp"))
+    over = {"snapshots": 0} if variant == "no_snapshots" else {}
+    tr = Trainer(TrainConfig.for_env(env_name, "mlp", **over))
     if variant == "checkpointed":
         env = checkpointed(tr.env)
         tr.objective = dataclasses.replace(tr.objective, env=env)
@@ -67,13 +73,19 @@ def trainer(env_name: str, variant: str) -> Trainer:
 
 
 def time_chunk(tr: Trainer, ts, updates: int, variant: str, vmapped: bool):
-    """(times in s, parameters after the chunk) of one variant."""
+    """(times in s, parameters after the chunk) of one variant, from ``ts`` (its own
+    trainer's initial state)."""
     options = ({"xla_backend_optimization_level": OPT_LEVEL[variant]}
                if variant in OPT_LEVEL else None)
     t0 = time.perf_counter()
     with pull_back(variant) if variant in PULL_BACKS else contextlib.nullcontext():
-        chunk = lambda s: tr.run(s, updates)  # noqa: E731 (a new function per call)
-        traced = jax.jit(jax.vmap(chunk) if vmapped else chunk).trace(ts)
+        if vmapped:  # as the runner: one unbatched update count for every seed
+            def chunk(t):
+                return jax.vmap(lambda s: tr.run(s, updates, t.update[0]))(t)
+        else:
+            def chunk(s):
+                return tr.run(s, updates)
+        traced = jax.jit(chunk).trace(ts)
     t1 = time.perf_counter()
     lowered = traced.lower()
     t2 = time.perf_counter()
@@ -109,13 +121,17 @@ def main(argv=None):
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_compilation_cache", False)
     trainers = {v: trainer(args.env, v) for v in args.variants}
-    init = trainers[args.variants[0]].init
-    ts = (jax.vmap(init)(jax.random.split(jax.random.PRNGKey(0), args.seeds)) if args.seeds
-          else init(jax.random.PRNGKey(0)))
+
+    def start(tr):  # each trainer's own state: with and without snapshots they differ
+        return (jax.vmap(tr.init)(jax.random.split(jax.random.PRNGKey(0), args.seeds))
+                if args.seeds else tr.init(jax.random.PRNGKey(0)))
+
+    states = {v: start(tr) for v, tr in trainers.items()}
     rows, params = {v: [] for v in args.variants}, {}
     for r in range(args.rounds):
         for v in args.variants:
-            t, params[v] = time_chunk(trainers[v], ts, args.updates, v, args.seeds > 0)
+            t, params[v] = time_chunk(trainers[v], states[v], args.updates, v,
+                                      args.seeds > 0)
             rows[v].append(t)
             print(f"round {r} {v:13s} trace {t['trace']:5.2f} s  lower {t['lower']:5.2f} s"
                   f"  XLA {t['xla']:5.2f} s  run {t['run'] * 1e3:7.1f} ms / {args.updates}"
