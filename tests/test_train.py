@@ -338,9 +338,10 @@ def test_snapshots_are_evenly_spaced_and_the_last_ends_the_run(snapshots, total)
 
 
 def test_snapshots_return_the_best_evaluation_and_leave_training_alone():
-    """With snapshots a run's updates are those without (bitwise), and each snapshot keeps
-    the evaluated parameters when they score at least the best so far (the latest among
-    equals), else the best it had."""
+    """A snapshot changes nothing but ``best`` (so a run's updates are those without, bitwise),
+    and keeps the evaluated parameters when they score at least the best so far (the latest
+    among equals), else the best it had. (The runner's snapshots: test_user_system; where
+    they fall: test_snapshots_are_evenly_spaced...)"""
     import dataclasses
 
     base, plain = _tiny_chunk("orchid")
@@ -348,12 +349,10 @@ def test_snapshots_return_the_best_evaluation_and_leave_training_alone():
     assert cfg.selection_env_steps == 2 * 2 * base.env.episode_length
     tr = Trainer(cfg)
     ts0 = tr.init(jax.random.PRNGKey(4))
-    ts, m = jax.jit(lambda s: tr.run(s, 2))(ts0)
-    ref, rm = plain(base.init(jax.random.PRNGKey(4)))
-    for a, b in zip(jax.tree.leaves(ts.params), jax.tree.leaves(ref.params)):
+    ref = base.init(jax.random.PRNGKey(4))  # the same state without snapshots
+    for a, b in zip(jax.tree.leaves(ts0.replace(best=None)), jax.tree.leaves(ref)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    np.testing.assert_array_equal(np.asarray(m["design"]), np.asarray(rm["design"]))
-    assert int(ts.best.update) in (1, 2) and np.isfinite(float(ts.best.score))
+    ts = plain(ref)[0].replace(best=ts0.best)  # two updates done, the initial snapshot
 
     snap = jax.jit(tr.snapshot)
     old = ts0.params  # a stand-in best, distinguishable from ts.params
@@ -365,6 +364,9 @@ def test_snapshots_return_the_best_evaluation_and_leave_training_alone():
     taken = snap(with_best(-np.inf))
     score = float(taken.best.score)
     assert int(taken.best.update) == 2 and np.isfinite(score)
+    for a, b in zip(jax.tree.leaves(taken.replace(best=None)),
+                    jax.tree.leaves(ts.replace(best=None))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     for a, b in zip(jax.tree.leaves(taken.best.params), jax.tree.leaves(ts.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     kept = snap(with_best(np.nextafter(np.float32(score), np.float32(np.inf))))
