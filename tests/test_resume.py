@@ -21,8 +21,9 @@ import _cli
 from orchid_jax.runs import checkpoint
 from orchid_jax.runs import rundir
 
+# 2 chunks of 1 update, a snapshot after each: the resumed run restores the best one too
 TINY = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
-        "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2"]  # 2 chunks of 1
+        "--eval-episodes", "2", "--seeds", "2", "--progress-every", "2", "--snapshots", "2"]
 RUN = ["--env", "fast", "--steps", "12800", "--num-envs", "8", "--window", "4",
        "--eval-episodes", "2", "--seeds", "2", "--progress-every", "100"]  # 100 chunks of 4
 
@@ -58,7 +59,8 @@ def _same_run(got, ref, resumed_at):
     a, b = json.loads((got / "summary.json").read_text()), \
         json.loads((ref / "summary.json").read_text())
     assert a["resumed_at_update"] == resumed_at and b["resumed_at_update"] is None
-    for key in ("eval_returns", "design", "first_solved_env_steps", "status"):
+    for key in ("eval_returns", "design", "first_solved_env_steps", "status",
+                "selected_update", "selected_score"):
         assert a[key] == b[key], key
     # parameters, optimizer state, environments and key: bitwise
     (sa, ma), (sb, mb) = _state(got), _state(ref)
@@ -70,6 +72,10 @@ def _same_run(got, ref, resumed_at):
 
 def test_resumed_run_ends_as_the_uninterrupted_one(reference):
     ref, snap = reference
+    summary = json.loads((ref / "summary.json").read_text())
+    assert set(summary["selected_update"]) <= {1, 2} and len(summary["selected_update"]) == 2
+    from orchid_jax.envs import env_class
+    assert summary["selection_env_steps"] == 2 * 4 * env_class("fast").episode_length
     _, meta = _state(snap)
     assert meta["update"] == 1 and not (snap / "summary.json").exists()
     assert len((snap / "metrics.csv").read_text().splitlines()) == 1 + 2  # update 1, 2 seeds

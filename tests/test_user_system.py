@@ -5,10 +5,7 @@ configs."""
 
 from __future__ import annotations
 
-import json
-
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 import orchid_jax
@@ -131,15 +128,9 @@ def test_the_smallest_user_system_trains_from_the_command_line(tmp_path):
     out = tmp_path / "run"
     code, stdout, stderr = run_cli(["--env", f"{__name__}:SmallestArm", "--steps", "64",
                                     "--num-envs", "2", "--window", "4", "--eval-episodes", "1",
-                                    "--snapshots", "2", "--snapshot-episodes", "1",
                                     "--out", str(out)])
     assert code == 0, stderr
     assert (out / "summary.json").is_file() and (out / "design_seed0.xml").is_file()
-    # the run returns one of its two snapshots (after updates 4 and 8) and counts their steps
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["selected_update"][0] in (4, 8)
-    assert np.isfinite(summary["selected_score"][0])
-    assert summary["selection_env_steps"] == 2 * 1 * env.episode_length
 
 
 def _variant(**attrs):
