@@ -2,9 +2,10 @@
 
 Each directory under ``results/raw/repro/`` is a run as the command line wrote it; its
 config.json holds the exact argv. The test runs that argv again (``--out`` pointing
-elsewhere) and compares the per-update metrics, the evaluation returns and the designs with
-the committed files: bitwise on the machine that recorded them; across machines XLA may
-round float32 sums differently, so the comparison allows float32 rounding (rtol 1e-5).
+elsewhere) and compares the per-update metrics, the evaluation returns, the designs and the
+selected snapshots with the committed files. On the machine that recorded them they agree
+bitwise; another CPU's XLA may round float32 sums differently, so the comparison allows
+float32 rounding (rtol 1e-5).
 ``fast-tiny`` (the trivial system, two updates) runs in the default suite and
 ``cartpole-short`` (the default system with its tuned settings, a short budget) under
 ``-m slow``. Recording one again: results/raw/repro/README.md.
