@@ -52,13 +52,16 @@ def _designs(run: pathlib.Path, summary: dict) -> dict[int, list[list[float]]]:
     return by_seed
 
 
-def late_move(run: pathlib.Path, summary: dict, fraction: float = 0.1) -> list[float]:
-    """Per seed: max over parameters of |v(N) - v(N - fraction N)| / (upper - lower)."""
+def late_move(run: pathlib.Path, summary: dict, fraction: float = 0.1,
+              by_seed=None) -> list[float]:
+    """Per seed: max over parameters of |v(N) - v(N - fraction N)| / (upper - lower).
+
+    ``by_seed``: the run's designs (:func:`_designs`) when the caller has read them."""
     from orchid_jax.envs import make
 
     space = make(summary["env"]).design_space
     width = [float(u - l) for l, u in zip(space.lower, space.upper)]
-    by_seed = _designs(run, summary)
+    by_seed = _designs(run, summary) if by_seed is None else by_seed
     out = []
     for s in sorted(by_seed):
         rows = by_seed[s]
@@ -73,13 +76,14 @@ def solved(s: dict) -> int:
     return sum(x >= s["solved_threshold"] for x in s["eval_return"])
 
 
-def returned(run: pathlib.Path, summary: dict) -> str:
+def returned(summary: dict, by_seed) -> str:
     """"last", or where the returned snapshots were taken: their update over the run's
-    updates, median and earliest over seeds."""
+    updates (``by_seed``: the run's designs, one row per update), median and earliest over
+    seeds."""
     picked = summary.get("selected_update")
     if picked is None:
         return "last"
-    updates = {s: len(rows) for s, rows in _designs(run, summary).items()}
+    updates = {s: len(rows) for s, rows in by_seed.items()}
     at = [u / updates[s] for s, u in enumerate(picked)]
     return f"{statistics.median(at):.2f} / {min(at):.2f}"
 
@@ -87,10 +91,11 @@ def returned(run: pathlib.Path, summary: dict) -> str:
 def row(label: str, run: pathlib.Path, s: dict) -> str:
     r = s["eval_return"]
     reached = sum(x is not None for x in s.get("first_solved_env_steps", []))
-    moves = late_move(run, s)
+    designs = _designs(run, s)  # metrics.csv, read once
+    moves = late_move(run, s, by_seed=designs)
     return (f"| {label} | {solved(s)}/{len(r)} | {statistics.median(r):.1f} | "
             f"{min(r):.1f} | {reached}/{len(r)} | {statistics.median(moves):.3f} / "
-            f"{max(moves):.3f} | {returned(run, s)} |")
+            f"{max(moves):.3f} | {returned(s, designs)} |")
 
 
 def build(results: pathlib.Path) -> str:

@@ -187,8 +187,9 @@ def run_training(cfg: TrainConfig, out, *, seeds: int = 1, base_seed: int = 0,
     ts = save(ts)  # on the host from here on
     if not writer:
         return 0
-    returns = evaluate(Trainer.selected(ts))
-    final = np.asarray(jax.vmap(space.bound)(Trainer.selected(ts)["design"]), np.float64)
+    params = Trainer.selected(ts)  # what the run returns
+    returns = evaluate(params)
+    final = np.asarray(jax.vmap(space.bound)(params["design"]), np.float64)
     final = np.clip(final, space.lower, space.upper)
     for s in range(seeds):
         rundir.atomic_write_text(out / f"design_seed{s}.xml", env.to_mjcf(final[s]))
