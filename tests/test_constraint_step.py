@@ -203,27 +203,64 @@ def test_hopper_matches_mj_step():
     assert (nlimit > 0).any()
 
 
-_KNOWN = pytest.mark.xfail(strict=True, reason=(
-    "open bug: a line-search path that leaves C's (hopper, one iteration, per step at step "
-    "384 of 400 off by 4e-3; with ls_iterations=4 at step 66 off by 5)"))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("iterations", [1, 2, 4])
 @pytest.mark.parametrize("name", ["hopper", "half_cheetah", "walker2d_v5", "stress"])
-def test_legged_models_match_mj_step(name, iterations, request):
-    if (name, iterations) == ("hopper", 1):
-        request.applymarker(_KNOWN)
+def test_legged_models_match_mj_step(name, iterations):
     ncon, nlimit, dims = _check(name, iterations, 400)
     if name == "stress":
         assert ncon.max() >= 3 and dims == {1, 3} and (nlimit > 0).any()
 
 
 @pytest.mark.slow
-@_KNOWN
 def test_short_line_search_matches_mj_step():
-    """ls_iterations=4 with one solver iteration: where MJX's line search leaves MuJoCo."""
+    """ls_iterations=4 with one solver iteration (where MJX's line search leaves MuJoCo):
+    C's search converges within its 4 evaluations on this trajectory, at the lean step's
+    closed-form minimiser."""
     _check("hopper", 1, 300, ls_iterations=4)
+
+
+_CAPSULES = """
+<mujoco>
+  <option gravity="0 0 0"/>
+  <worldbody>
+    <body name="a"><freejoint/><geom type="capsule" size="0.05 0.2" margin="10"/></body>
+    <body name="b"><freejoint/><geom type="capsule" size="0.07 0.15" margin="10"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_capsule_capsule_contacts_are_mujocos():
+    """Capsule pairs in random poses (crossing, end to side, end to end, parallel and
+    antiparallel axes, which give MuJoCo two contacts): the contacts' count, distance, point
+    and normal equal MuJoCo's collision of the same pair (mj_forward) to 1e-12."""
+    m = mujoco.MjModel.from_xml_string(_CAPSULES)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    collide = jax.jit(constraint_step._capsule_capsule)
+    counts = set()
+    for k in range(60):
+        quat = rng.normal(size=(2, 4))
+        if k % 3 == 0:  # (anti)parallel axes
+            quat[1] = quat[0] if k % 2 else [-quat[0][1], quat[0][0], quat[0][3], -quat[0][2]]
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        d.qpos[:] = np.concatenate([rng.uniform(-0.3, 0.3, 3), quat[0],
+                                    rng.uniform(-0.3, 0.3, 3), quat[1]])
+        mujoco.mj_forward(m, d)
+        want = [(c.dist, c.pos.copy(), c.frame[:3].copy()) for c in d.contact[:d.ncon]]
+        counts.add(len(want))
+        dist, pos, frame, keep = collide(
+            *(jnp.asarray(x.copy()) for x in (d.geom_xpos[0], d.geom_xmat[0].reshape(3, 3),
+                                               m.geom_size[0], d.geom_xpos[1],
+                                               d.geom_xmat[1].reshape(3, 3), m.geom_size[1])))
+        keep = np.asarray(keep)
+        assert keep.sum() == len(want), k
+        for i, (wd, wp, wn) in enumerate(want):
+            np.testing.assert_allclose(float(dist[i]), wd, atol=1e-12, rtol=0)
+            np.testing.assert_allclose(np.asarray(pos[i]), wp, atol=1e-12, rtol=0)
+            np.testing.assert_allclose(np.asarray(frame[i][0]), wn, atol=1e-12, rtol=0)
+    assert counts == {1, 2}
 
 
 def test_contact_free_tree_step_is_bitwise_unchanged():

@@ -36,8 +36,7 @@ def _collide(func, pos1, mat1, size1, pos2, mat2, size2):
 
 _FUNCS = {"plane-sphere": _primitive.plane_sphere, "plane-capsule": _primitive.plane_capsule,
           "sphere-sphere": _primitive.sphere_sphere,
-          "sphere-capsule": _primitive.sphere_capsule,
-          "capsule-capsule": _primitive.capsule_capsule}
+          "sphere-capsule": _primitive.sphere_capsule}
 
 
 def collide(kind, pos1, mat1, size1, pos2, mat2, size2):

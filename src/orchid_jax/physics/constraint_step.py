@@ -1,30 +1,31 @@
 """The lean step with joint limits and contacts: MuJoCo's soft constraints and Newton solver.
 
 :func:`step` extends the contact-free lean step (``physics/tree_step.py``) to the models legged
-co-design uses: hinge and slide joint limits, and contacts between a plane fixed in the
-world and spheres, capsules and boxes (condim 1 or 3, pyramidal friction cone), with
-MuJoCo's soft constraint model and its Newton solver, exactly as ``mj_step`` defines them:
+co-design uses: hinge and slide joint limits, and contacts of a plane fixed in the world
+with spheres, capsules and boxes and of spheres and capsules with each other (condim 1 or
+3, pyramidal friction cone), with MuJoCo's soft constraint model and its Newton solver,
+exactly as ``mj_step`` defines them:
 
 1. the tree step's kinematics, inertia and smooth forces (``tree_step.smooth``), then
    ``qacc_smooth = M^-1 qfrc_smooth``;
 2. the constraint rows, in MuJoCo's order (limits, then contacts): for each limited joint a
    row per side (``J = +-1``, active when the distance is below the joint's margin), for
-   each plane-geom pair MuJoCo's contacts (MJX's plane-sphere and plane-capsule functions,
-   MuJoCo's ``mjc_PlaneBox`` rule for boxes: the first four corners below the centre and
-   within the margin); a pyramidal contact is ``2 (condim - 1)`` rows ``J_n +- mu_i J_ti``.
+   each colliding geom pair MuJoCo's contacts: MJX's plane-sphere, plane-capsule,
+   sphere-sphere and sphere-capsule functions, MuJoCo's ``mjc_PlaneBox`` rule for boxes (the
+   first four corners below the centre and within the margin) and its capsule-capsule rule
+   (MJX's own function leaves C's contact point by 1e-5 m where the closest point lies at
+   the end of one axis); a pyramidal contact is ``2 (condim - 1)`` rows ``J_n +- mu_i J_ti``.
    Each row gets ``efc_R``, ``efc_D = 1 / R`` and ``efc_aref`` from its solref, solimp,
    distance and margin (``mj_makeImpedance``, ``mj_diagApprox`` with ``dof_invweight0`` and
    ``body_invweight0``). Rows that MuJoCo would not create have zero Jacobian and distance,
    so they never become active;
 3. MuJoCo's warm start (``qacc_warmstart`` when its cost is not above ``qacc_smooth``'s),
-   then ``opt.iterations`` Newton iterations with MuJoCo's exact line search
-   (``engine_solver.c``: ``mj_solCGNewton``, ``CGsearch``, ``CGeval``; at most
-   ``opt.ls_iterations`` evaluations), stopping where MuJoCo stops (no improvement,
-   ``improvement`` or ``gradient`` below ``opt.tolerance``). The solver loop is a
-   fixed-count ``lax.scan`` whose iterations after MuJoCo's stop change nothing, so reverse
-   mode differentiates it at every iteration count; the line search's path runs as C's
-   (a ``while_loop`` outside differentiation) and its step is differentiated as the
-   minimiser of the quadratic piece it lands on;
+   then ``opt.iterations`` Newton iterations, stopping where MuJoCo stops (no improvement,
+   ``improvement`` or ``gradient`` below ``opt.tolerance``). Each iteration's line search
+   is the exact minimiser of the cost along the search direction, in closed form
+   (:func:`_line_search`), the point MuJoCo's ``CGsearch`` converges to. The solver loop is
+   a fixed-count ``lax.scan`` whose iterations after MuJoCo's stop change nothing, so
+   reverse mode differentiates it at every iteration count;
 4. the tree step's Euler step with ``qfrc_smooth + qfrc_constraint``.
 
 It returns ``data`` with ``qpos``, ``qvel``, ``qacc``, ``qacc_warmstart``,
@@ -164,7 +165,7 @@ class Plan:
         "capsule" or "box".
       islands: MuJoCo scales the solver's tolerances by the island's inertia (trace of M)
         rather than ``meaninertia * nv``.
-      iterations, ls_iterations: the solver's iteration and line-search evaluation limits.
+      iterations: the solver's iteration limit.
     """
 
     tree: tree_step.Tree
@@ -172,7 +173,6 @@ class Plan:
     contacts: tuple
     islands: bool
     iterations: int
-    ls_iterations: int
 
     @property
     def has_rows(self) -> bool:
@@ -195,7 +195,7 @@ class Plan:
                              for g1, g2 in mi.geom_pairs(m))
         return cls(tree=tree, limits=limits, contacts=contacts,
                    islands=not _off(m, _DSBL.mjDSBL_ISLAND),
-                   iterations=int(m.opt.iterations), ls_iterations=int(m.opt.ls_iterations))
+                   iterations=int(m.opt.iterations))
 
 
 # -- contacts ------------------------------------------------------------------------------
@@ -219,6 +219,51 @@ def _plane_box(plane_pos, plane_mat, pos, mat, size, margin):
     keep = valid & (rank < 4)
     frame = jnp.broadcast_to(mi.make_frame(n), (8, 3, 3))
     return jnp.stack(dists), jnp.stack(points), frame, keep
+
+
+def _sphere_sphere(pos1, mat1, r1, pos2, mat2, r2):
+    """MuJoCo's sphere-sphere contact of two points with radii: (dist, point, frame)."""
+    dif = pos2 - pos1
+    length = jnp.sqrt(jnp.dot(dif, dif))
+    fallback = jnp.cross(mat1[:, 2], mat2[:, 2])
+    fallback = fallback / jnp.maximum(jnp.sqrt(jnp.dot(fallback, fallback)), _MINVAL)
+    normal = jnp.where(length < _MINVAL, fallback, dif / jnp.where(length < _MINVAL, 1.0, length))
+    dist = length - r1 - r2
+    return dist, pos1 + normal * (r1 + dist / 2), mi.make_frame(normal)
+
+
+def _clamp_segment(s, t, s0, s1):
+    """Clamp the second segment's weight ``t`` to [0, 1], recomputing the first's."""
+    return (jnp.where(t < 0, jnp.clip(s0, 0, 1), jnp.where(t > 1, jnp.clip(s1, 0, 1), s)),
+            jnp.clip(t, 0, 1))
+
+
+def _capsule_capsule(pos1, mat1, size1, pos2, mat2, size2):
+    """MuJoCo's ``mjc_CapsuleCapsule``: the closest points of the two axis segments
+    (Ericson's Voronoi-region method, with MuJoCo's 1e-8 sin^2 cutoff below which the
+    segments count as parallel and give two point pairs), each a sphere-sphere contact.
+
+    Returns (dist (2,), point (2, 3), frame (2, 3, 3), keep (2,)); the second contact is
+    kept only for parallel segments.
+    """
+    ax1, ax2 = mat1[:, 2] * size1[1], mat2[:, 2] * size2[1]
+    a, c = pos1 - ax1, pos2 - ax2
+    ab, cd, ca = 2 * ax1, 2 * ax2, a - c
+    dot1, dot2 = jnp.dot(ab, ab), jnp.dot(cd, cd)
+    dot3, dot4, dot5 = jnp.dot(cd, ca), jnp.dot(ab, ca), jnp.dot(ab, cd)
+    s0, s1 = -dot4 / dot1, (dot5 - dot4) / dot1
+    cross = jnp.cross(ab, cd)
+    det = jnp.dot(cross, cross)
+    parallel = det <= 1e-8 * dot1 * dot2
+    s = jnp.clip(jnp.dot(cross, jnp.cross(cd, ca)) / jnp.where(parallel, 1.0, det), 0, 1)
+    first = _clamp_segment(s, (dot5 * s + dot3) / dot2, s0, s1)
+    par1 = _clamp_segment(0.0, dot3 / dot2, s0, s1)
+    par2 = _clamp_segment(1.0, (dot5 + dot3) / dot2, s0, s1)
+    pairs = [tuple(jnp.where(parallel, p, f) for p, f in zip(par1, first)), par2]
+    out = [_sphere_sphere(a + w1 * ab, mat1, size1[0], c + w2 * cd, mat2, size2[0])
+           for w1, w2 in pairs]
+    dist, point, frame = (jnp.stack(x) for x in zip(*out))
+    return dist, point, frame, jnp.stack([jnp.ones((), bool), parallel])
 
 
 def _quat_mat(q):
@@ -286,6 +331,9 @@ def _contact_rows(plan, sys, sm, dtype) -> list:
         margin = gmargin[g1] + gmargin[g2]
         if kind == "plane-box":
             dist, point, frame, keep = _plane_box(pos1, mat1, pos2, mat2, geom_size[g2], margin)
+        elif kind == "capsule-capsule":
+            dist, point, frame, keep = _capsule_capsule(pos1, mat1, geom_size[g1], pos2, mat2,
+                                                        geom_size[g2])
         else:
             dist, point, frame = mi.collide(kind, pos1, mat1, geom_size[g1], pos2, mat2,
                                             geom_size[g2])
@@ -362,16 +410,6 @@ class _Problem:
 
 
 @struct.dataclass
-class _Point:
-    """A line-search point: step, cost and its first two derivatives along the search."""
-
-    alpha: jax.Array
-    cost: jax.Array
-    d0: jax.Array
-    d1: jax.Array
-
-
-@struct.dataclass
 class _Iterate:
     """The Newton solver's carry (``mjCGContext``)."""
 
@@ -382,9 +420,6 @@ class _Iterate:
     grad: jax.Array
     search: jax.Array
     done: jax.Array
-
-
-_ONE_SIDED, _BRACKET_START, _MID, _P1NEXT, _P2NEXT, _DONE = range(6)
 
 
 def _sg(x):
@@ -412,126 +447,60 @@ def _gradient(pb: _Problem, ma, force, active):
     return grad, tree_step._spd_solve(hess, grad)
 
 
-def _line_search(pb: _Problem, it: _Iterate, scale, opt, ls_iterations):
-    """MuJoCo's ``CGsearch``: the step along ``it.search`` (0 when nothing improves).
+def _line_search(pb: _Problem, it: _Iterate):
+    """The step along ``it.search`` that minimises the cost (0 when nothing improves).
 
-    Returns (alpha, Mv, Jv). The step's value is C's: its search (:func:`_search_path`)
-    runs on the problem's values, outside differentiation. Its derivative is that of the
-    minimiser of the quadratic piece of the cost it lies on (one Newton step from it, whose
-    value is the step itself), which is C's derivative wherever its search converged.
+    Along the search the cost is a convex piecewise quadratic in the step: the Gauss term
+    plus, per row, ``D (Jaref + alpha Jv)^2 / 2`` where the row is active
+    (``Jaref + alpha Jv < 0``). Its minimiser is found in closed form: the derivative at
+    every row's breakpoint ``-Jaref / Jv`` brackets the piece on which it changes sign, and
+    that piece's quadratic gives the step. MuJoCo's ``CGsearch`` reaches the same point by
+    Newton steps along the pieces and stops within ``tolerance * ls_tolerance`` of the
+    slope; the two differ only where C's search runs out of its ``ls_iterations``
+    evaluations first (docs/design.md, "The lean step"). The piece is chosen outside
+    differentiation; the step's derivative is that of the piece's minimiser.
+
+    Returns (alpha, Mv, Jv).
     """
     search = it.search
-    snorm = jnp.sqrt(jnp.sum(_sg(search) ** 2))
-    gtol = _sg(opt.tolerance * opt.ls_tolerance * snorm / scale)
     mv = pb.M @ search
     jv = pb.J @ search
-    # CGprepare: quadratic in alpha of the Gauss term and of each row
+    # the cost along the search: per term, the coefficients of 1, alpha and alpha^2
     q_gauss = jnp.stack([0.5 * jnp.dot(it.Ma - pb.qfrc_smooth, it.qacc - pb.qacc_smooth),
                          jnp.dot(search, it.Ma) - jnp.dot(search, pb.qfrc_smooth),
                          0.5 * jnp.dot(search, mv)])
     q_rows = jnp.stack([0.5 * pb.D * it.Jaref * it.Jaref, pb.D * jv * it.Jaref,
                         0.5 * pb.D * jv * jv])
-    alpha = _search_path(_sg(q_gauss), _sg(q_rows), _sg(it.Jaref), _sg(jv), gtol, snorm,
-                         ls_iterations)
-    p = _evaluate(q_gauss, q_rows, it.Jaref, jv, alpha)
-    step = p.alpha - p.d0 / p.d1
-    alpha = jnp.where(alpha == 0, 0.0, alpha + (step - _sg(step)))
-    return alpha, mv, jv
+    jaref_, jv_, q_gauss_, q_rows_ = _sg(it.Jaref), _sg(jv), _sg(q_gauss), _sg(q_rows)
 
+    def piece(alpha):  # the cost's coefficients on the piece holding alpha
+        active = (jaref_ + alpha * jv_) < 0
+        return jnp.sum(jnp.where(active[None], q_rows_, 0.0), axis=1)
 
-def _evaluate(q_gauss, q_rows, jaref, jv, alpha) -> _Point:
-    """MuJoCo's ``CGeval`` for inequality rows: cost and derivatives at ``alpha``."""
-    active = (jaref + alpha * jv) < 0
+    moving = jv_ != 0
+    brk = jnp.where(moving, -jaref_ / jnp.where(moving, jv_, 1.0), 0.0)
+    q_brk = q_gauss_[:, None] + jax.vmap(piece, out_axes=1)(brk)
+    slope = q_brk[1] + 2 * brk * q_brk[2]
+    lo = jnp.max(jnp.where(moving & (slope < 0), brk, -jnp.inf))
+    hi = jnp.min(jnp.where(moving & (slope >= 0), brk, jnp.inf))
+    inside = jnp.where(jnp.isfinite(lo) & jnp.isfinite(hi), 0.5 * (lo + hi),
+                       jnp.where(jnp.isfinite(lo), lo + 1,
+                                 jnp.where(jnp.isfinite(hi), hi - 1, 0.0)))
+    active = (jaref_ + inside * jv_) < 0
     q = q_gauss + jnp.sum(jnp.where(active[None], q_rows, 0.0), axis=1)
-    d1 = 2 * q[2]
-    return _Point(alpha=alpha, cost=alpha * alpha * q[2] + alpha * q[1] + q[0],
-                  d0=2 * alpha * q[2] + q[1], d1=jnp.where(d1 <= 0, _MINVAL, d1))
+    curvature = 2 * q[2]
+    alpha = jnp.clip(-q[1] / jnp.where(_sg(curvature) <= 0, _MINVAL, curvature), lo, hi)
+
+    def cost(alpha):
+        c = q_gauss_ + piece(alpha)
+        return alpha * alpha * c[2] + alpha * c[1] + c[0]
+
+    snorm = jnp.sqrt(jnp.sum(_sg(search) ** 2))
+    improves = cost(_sg(alpha)) < cost(jnp.zeros_like(snorm))
+    return jnp.where((snorm < _MINVAL) | ~improves, 0.0, alpha), mv, jv
 
 
-def _search_path(q_gauss, q_rows, jaref, jv, gtol, snorm, ls_iterations):
-    """C's line search path (``CGsearch``), one ``CGeval`` per loop step, as a state
-    machine over its phases (one-sided search, bracket start, bracketed search); at most
-    ``ls_iterations`` evaluations, as C. Not differentiated (see :func:`_line_search`).
-
-    A point is the array [alpha, cost, d0, d1]; the state holds C's p1, p2, p1next and
-    p2next as the rows of one (4, 4) array.
-    """
-    def evaluate(alpha):
-        p = _evaluate(q_gauss, q_rows, jaref, jv, alpha)
-        return jnp.stack([p.alpha, p.cost, p.d0, p.d1])
-
-    def newton(p):
-        return p[0] - p[2] / p[3]
-
-    p0 = evaluate(jnp.zeros((), q_rows.dtype))
-    p1 = evaluate(newton(p0))
-    p1 = jnp.where(p0[1] < p1[1], p0, p1)
-    direction = jnp.where(p1[2] < 0, 1.0, -1.0)
-    enter = (p1[2] * direction <= -gtol) & (2 < ls_iterations)
-    tiny = snorm < _MINVAL
-    finish0 = tiny | (jnp.abs(p1[2]) < gtol) | ~enter
-    state = (jnp.stack([p1, p1, p1, p1]), jnp.where(finish0, _DONE, _ONE_SIDED),
-             jnp.zeros((), bool), jnp.asarray(2), jnp.where(tiny, 0.0, p1[0]))
-
-    def choose(p1, p2):
-        return jnp.where((p1[1] <= p2[1]) & (p1[1] < p0[1]), p1[0],
-                         jnp.where((p2[1] <= p1[1]) & (p2[1] < p0[1]), p2[0], 0.0))
-
-    def update_bracket(p, cands):
-        moved = jnp.zeros((), bool)
-        for c in cands:
-            better = ((p[2] < 0) & (c[2] < 0) & (p[2] < c[2])) | \
-                     ((p[2] > 0) & (c[2] > 0) & (p[2] > c[2]))
-            p = jnp.where(better, c, p)
-            moved = moved | better
-        return p, moved
-
-    def body(state):
-        pts, phase, pending, lsiter, alpha = state
-        p1, p2, p1next, p2next = pts[0], pts[1], pts[2], pts[3]
-        a = jnp.stack([newton(p1), newton(p1), 0.5 * (p1[0] + p2[0]), newton(p1),
-                       newton(p2)])[jnp.minimum(phase, 4)]
-        pt = evaluate(a)
-        lsiter = lsiter + 1
-        more = lsiter < ls_iterations
-        no = jnp.zeros((), bool)
-        # one-sided search: p2 = p1, p1 = the Newton point
-        one_more = (pt[2] * direction <= -gtol) & more
-        one_done = (jnp.abs(pt[2]) < gtol) | (~one_more & ~more)
-        one_phase = jnp.where(one_done, _DONE, jnp.where(one_more, _ONE_SIDED,
-                                                         _BRACKET_START))
-        one = (jnp.stack([pt, p1, p1next, jnp.where(one_phase == _BRACKET_START, pt, p2next)]),
-               one_phase, no, pt[0])
-        # bracket start (p1next evaluated), then the loop head
-        start = (jnp.stack([p1, p2, pt, p2next]), jnp.where(more, _MID, _DONE), no,
-                 jnp.where(more, alpha, choose(p1, p2)))
-        # bracketed search: pmid evaluated
-        cands = (p1next, p2next, pt)
-        conv = jnp.stack([jnp.abs(c[2]) < gtol for c in cands])
-        best = jnp.argmin(jnp.where(conv, jnp.stack([c[1] for c in cands]), jnp.inf))
-        np1, b1 = update_bracket(p1, cands)
-        np2, b2 = update_bracket(p2, cands)
-        stop = conv.any() | (~b1 & ~b2)
-        mid = (jnp.stack([np1, np2, p1next, p2next]),
-               jnp.where(stop, _DONE, jnp.where(b1, _P1NEXT, _P2NEXT)), b1 & b2,
-               jnp.where(conv.any(), jnp.stack([c[0] for c in cands])[best], pt[0]))
-        # p1next, then p2next when both brackets moved, then the loop head
-        p1n_phase = jnp.where(pending, _P2NEXT, jnp.where(more, _MID, _DONE))
-        p1n = (jnp.stack([p1, p2, pt, p2next]), p1n_phase, no,
-               jnp.where(p1n_phase == _DONE, choose(p1, p2), alpha))
-        p2n = (jnp.stack([p1, p2, p1next, pt]), jnp.where(more, _MID, _DONE), no,
-               jnp.where(more, alpha, choose(p1, p2)))
-        branches = (one, start, mid, p1n, p2n)
-        i = jnp.minimum(phase, 4)
-        new = tuple(jnp.stack([br[k] for br in branches])[i] for k in range(4))
-        return (new[0], new[1], new[2], lsiter, new[3])
-
-    if ls_iterations > 2:
-        state = jax.lax.while_loop(lambda s: s[1] != _DONE, body, state)
-    return state[4]
-
-
-def _solve(pb: _Problem, qacc_warmstart, scale, opt, warmstart, iterations, ls_iterations):
+def _solve(pb: _Problem, qacc_warmstart, scale, opt, warmstart, iterations):
     """MuJoCo's warm start and Newton solver (``mj_solCGNewton``) for a fixed count."""
     qacc = pb.qacc_smooth
     if warmstart:
@@ -548,7 +517,7 @@ def _solve(pb: _Problem, qacc_warmstart, scale, opt, warmstart, iterations, ls_i
                   done=jnp.zeros((), bool))
 
     def body(it: _Iterate, _):
-        alpha, mv, jv = _line_search(pb, it, scale, opt, ls_iterations)
+        alpha, mv, jv = _line_search(pb, it)
         stop = it.done | (_sg(alpha) == 0)
         alpha = jnp.where(stop, 0.0, alpha)
         qacc = it.qacc + alpha * it.search
@@ -606,7 +575,7 @@ def step(plan: Plan, sys: mjx.Model, data: mjx.Data) -> mjx.Data:
         scale = 1 / (_sg(jnp.asarray(sys.stat.meaninertia, dtype)) * max(1, nv))
     warm = not (int(sys.opt.disableflags) & int(_DSBL.mjDSBL_WARMSTART))
     qacc, qfrc_constraint = _solve(pb, data.qacc_warmstart, scale, sys.opt, warm,
-                                   plan.iterations, plan.ls_iterations)
+                                   plan.iterations)
     out = tree_step.integrate(tree, sys, data, sm.mass_matrix, None,
                               sm.force + qfrc_constraint, qacc=qacc)
     return out.replace(qacc_warmstart=qacc, qfrc_constraint=qfrc_constraint)
