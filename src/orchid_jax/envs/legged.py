@@ -28,8 +28,10 @@ by up to 0.94 rad/s once a joint limit engaged; with 50, MuJoCo's default, writt
 they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` steps, each a
 ``lax.cond`` that does nothing once converged; under ``vmap`` a ``cond`` evaluates both
 branches, so a batch pays for all 50 (not measured apart; the step's rates are in
-benchmarks/RESULTS.md, "Legged systems"). The models have contacts, so ``Env.step`` takes
-``mjx.step`` (the lean step of ``physics/tree_step.py`` refuses contacts).
+benchmarks/RESULTS.md, "Legged systems"). ``Env.step`` takes ``mjx.step``: the lean step
+with limits and contacts (``physics/constraint_step.py``) steps these models exactly, and
+faster, with ``physics = "lean"`` on a subclass, but its differentiated window compiles
+longer (docs/design.md).
 
 Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
 ground (mujoco #1517), and they are exact only within the one-iteration solver above.

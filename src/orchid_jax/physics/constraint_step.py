@@ -40,6 +40,7 @@ the successor of ``tree_step.unsupported``. A model without rows steps exactly a
 from __future__ import annotations
 
 import copy
+import functools
 import dataclasses
 from typing import Optional
 
@@ -270,25 +271,50 @@ def _quat_mat(q):
     return tree_step._quat_to_mat(q)
 
 
-def _geom_frame(sm, geom_pos, geom_quat, body, g):
-    return (sm.xpos[body] + sm.xmat[body] @ geom_pos[g],
-            sm.xmat[body] @ _quat_mat(geom_quat[g]))
-
-
-def _point_jac(tree, cdof, com, body, points):
-    """(n, nv, 3) translational Jacobians of points moving with ``body`` (None: the world).
+def _point_jac(tree, cdof, com, bodies, points):
+    """(P, n, nv, 3) translational Jacobians of points moving with ``bodies``.
 
     Args:
       cdof: (nv, 6) motion axes at each tree's centre of mass.
-      com: per body, its tree's centre of mass.
-      points: (n, 3) world points (m).
+      com: (nbody, 3) per body, its tree's centre of mass.
+      bodies: (P,) the body each pair's points move with (none of them the world).
+      points: (P, n, 3) world points (m).
     """
-    if body == 0:
-        return None
-    moved = np.asarray([tree.subtree[j][body] for j in range(cdof.shape[0])])
-    off = points - com[tree.root[body]]
-    jac = cdof[None, :, 3:] + jnp.cross(cdof[None, :, :3], off[:, None, :])
-    return jac * moved[None, :, None].astype(jac.dtype)
+    moved = np.asarray([[tree.subtree[j][b] for j in range(cdof.shape[0])] for b in bodies])
+    off = points - com[np.asarray([tree.root[b] for b in bodies])][:, None]
+    jac = cdof[None, None, :, 3:] + jnp.cross(cdof[None, None, :, :3], off[:, :, None, :])
+    return jac * moved[:, None, :, None].astype(jac.dtype)
+
+
+def _pair_params(s1, s2, r1, r2, i1, i2, f1, f2):
+    """MuJoCo's contact parameters of a geom pair of equal priority (``mj_contactParam``):
+    solref, solimp and the sliding friction from the two geoms' solmix, solref, solimp and
+    friction."""
+    mix = jnp.where((s1 < _MINVAL) & (s2 < _MINVAL), 0.5,
+                    jnp.where(s1 < _MINVAL, 0.0,
+                              jnp.where(s2 < _MINVAL, 1.0, s1 / (s1 + s2))))
+    ref = jnp.where((r1[0] > 0) & (r2[0] > 0), mix * r1 + (1 - mix) * r2, jnp.minimum(r1, r2))
+    return ref, mix * i1 + (1 - mix) * i2, jnp.maximum(f1, f2)[0]
+
+
+def _collide_pair(kind, pos1, mat1, size1, pos2, mat2, size2, margin):
+    """(dist (n,), point (n, 3), frame (n, 3, 3), keep (n,)) of one geom pair's contacts."""
+    if kind == "plane-box":
+        return _plane_box(pos1, mat1, pos2, mat2, size2, margin)
+    if kind == "capsule-capsule":
+        return _capsule_capsule(pos1, mat1, size1, pos2, mat2, size2)
+    dist, point, frame = mi.collide(kind, pos1, mat1, size1, pos2, mat2, size2)
+    return dist, point, frame, jnp.ones(dist.shape, bool)
+
+
+def _groups(contacts, geom_body) -> list:
+    """The geom pairs grouped by what their rows' program depends on (collision kind,
+    condim, which of the two geoms is the world's), in their first pair's order."""
+    groups = {}
+    for g1, g2, kind, condim in contacts:
+        key = (kind, condim, int(geom_body[g1]) == 0, int(geom_body[g2]) == 0)
+        groups.setdefault(key, []).append((g1, g2))
+    return [(key, np.asarray(pairs)) for key, pairs in groups.items()]
 
 
 @struct.dataclass
@@ -310,9 +336,10 @@ def _cat_rows(parts):
 
 
 def _contact_rows(plan, sys, sm, dtype) -> list:
-    """The rows of every contact, one ``_Rows`` per geom pair."""
+    """The rows of every contact, one ``_Rows`` per group of alike geom pairs (each group
+    one vmapped program: pairs, then their contacts, then a contact's rows)."""
     f = lambda name: tree_step._field(getattr(sys, name), dtype)  # noqa: E731
-    geom_pos, geom_quat, geom_size = f("geom_pos"), f("geom_quat"), f("geom_size")
+    geom_size = f("geom_size")
     geom_body = np.asarray(sys.geom_bodyid)
     friction, solref, solimp = f("geom_friction"), f("geom_solref"), f("geom_solimp")
     solmix, gmargin = f("geom_solmix"), f("geom_margin")
@@ -320,56 +347,42 @@ def _contact_rows(plan, sys, sm, dtype) -> list:
     impratio = tree_step._field(sys.opt.impratio, dtype)
     tree = plan.tree
     cdof = jnp.stack([jnp.asarray(c, dtype) for c in sm.cdof])
-    frames = {}
+    xpos, xmat, com = jnp.stack(sm.xpos), jnp.stack(sm.xmat), jnp.stack(sm.com)
+    geom_xpos = xpos[geom_body] + jnp.einsum("gij,gj->gi", xmat[geom_body], f("geom_pos"))
+    geom_xmat = xmat[geom_body] @ jax.vmap(_quat_mat)(f("geom_quat"))
     out = []
-    for g1, g2, kind, condim in plan.contacts:
-        b1, b2 = int(geom_body[g1]), int(geom_body[g2])
-        for g, b in ((g1, b1), (g2, b2)):
-            if g not in frames:
-                frames[g] = _geom_frame(sm, geom_pos, geom_quat, b, g)
-        (pos1, mat1), (pos2, mat2) = frames[g1], frames[g2]
+    for (kind, condim, world1, world2), pairs in _groups(plan.contacts, geom_body):
+        g1, g2 = pairs[:, 0], pairs[:, 1]
+        b1, b2 = geom_body[g1], geom_body[g2]
         margin = gmargin[g1] + gmargin[g2]
-        if kind == "plane-box":
-            dist, point, frame, keep = _plane_box(pos1, mat1, pos2, mat2, geom_size[g2], margin)
-        elif kind == "capsule-capsule":
-            dist, point, frame, keep = _capsule_capsule(pos1, mat1, geom_size[g1], pos2, mat2,
-                                                        geom_size[g2])
-        else:
-            dist, point, frame = mi.collide(kind, pos1, mat1, geom_size[g1], pos2, mat2,
-                                            geom_size[g2])
-            keep = True
-        # MuJoCo's contact parameters of a geom pair of equal priority (mj_contactParam)
-        s1, s2 = solmix[g1], solmix[g2]
-        mix = jnp.where((s1 < _MINVAL) & (s2 < _MINVAL), 0.5,
-                        jnp.where(s1 < _MINVAL, 0.0,
-                                  jnp.where(s2 < _MINVAL, 1.0, s1 / (s1 + s2))))
-        r1, r2 = solref[g1], solref[g2]
-        ref = jnp.where((r1[0] > 0) & (r2[0] > 0), mix * r1 + (1 - mix) * r2,
-                        jnp.minimum(r1, r2))
-        imp = mix * solimp[g1] + (1 - mix) * solimp[g2]
-        mu = jnp.maximum(friction[g1], friction[g2])[0]
+        dist, point, frame, keep = jax.vmap(functools.partial(_collide_pair, kind))(
+            geom_xpos[g1], geom_xmat[g1], geom_size[g1], geom_xpos[g2], geom_xmat[g2],
+            geom_size[g2], margin)
+        ref, imp, mu = jax.vmap(_pair_params)(solmix[g1], solmix[g2], solref[g1], solref[g2],
+                                              solimp[g1], solimp[g2], friction[g1],
+                                              friction[g2])
         iw = body_iw[b1, 0] + body_iw[b2, 0]
-        jac1 = _point_jac(tree, cdof, sm.com, b1, point)
-        jac2 = _point_jac(tree, cdof, sm.com, b2, point)
-        jacp = jac2 if jac1 is None else (-jac1 if jac2 is None else jac2 - jac1)
-        jn = jnp.einsum("nij,nvj->niv", frame, jacp)  # (n, normal and tangents, nv)
-        dpos = dist - margin
+        jacp = 0.0 if world2 else _point_jac(tree, cdof, com, b2, point)
+        if not world1:
+            jacp = jacp - _point_jac(tree, cdof, com, b1, point)
+        jn = jnp.einsum("pnij,pnvj->pniv", frame, jacp)  # (P, n, normal and tangents, nv)
+        dpos = dist - margin[:, None]
         active = keep & (dpos < 0)
-        n = dist.shape[0]
+        npair, n = dist.shape
         if condim == 1:
-            jac, weight, per = jn[:, 0], iw, 1
+            jac, weight, per = jn[:, :, 0], iw, 1
         else:
             sign = np.asarray([1.0, -1.0, 1.0, -1.0], dtype)
-            jac = jn[:, :1] + (mu * sign)[None, :, None] * jn[:, [1, 1, 2, 2]]
-            jac, weight, per = jac.reshape(4 * n, -1), \
-                (iw + mu * mu * iw) * 2 * mu * mu / impratio, 4
-        rep = lambda x: jnp.repeat(x, per)  # noqa: E731
+            jac = jn[:, :, :1] + (mu[:, None] * sign)[:, None, :, None] * jn[:, :, [1, 1, 2, 2]]
+            weight, per = (iw + mu * mu * iw) * 2 * mu * mu / impratio, 4
+        rows = npair * n * per
+        rep = lambda x: jnp.repeat(x.reshape(-1), per)  # noqa: E731
+        by_pair = lambda x, k: jnp.repeat(x, n * per, axis=0).reshape((rows,) + k)  # noqa: E731
         act = rep(active)
-        out.append(_Rows(J=jnp.where(act[:, None], jac, 0.0),
+        out.append(_Rows(J=jnp.where(act[:, None], jac.reshape(rows, -1), 0.0),
                          pos_aref=jnp.where(act, rep(dpos), 0.0), pos=rep(dpos),
-                         solref=jnp.broadcast_to(ref, (n * per, 2)),
-                         solimp=jnp.broadcast_to(imp, (n * per, 5)),
-                         invweight=jnp.broadcast_to(weight, (n * per,))))
+                         solref=by_pair(ref, (2,)), solimp=by_pair(imp, (5,)),
+                         invweight=by_pair(weight, ())))
     return out
 
 
