@@ -100,7 +100,10 @@ def test_nonfinite_stops_with_update_and_quantity(tiny_run, tmp_path):
     carries it) into the non-finite stop."""
     proc = _cli(*TINY, "--lr-critic", "1e38", "--out", str(tmp_path))
     assert proc.returncode == 1, proc.stderr
-    assert "loaded 2 from the program cache" in proc.stdout, proc.stdout
+    # 2 of 3 on a first run (the initialisation's key holds the rates); 3 when a run of
+    # this test has cached its initialisation before
+    assert re.search(r"loaded (2 from|3 programs from) the program cache", proc.stdout), \
+        proc.stdout
     assert "non-finite" in proc.stderr and "update" in proc.stderr
     assert "Traceback" not in proc.stderr
     # one message, naming the steps and the design (a finite one: the design in use)
