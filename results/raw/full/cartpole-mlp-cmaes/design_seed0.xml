@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2016663551330566" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.5263748168945312" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.44108623266220093" mass="0.088217246532440188" diaginertia="0.0057211939992417356 0.0057211939992417356 8.8217246532528412e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.44108623266220093" size="0.02 0.44108623266220093" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.31875509023666382" mass="0.063751018047332769" diaginertia="0.002159325846868349 0.002159325846868349 6.3751018047396524e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.31875509023666382" size="0.02 0.31875509023666382" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

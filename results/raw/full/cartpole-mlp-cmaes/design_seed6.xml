@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0099735260009766" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0902726650238037" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.2644307017326355" mass="0.052886140346527104" diaginertia="0.0012328535084477684 0.0012328535084477684 5.2886140346579993e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.2644307017326355" size="0.02 0.2644307017326355" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.15735596418380737" mass="0.031471192836761475" diaginertia="0.00025989345148001193 0.00025989345148001193 3.1471192836792951e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.15735596418380737" size="0.02 0.15735596418380737" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

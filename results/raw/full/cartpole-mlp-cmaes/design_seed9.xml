@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.8493051528930664" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.91637253761291504" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.41828542947769165" mass="0.08365708589553833" diaginertia="0.0048790821031560287 0.0048790821031560287 8.3657085895621996e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.41828542947769165" size="0.02 0.41828542947769165" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.3340221643447876" mass="0.066804432868957528" diaginertia="0.0024846597662884517 0.0024846597662884517 6.6804432869024331e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.3340221643447876" size="0.02 0.3340221643447876" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

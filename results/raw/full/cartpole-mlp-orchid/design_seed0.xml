@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0130789279937744" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.99706435203552246" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.48142853379249573" mass="0.096285706758499151" diaginertia="0.0074388580387081647 0.0074388580387081647 9.6285706758595445e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.48142853379249573" size="0.02 0.48142853379249573" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47524401545524597" mass="0.095048803091049197" diaginertia="0.0071558544171939579 0.0071558544171939579 9.5048803091144253e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47524401545524597" size="0.02 0.47524401545524597" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98200011253356934" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0364129543304443" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.48609015345573425" mass="0.097218030691146859" diaginertia="0.0076570366367375436 0.0076570366367375436 9.7218030691244074e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.48609015345573425" size="0.02 0.48609015345573425" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.5065467357635498" mass="0.10130934715270996" diaginertia="0.0086649614507710495 0.0086649614507710495 1.0130934715281128e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.5065467357635498" size="0.02 0.5065467357635498" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

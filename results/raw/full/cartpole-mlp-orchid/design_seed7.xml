@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1258440017700195" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0264010429382324" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.4757550060749054" mass="0.095151001214981087" diaginertia="0.0071789605178113813 0.0071789605178113813 9.5151001215076235e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.4757550060749054" size="0.02 0.4757550060749054" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46861729025840759" mass="0.09372345805168153" diaginertia="0.0068606817378212151 0.0068606817378212151 9.3723458051775257e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46861729025840759" size="0.02 0.46861729025840759" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.79437780380249023" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.7024202346801758" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.60187184810638428" mass="0.12037436962127686" diaginertia="0.014534923718950925 0.014534923718950925 1.2037436962139725e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.60187184810638428" size="0.02 0.60187184810638428" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.16909116506576538" mass="0.033818233013153079" diaginertia="0.00032245805338700578 0.00032245805338700578 3.3818233013186896e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.16909116506576538" size="0.02 0.16909116506576538" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.29559040069580078" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.2441096305847168" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.67515075206756592" mass="0.13503015041351318" diaginertia="0.020516309489251476 0.020516309489251476 1.3503015041364822e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.67515075206756592" size="0.02 0.67515075206756592" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.66888141632080078" mass="0.13377628326416016" diaginertia="0.019950079640335714 0.019950079640335714 1.3377628326429395e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.66888141632080078" size="0.02 0.66888141632080078" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.49069023132324219" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.5440669059753418" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.77040684223175049" mass="0.15408136844635012" diaginertia="0.030482743558547763 0.030482743558547763 1.5408136844650421e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.77040684223175049" size="0.02 0.77040684223175049" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.79120314121246338" mass="0.15824062824249269" diaginertia="0.033018481604466479 0.033018481604466479 1.5824062824265093e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.79120314121246338" size="0.02 0.79120314121246338" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

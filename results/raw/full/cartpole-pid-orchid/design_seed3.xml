@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2524340152740479" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2524337768554688" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.507163405418396" mass="0.1014326810836792" diaginertia="0.0086966449115170267 0.0086966449115170267 1.0143268108378065e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.507163405418396" size="0.02 0.507163405418396" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50716376304626465" mass="0.10143275260925294" diaginertia="0.0086966633082141854 0.0086966633082141854 1.0143275260935436e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50716376304626465" size="0.02 0.50716376304626465" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

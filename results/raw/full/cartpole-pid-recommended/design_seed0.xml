@@ -10,8 +10,8 @@
       <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96474361419677734" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.27270781993865967" mass="0.054541563987731939" diaginertia="0.0013522688651194956 0.0013522688651194956 5.4541563987786482e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.27270781993865967" size="0.02 0.27270781993865967" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.27270793914794922" mass="0.054541587829589844" diaginertia="0.001352270638241458 0.001352270638241458 5.4541587829644385e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.27270793914794922" size="0.02 0.27270793914794922" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>
