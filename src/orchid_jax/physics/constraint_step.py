@@ -40,8 +40,8 @@ the successor of ``tree_step.unsupported``. A model without rows steps exactly a
 from __future__ import annotations
 
 import copy
-import functools
 import dataclasses
+import functools
 from typing import Optional
 
 import jax
