@@ -215,8 +215,8 @@ def test_legged_models_match_mj_step(name, iterations):
 @pytest.mark.slow
 def test_short_line_search_matches_mj_step():
     """ls_iterations=4 with one solver iteration (where MJX's line search leaves MuJoCo):
-    C's search converges within its 4 evaluations on this trajectory, at the lean step's
-    closed-form minimiser."""
+    C's search, cut at 4 evaluations, equals the lean step's closed-form minimiser along
+    this trajectory to 1e-8."""
     _check("hopper", 1, 300, ls_iterations=4)
 
 
