@@ -468,9 +468,10 @@ def _line_search(pb: _Problem, it: _Iterate):
     (``Jaref + alpha Jv < 0``). Its minimiser is found in closed form: the derivative at
     every row's breakpoint ``-Jaref / Jv`` brackets the piece on which it changes sign, and
     that piece's quadratic gives the step. MuJoCo's ``CGsearch`` reaches the same point by
-    Newton steps along the pieces and stops within ``tolerance * ls_tolerance`` of the
-    slope; the two differ only where C's search runs out of its ``ls_iterations``
-    evaluations first (docs/design.md, "The lean step"). The piece is chosen outside
+    Newton steps along the pieces and stops once the slope is within ``tolerance *
+    ls_tolerance``, so the two differ by less than that, except where C's search runs out
+    of its ``ls_iterations`` evaluations first (docs/design.md, "The lean step with limits
+    and contacts"). The piece is chosen outside
     differentiation; the step's derivative is that of the piece's minimiser.
 
     Returns (alpha, Mv, Jv).
