@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.59153181314468384" mass="0.35167717933654785" diaginertia="0.041018370300337115 0.041018370300337115 3.5167717933689954e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.59153181314468384" size="0.040000000000000001 0.59153181314468384" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.91111314296722412" mass="0.26854372024536133" diaginertia="0.074308166964925287 0.074308166964925287 2.6854372025308348e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.91111314296722412" size="0.040000000000000001 0.91111314296722412" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.31164920330047607" mass="0.47306084632873535" diaginertia="0.015315525162324763 0.015315525162324763 4.7306084632920843e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.31164920330047607" size="0.040000000000000001 0.31164920330047607" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.50657147169113159" mass="0.27647900581359863" diaginertia="0.023649517992069581 0.023649517992069581 2.7647900581387514e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.50657147169113159" size="0.040000000000000001 0.50657147169113159" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.38968521356582642" mass="0.51242446899414062" diaginertia="0.02593809897715426 0.02593809897715426 5.124244689946531e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.38968521356582642" size="0.040000000000000001 0.38968521356582642" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.36134231090545654" mass="0.48618412017822266" diaginertia="0.021160188584452917 0.021160188584452917 4.8618412017870891e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.36134231090545654" size="0.040000000000000001 0.36134231090545654" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.46886783838272095" mass="1.0285617113113403" diaginertia="0.07537205279011118 0.07537205279011118 1.0285617113123689e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.46886783838272095" size="0.040000000000000001 0.46886783838272095" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.50229203701019287" mass="0.97459745407104492" diaginertia="0.081962761167332532 0.081962761167332532 9.7459745407201965e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.50229203701019287" size="0.040000000000000001 0.50229203701019287" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.64068275690078735" mass="0.93533062934875488" diaginertia="0.12797612453927956 0.12797612453927956 9.3533062934969025e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.64068275690078735" size="0.040000000000000001 0.64068275690078735" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.5508994460105896" mass="1.0670068264007568" diaginertia="0.10794192409608126 0.10794192409608126 1.0670068264018239e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.5508994460105896" size="0.040000000000000001 0.5508994460105896" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

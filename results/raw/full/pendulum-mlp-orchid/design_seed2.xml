@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.47343796491622925" mass="0.99835824966430664" diaginertia="0.074591891277012656 0.074591891277012656 9.983582496653051e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.47343796491622925" size="0.040000000000000001 0.47343796491622925" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.54027307033538818" mass="0.95281374454498291" diaginertia="0.09270710647723987 0.09270710647723987 9.5281374454593581e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.54027307033538818" size="0.040000000000000001 0.54027307033538818" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.52765148878097534" mass="0.98629927635192871" diaginertia="0.091533807831459993 0.091533807831459993 9.8629927635291512e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.52765148878097534" size="0.040000000000000001 0.52765148878097534" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.50927889347076416" mass="0.92179524898529053" diaginertia="0.07969378832330265 0.07969378832330265 9.2179524898621245e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.50927889347076416" size="0.040000000000000001 0.50927889347076416" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

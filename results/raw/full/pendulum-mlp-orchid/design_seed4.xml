@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.521445631980896" mass="0.860848069190979" diaginertia="0.078023084029852141 0.078023084029852141 8.6084806919183991e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.521445631980896" size="0.040000000000000001 0.521445631980896" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.44468897581100464" mass="0.7970130443572998" diaginertia="0.052536070893908667 0.052536070893908667 7.9701304435809688e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.44468897581100464" size="0.040000000000000001 0.44468897581100464" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.47677910327911377" mass="1.0272573232650757" diaginertia="0.0778381806245141 0.0778381806245141 1.027257323266103e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.47677910327911377" size="0.040000000000000001 0.47677910327911377" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.47018617391586304" mass="1.0186327695846558" diaginertia="0.075064818390578103 0.075064818390578103 1.0186327695856744e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.47018617391586304" size="0.040000000000000001 0.47018617391586304" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

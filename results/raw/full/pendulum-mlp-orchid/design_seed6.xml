@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.53582984209060669" mass="0.96111702919006348" diaginertia="0.091983191719566967 0.091983191719566967 9.6111702919102461e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.53582984209060669" size="0.040000000000000001 0.53582984209060669" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.4953233003616333" mass="0.9142223596572876" diaginertia="0.074766689166995651 0.074766689166995651 9.1422235965820185e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.4953233003616333" size="0.040000000000000001 0.4953233003616333" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.49589651823043823" mass="0.84519362449645996" diaginertia="0.069281474021351916 0.069281474021351916 8.4519362449730525e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.49589651823043823" size="0.040000000000000001 0.49589651823043823" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.51763588190078735" mass="1.0310773849487305" diaginertia="0.092091294784693162 0.092091294784693162 1.0310773849497616e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.51763588190078735" size="0.040000000000000001 0.51763588190078735" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

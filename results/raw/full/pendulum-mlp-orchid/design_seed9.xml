@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.58771640062332153" mass="1.2335113286972046" diaginertia="0.14202238066630302 0.14202238066630302 1.2335113286984383e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.58771640062332153" size="0.040000000000000001 0.58771640062332153" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.52785247564315796" mass="1.0223305225372314" diaginertia="0.094949991513984019 0.094949991513984019 1.0223305225382538e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.52785247564315796" size="0.040000000000000001 0.52785247564315796" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.2292250394821167" mass="0.82670283317565918" diaginertia="0.01447978374705745 0.01447978374705745 8.2670283317648595e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.2292250394821167" size="0.040000000000000001 0.2292250394821167" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.16112995147705078" mass="0.83712506294250488" diaginertia="0.0072450957171922873 0.0072450957171922873 8.3712506294334204e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.16112995147705078" size="0.040000000000000001 0.16112995147705078" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.64974844455718994" mass="0.3300325870513916" diaginertia="0.046443506678595183 0.046443506678595183 3.3003258705172164e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.64974844455718994" size="0.040000000000000001 0.64974844455718994" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.26598125696182251" mass="0.86855006217956543" diaginertia="0.020482467360318488 0.020482467360318488 8.6855006218043405e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.26598125696182251" size="0.040000000000000001 0.26598125696182251" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

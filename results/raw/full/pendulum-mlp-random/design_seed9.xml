@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.26675987243652344" mass="0.64826750755310059" diaginertia="0.015377316405523381 0.015377316405523381 6.4826750755374893e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.26675987243652344" size="0.040000000000000001 0.26675987243652344" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.30619478225708008" mass="0.23188614845275879" diaginertia="0.0072469199907990219 0.0072469199907990219 2.318861484529907e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.30619478225708008" size="0.040000000000000001 0.30619478225708008" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

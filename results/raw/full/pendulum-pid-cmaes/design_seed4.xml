@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.57933896780014038" mass="0.21208310127258301" diaginertia="0.023727371403857802 0.023727371403857802 2.1208310127279512e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.57933896780014038" size="0.040000000000000001 0.57933896780014038" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.18898195028305054" mass="0.92979836463928223" diaginertia="0.011069393106688202 0.011069393106688202 9.2979836464021214e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.18898195028305054" size="0.040000000000000001 0.18898195028305054" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.67744606733322144" mass="1.9654316902160645" diaginertia="0.30066644676440912 0.30066644676440912 1.9654316902180299e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.67744606733322144" size="0.040000000000000001 0.67744606733322144" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.79121196269989014" mass="1.6675879955291748" diaginertia="0.3479778737466851 0.3479778737466851 1.6675879955308426e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.79121196269989014" size="0.040000000000000001 0.79121196269989014" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

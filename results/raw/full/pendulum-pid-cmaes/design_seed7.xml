@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.9096301794052124" mass="0.33687543869018555" diaginertia="0.092912895934071149 0.092912895934071149 3.3687543869987262e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.9096301794052124" size="0.040000000000000001 0.9096301794052124" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.68061667680740356" mass="1.4542423486709595" diaginertia="0.22455333303039321 0.22455333303039321 1.4542423486724138e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.68061667680740356" size="0.040000000000000001 0.68061667680740356" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.57117956876754761" mass="1.4984333515167236" diaginertia="0.16295245040354603 0.16295245040354603 1.4984333515182223e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.57117956876754761" size="0.040000000000000001 0.57117956876754761" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.60537272691726685" mass="1.8626307249069214" diaginertia="0.22753613793142888 0.22753613793142888 1.8626307249087842e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.60537272691726685" size="0.040000000000000001 0.60537272691726685" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

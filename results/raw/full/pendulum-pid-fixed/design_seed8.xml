@@ -6,7 +6,7 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.5" mass="1" diaginertia="0.083333333333333301 0.083333333333333301 1.0000000000010001e-06" quat="1 0 0 0" />
+      <inertial pos="0 0 0.5" mass="0.99999988079071045" diaginertia="0.083333323399225834 0.083333323399225834 9.9999988079171063e-07" quat="1 0 0 0" />
       <geom name="pole" type="capsule" pos="0 0 0.5" size="0.040000000000000001 0.5" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>

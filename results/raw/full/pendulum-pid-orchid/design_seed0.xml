@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.47886478900909424" mass="1.0360673666000366" diaginertia="0.07919409206585272 0.07919409206585272 1.0360673666010727e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.47886478900909424" size="0.040000000000000001 0.47886478900909424" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.39752209186553955" mass="0.91333281993865967" diaginertia="0.04810961308331848 0.04810961308331848 9.1333281993957304e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.39752209186553955" size="0.040000000000000001 0.39752209186553955" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.48083651065826416" mass="0.93193507194519043" diaginertia="0.071822329491598183 0.071822329491598183 9.3193507194612244e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.48083651065826416" size="0.040000000000000001 0.48083651065826416" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.42544817924499512" mass="1.0953034162521362" diaginertia="0.066085703800952036 0.066085703800952036 1.0953034162532315e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.42544817924499512" size="0.040000000000000001 0.42544817924499512" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

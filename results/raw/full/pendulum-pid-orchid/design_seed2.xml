@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.47259718179702759" mass="0.947440505027771" diaginertia="0.070536394869179134 0.070536394869179134 9.4744050502871854e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.47259718179702759" size="0.040000000000000001 0.47259718179702759" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.51012885570526123" mass="1.0025514364242554" diaginertia="0.086965117292209418 0.086965117292209418 1.0025514364252579e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.51012885570526123" size="0.040000000000000001 0.51012885570526123" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

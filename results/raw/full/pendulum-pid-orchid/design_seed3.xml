@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.51472759246826172" mass="1.0911341905593872" diaginertia="0.096363299551393333 0.096363299551393333 1.0911341905604785e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.51472759246826172" size="0.040000000000000001 0.51472759246826172" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.52312582731246948" mass="1.0557425022125244" diaginertia="0.096305003221457991 0.096305003221457991 1.0557425022135803e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.52312582731246948" size="0.040000000000000001 0.52312582731246948" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.49565780162811279" mass="1.0942533016204834" diaginertia="0.089610840229521357 0.089610840229521357 1.0942533016215777e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.49565780162811279" size="0.040000000000000001 0.49565780162811279" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.51248276233673096" mass="0.96164977550506592" diaginertia="0.084188753400006811 0.084188753400006811 9.6164977550602772e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.51248276233673096" size="0.040000000000000001 0.51248276233673096" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

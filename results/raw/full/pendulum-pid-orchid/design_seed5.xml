@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.48165732622146606" mass="1.0056369304656982" diaginertia="0.077767207118305939 0.077767207118305939 1.005636930466704e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.48165732622146606" size="0.040000000000000001 0.48165732622146606" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.41522324085235596" mass="1.1187448501586914" diaginertia="0.064294566840277678 0.064294566840277678 1.1187448501598102e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.41522324085235596" size="0.040000000000000001 0.41522324085235596" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

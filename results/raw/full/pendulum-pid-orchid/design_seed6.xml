@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.5137438178062439" mass="1.1515316963195801" diaginertia="0.10130892846051516 0.10130892846051516 1.1515316963207317e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.5137438178062439" size="0.040000000000000001 0.5137438178062439" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.6003689169883728" mass="1.1493773460388184" diaginertia="0.13809468971859237 0.13809468971859237 1.1493773460399678e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.6003689169883728" size="0.040000000000000001 0.6003689169883728" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.50009369850158691" mass="1.0908408164978027" diaginertia="0.090937474412681948 0.090937474412681948 1.0908408164988938e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.50009369850158691" size="0.040000000000000001 0.50009369850158691" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.52657830715179443" mass="0.96705281734466553" diaginertia="0.089382935047669143 0.089382935047669143 9.6705281734563272e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.52657830715179443" size="0.040000000000000001 0.52657830715179443" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.47272187471389771" mass="0.8695075511932373" diaginertia="0.064768495834424206 0.064768495834424206 8.6950755119410688e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.47272187471389771" size="0.040000000000000001 0.47272187471389771" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.3926619291305542" mass="1.0439164638519287" diaginertia="0.053651726678364556 0.053651726678364556 1.0439164638529727e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.3926619291305542" size="0.040000000000000001 0.3926619291305542" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.42662346363067627" mass="1.0018743276596069" diaginertia="0.060783043426774923 0.060783043426774923 1.0018743276606089e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.42662346363067627" size="0.040000000000000001 0.42662346363067627" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.47288644313812256" mass="0.99003779888153076" diaginertia="0.073797993854150687 0.073797993854150687 9.9003779888252082e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.47288644313812256" size="0.040000000000000001 0.47288644313812256" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.15618962049484253" mass="0.89779531955718994" diaginertia="0.0073010364873224006 0.0073010364873224006 8.9779531955808785e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.15618962049484253" size="0.040000000000000001 0.15618962049484253" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.26737403869628906" mass="0.2820274829864502" diaginertia="0.0067207099968248901 0.0067207099968248901 2.8202748298673225e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.26737403869628906" size="0.040000000000000001 0.26737403869628906" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.45644038915634155" mass="0.3052670955657959" diaginertia="0.021199586739679272 0.021199586739679272 3.0526709556610121e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.45644038915634155" size="0.040000000000000001 0.45644038915634155" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.9873613715171814" mass="2.4571125507354736" diaginertia="0.79846176179704909 0.79846176179704909 2.4571125508061295e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.9873613715171814" size="0.040000000000000001 0.9873613715171814" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.3874589204788208" mass="0.61803841590881348" diaginertia="0.030927675344584103 0.030927675344584103 6.180384159094316e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.3874589204788208" size="0.040000000000000001 0.3874589204788208" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.7955930233001709" mass="0.94598019123077393" diaginertia="0.1995910869161103 0.1995910869161103 9.4598019123172001e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.7955930233001709" size="0.040000000000000001 0.7955930233001709" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.69741928577423096" mass="0.53480935096740723" diaginertia="0.086709039718950998 0.086709039718950998 5.3480935096794212e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.69741928577423096" size="0.040000000000000001 0.69741928577423096" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.63894385099411011" mass="0.36485433578491211" diaginertia="0.049650386863543575 0.049650386863543575 3.6485433578527698e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.63894385099411011" size="0.040000000000000001 0.63894385099411011" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.3543437123298645" mass="0.39078426361083984" diaginertia="0.016355651806455814 0.016355651806455814 3.9078426361123064e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.3543437123298645" size="0.040000000000000001 0.3543437123298645" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.35369771718978882" mass="0.38977742195129395" diaginertia="0.016254085475075487 0.016254085475075487 3.8977742195168376e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.35369771718978882" size="0.040000000000000001 0.35369771718978882" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

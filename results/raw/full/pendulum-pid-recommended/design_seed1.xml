@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.36401581764221191" mass="0.37775897979736328" diaginertia="0.01668539005714683 0.01668539005714683 3.777589797977411e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.36401581764221191" size="0.040000000000000001 0.36401581764221191" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.36402487754821777" mass="0.37862563133239746" diaginertia="0.016724502005435102 0.016724502005435102 3.7862563133277614e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.36402487754821777" size="0.040000000000000001 0.36402487754821777" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.31210863590240479" mass="0.44758129119873047" diaginertia="0.014533369755485427 0.014533369755485427 4.4758129119917806e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.31210863590240479" size="0.040000000000000001 0.31210863590240479" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.31175172328948975" mass="0.44754409790039062" diaginertia="0.014498944990110136 0.014498944990110136 4.4754409790083821e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.31175172328948975" size="0.040000000000000001 0.31175172328948975" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.37864160537719727" mass="0.35872602462768555" diaginertia="0.017143529285022514 0.017143529285022514 3.5872602462804429e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.37864160537719727" size="0.040000000000000001 0.37864160537719727" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.37847471237182617" mass="0.35860228538513184" diaginertia="0.017122511853324064 0.017122511853324064 3.5860228538549049e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.37847471237182617" size="0.040000000000000001 0.37847471237182617" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.37429088354110718" mass="0.36238980293273926" diaginertia="0.016922918268999321 0.016922918268999321 3.6238980293310169e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.37429088354110718" size="0.040000000000000001 0.37429088354110718" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.37324726581573486" mass="0.36297059059143066" diaginertia="0.016855650736558779 0.016855650736558779 3.6297059059179365e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.37324726581573486" size="0.040000000000000001 0.37324726581573486" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

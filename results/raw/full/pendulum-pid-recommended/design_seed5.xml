@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.37602150440216064" mass="0.36513352394104004" diaginertia="0.017209086625085666 0.017209086625085666 3.6513352394140519e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.37602150440216064" size="0.040000000000000001 0.37602150440216064" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.37415778636932373" mass="0.36684417724609375" diaginertia="0.017118747963994919 0.017118747963994919 3.6684417724646063e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.37415778636932373" size="0.040000000000000001 0.37415778636932373" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

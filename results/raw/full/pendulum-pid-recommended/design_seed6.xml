@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.35230159759521484" mass="0.38217711448669434" diaginertia="0.015811580753143754 0.015811580753143754 3.8217711448707657e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.35230159759521484" size="0.040000000000000001 0.35230159759521484" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.35258352756500244" mass="0.38191485404968262" diaginertia="0.015826029349367603 0.015826029349367603 3.8191485405006456e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.35258352756500244" size="0.040000000000000001 0.35258352756500244" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.36129200458526611" mass="0.37590551376342773" diaginertia="0.016355978370715629 0.016355978370715629 3.7590551376380366e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.36129200458526611" size="0.040000000000000001 0.36129200458526611" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.36144280433654785" mass="0.37574338912963867" diaginertia="0.016362574639467033 0.016362574639467033 3.7574338913001444e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.36144280433654785" size="0.040000000000000001 0.36144280433654785" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

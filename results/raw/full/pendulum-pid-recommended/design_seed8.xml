@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.34063971042633057" mass="0.40862536430358887" diaginertia="0.015805113693025265 0.015805113693025265 4.0862536430399752e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.34063971042633057" size="0.040000000000000001 0.34063971042633057" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.34558761119842529" mass="0.40350079536437988" diaginertia="0.016063579231582439 0.016063579231582439 4.0350079536478343e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.34558761119842529" size="0.040000000000000001 0.34558761119842529" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

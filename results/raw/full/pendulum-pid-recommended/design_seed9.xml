@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.37002754211425781" mass="0.37091803550720215" diaginertia="0.016928830247812603 0.016928830247812603 3.7091803550757312e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.37002754211425781" size="0.040000000000000001 0.37002754211425781" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.37030255794525146" mass="0.36990714073181152" diaginertia="0.016907797174905096 0.016907797174905096 3.6990714073218148e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.37030255794525146" size="0.040000000000000001 0.37030255794525146" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>
