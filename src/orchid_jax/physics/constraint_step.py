@@ -162,8 +162,8 @@ class Plan:
     Attributes:
       tree: the contact-free tree step's structure.
       limits: per limited joint, (joint id, dof).
-      contacts: per colliding pair, (plane geom, geom, kind, condim) with kind "sphere",
-        "capsule" or "box".
+      contacts: per colliding pair, (geom1, geom2, kind, condim), geom1 of the lower type,
+        kind the pair's collision function ("plane-capsule", "capsule-capsule", ...).
       islands: MuJoCo scales the solver's tolerances by the island's inertia (trace of M)
         rather than ``meaninertia * nv``.
       iterations: the solver's iteration limit.
@@ -487,26 +487,25 @@ def _line_search(pb: _Problem, it: _Iterate):
                         0.5 * pb.D * jv * jv])
     jaref_, jv_, q_gauss_, q_rows_ = _sg(it.Jaref), _sg(jv), _sg(q_gauss), _sg(q_rows)
 
-    def piece(alpha):  # the cost's coefficients on the piece holding alpha
+    def piece(rows, alpha):  # the active rows' coefficients on the piece holding alpha
         active = (jaref_ + alpha * jv_) < 0
-        return jnp.sum(jnp.where(active[None], q_rows_, 0.0), axis=1)
+        return jnp.sum(jnp.where(active[None], rows, 0.0), axis=1)
 
     moving = jv_ != 0
     brk = jnp.where(moving, -jaref_ / jnp.where(moving, jv_, 1.0), 0.0)
-    q_brk = q_gauss_[:, None] + jax.vmap(piece, out_axes=1)(brk)
+    q_brk = q_gauss_[:, None] + jax.vmap(lambda a: piece(q_rows_, a), out_axes=1)(brk)
     slope = q_brk[1] + 2 * brk * q_brk[2]
     lo = jnp.max(jnp.where(moving & (slope < 0), brk, -jnp.inf))
     hi = jnp.min(jnp.where(moving & (slope >= 0), brk, jnp.inf))
     inside = jnp.where(jnp.isfinite(lo) & jnp.isfinite(hi), 0.5 * (lo + hi),
                        jnp.where(jnp.isfinite(lo), lo + 1,
                                  jnp.where(jnp.isfinite(hi), hi - 1, 0.0)))
-    active = (jaref_ + inside * jv_) < 0
-    q = q_gauss + jnp.sum(jnp.where(active[None], q_rows, 0.0), axis=1)
+    q = q_gauss + piece(q_rows, inside)
     curvature = 2 * q[2]
     alpha = jnp.clip(-q[1] / jnp.where(_sg(curvature) <= 0, _MINVAL, curvature), lo, hi)
 
     def cost(alpha):
-        c = q_gauss_ + piece(alpha)
+        c = q_gauss_ + piece(q_rows_, alpha)
         return alpha * alpha * c[2] + alpha * c[1] + c[0]
 
     snorm = jnp.sqrt(jnp.sum(_sg(search) ** 2))
