@@ -47,8 +47,11 @@ def model(name: str, iterations: int) -> mujoco.MjModel:
     return m
 
 
-def programs(m: mujoco.MjModel, physics: str, substeps: int):
-    """(forward, forward+backward) of f(mass[N, nbody], qvel0[N, nv], actions[N, T, nu])."""
+def programs(m: mujoco.MjModel, physics: str, substeps: int, env_loop: bool = False):
+    """(forward, forward+backward) of f(mass[N, nbody], qvel0[N, nv], actions[N, T, nu]).
+
+    ``env_loop``: the substeps as the legged envs run them (a ``fori_loop`` of
+    ``jax.checkpoint``-ed steps), not unrolled."""
     sys0 = mjx.put_model(m)
     plan = constraint_step.Plan.of(m)
     advance = (lambda s, d: mjx.step(s, d)) if physics == "mjx" else \
@@ -60,8 +63,12 @@ def programs(m: mujoco.MjModel, physics: str, substeps: int):
 
         def control(d, a):
             d = d.replace(ctrl=a)
-            for _ in range(substeps):
-                d = advance(sys, d)
+            if env_loop:
+                one = jax.checkpoint(lambda d: advance(sys, d))
+                d = jax.lax.fori_loop(0, substeps, lambda _, d: one(d), d)
+            else:
+                for _ in range(substeps):
+                    d = advance(sys, d)
             return d, jnp.concatenate([d.qpos, d.qvel])
 
         return jax.lax.scan(control, data, actions)[1]
@@ -107,6 +114,9 @@ def main(argv=None):
     p.add_argument("--iterations", type=int, default=1)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--physics", nargs="+", default=["mjx", "lean"], choices=["mjx", "lean"])
+    p.add_argument("--env-loop", action="store_true",
+                   help="substeps as the legged envs run them: a fori_loop of "
+                        "jax.checkpoint-ed physics steps (default: unrolled, no checkpoint)")
     p.add_argument("--json", type=pathlib.Path)
     a = p.parse_args(argv)
     results = []
@@ -115,7 +125,7 @@ def main(argv=None):
         args = inputs(m, a.n, a.steps)
         row = {"model": name}
         for physics in a.physics:
-            fwd, grad = programs(m, physics, a.substeps)
+            fwd, grad = programs(m, physics, a.substeps, a.env_loop)
             for prog, f in (("forward", fwd), ("fwd+bwd", grad)):
                 r = measure(f, args, a.repeats)
                 row[f"{physics} {prog}"] = r

@@ -15,7 +15,9 @@ legged systems, in float64 (x64 for this module only).
   kinematics of the compiled models, not our code); our reset puts the lowest point at the
   default's clearance at every design; the numbers behind the bounds' reasons hold.
 - ``-m slow``: ``env.step`` (MJX, frame skip in a ``fori_loop``) follows MuJoCo C on
-  ``to_mjcf(v)`` at random designs, from the data ``env.reset`` builds.
+  ``to_mjcf(v)`` at random designs, from the data ``env.reset`` builds; its reverse-mode
+  design gradient (the frame skip's steps rematerialised), with ``mjx.step`` and with the
+  lean step, equals central differences of MuJoCo C.
 
 Tolerances. The trajectory comparisons need identical models: contact makes these robots
 chaotic (last-bit differences in the masses grew to 1e-3 in qpos within 40 half-cheetah
@@ -412,6 +414,50 @@ def test_mjx_step_follows_mj_step(name):
         assert early >= 15, "chaos leaves the comparison without power"
         assert np.abs(c[:, :m.nq] - q0).max() > 0.1, "the robot barely moved"
     assert contacts and limits, "no contact or no joint limit engaged: a weak test"
+
+
+@pytest.mark.slow  # compiles a differentiated rollout of a contact model (a minute or two)
+@pytest.mark.parametrize("physics", ["mjx", "lean"])
+def test_design_gradient_through_the_frame_skip_matches_central_differences(physics):
+    """``jax.grad`` through ``env.step`` (its ``frame_skip`` physics steps each
+    rematerialised in reverse mode, envs/legged.py) w.r.t. the three leg lengths, against
+    central differences of MuJoCo C on its compile of ``to_mjcf(v)``, from the same state,
+    with contacts and joint limits engaged."""
+    env = orchid_jax.make("hopper")
+    env.physics = physics
+    steps = 20
+    v0 = env.design_space.default + 0.3 * (env.design_space.upper - env.design_space.default)
+    actions = _actions(steps, env.action_size, seed=3)
+    start = jax.jit(lambda v: env.reset(env.system(v), jax.random.PRNGKey(1)).data)(
+        jnp.asarray(v0))
+    q0, u0 = np.array(start.qpos, copy=True), np.array(start.qvel, copy=True)
+    m = env.model.mj_model
+    w = np.random.default_rng(5).normal(size=m.nq + m.nv)
+
+    def ours(v):
+        sys = env.step_system(v)
+        state = env.reset(sys, jax.random.PRNGKey(1), forward=False)
+        state = state.replace(data=state.data.replace(qpos=jnp.asarray(q0),
+                                                      qvel=jnp.asarray(u0)))
+        state = jax.lax.scan(lambda s, a: (env.step(sys, s, a), None), state,
+                             jnp.asarray(actions))[0]
+        return jnp.dot(jnp.concatenate([state.data.qpos, state.data.qvel]), w)
+
+    def theirs(v):
+        c = _c_rollout(mujoco.MjModel.from_xml_string(env.to_mjcf(v)), q0, u0, actions,
+                       env.frame_skip)
+        return float(np.dot(c[0][-1], w)), c[1], c[2]
+
+    value, contacts, limits = theirs(v0)
+    assert contacts and limits, "no contact or no joint limit engaged: a weak test"
+    np.testing.assert_allclose(float(jax.jit(ours)(jnp.asarray(v0))), value, rtol=1e-8)
+    grad = np.asarray(jax.jit(jax.grad(ours))(jnp.asarray(v0)))
+    eps = 1e-6
+    for i in range(v0.size):
+        e = np.zeros_like(v0)
+        e[i] = eps
+        fd = (theirs(v0 + e)[0] - theirs(v0 - e)[0]) / (2 * eps)
+        np.testing.assert_allclose(grad[i], fd, rtol=1e-4, atol=1e-6 * max(1.0, abs(fd)))
 
 
 def _holding_ratio(m, joint):

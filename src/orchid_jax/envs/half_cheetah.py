@@ -64,6 +64,7 @@ _REASON = ("below 0.10 m (its capsule's diameter) the segment is a ball; above 0
 
 class HalfCheetah(Legged):
     name = "half_cheetah"
+    physics = "lean"
     xml_file = "half_cheetah.xml"
     episode_length = 1000
     frame_skip = 5

@@ -70,6 +70,7 @@ OBS_VEL_CLIP = 10.0
 
 class Hopper(Legged):
     name = "hopper"
+    physics = "lean"
     xml_file = "hopper.xml"
     episode_length = 1000
     frame_skip = 4

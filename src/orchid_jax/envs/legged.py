@@ -28,10 +28,12 @@ by up to 0.94 rad/s once a joint limit engaged; with 50, MuJoCo's default, writt
 they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` steps, each a
 ``lax.cond`` that does nothing once converged; under ``vmap`` a ``cond`` evaluates both
 branches, so a batch pays for all 50 (not measured apart; the step's rates are in
-benchmarks/RESULTS.md, "Legged systems"). ``Env.step`` takes ``mjx.step``: the lean step
-with limits and contacts (``physics/constraint_step.py``) steps these models exactly, and
-faster, with ``physics = "lean"`` on a subclass, but its differentiated window compiles
-longer (docs/design.md).
+benchmarks/RESULTS.md, "Legged systems"). ``hopper`` and ``half_cheetah`` set ``physics = "lean"``: the lean step with limits and contacts
+(``physics/constraint_step.py``) steps these models as MuJoCo C does, and with the frame skip's
+physics steps rematerialised in reverse mode (``jax.checkpoint`` per step, below) their
+differentiated window compiles in 0.8-0.9 of ``mjx.step``'s time and runs 1.6-1.8x faster
+(forward 2.2-2.5x; benchmarks/RESULTS.md, "Checkpointed physics steps"). A subclass for a
+model the lean step refuses sets ``physics = "mjx"`` (or ``"auto"``).
 
 Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
 ground (mujoco #1517), and they are exact only within the one-iteration solver above.
@@ -178,5 +180,8 @@ class Legged(Env):
         return self.outcome(prev.data, data, action)
 
     def _advance(self, sys, data, action):
-        one = super()._advance
-        return jax.lax.fori_loop(0, self.frame_skip, lambda _, d: one(sys, d, action), data)
+        # Each physics step is rematerialised in reverse mode: the loop saves its input data
+        # and recomputes the rest, instead of stacking each of the step's ~1,000
+        # intermediates per step (benchmarks/RESULTS.md, "Checkpointed physics steps").
+        one = jax.checkpoint(lambda d: super(Legged, self)._advance(sys, d, action))
+        return jax.lax.fori_loop(0, self.frame_skip, lambda _, d: one(d), data)
