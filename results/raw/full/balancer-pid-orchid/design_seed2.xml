@@ -10,9 +10,9 @@
       <geom name="wheels" type="cylinder" size="0.035 0.06" quat="0.7071067811865476 0.7071067811865476 0 0" mass="0.06" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1" />
       <body name="chassis" pos="0 0 0">
         <joint name="pitch" type="hinge" axis="0 1 0" />
-        <geom name="chassis" type="box" size="0.04 0.05 0.03" mass="0.2397625744342804" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+        <geom name="chassis" type="box" size="0.04 0.05 0.03" mass="0.24651551246643069" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
         <body name="upright" pos="0 0 0.03">
-          <geom name="upright" type="cylinder" pos="0 0 0.16302379965782166" size="0.0080000000000000002 0.16302379965782168" mass="0.069867342710494995" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+          <geom name="upright" type="cylinder" pos="0 0 0.16306541860103607" size="0.0080000000000000002 0.1630654186010361" mass="0.069885179400444017" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
         </body>
       </body>
     </body>

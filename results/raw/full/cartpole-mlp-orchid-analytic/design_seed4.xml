@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4359467029571533" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4311480522155762" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.63294112682342529" mass="0.12658822536468506" diaginertia="0.016903976951569238 0.016903976951569238 1.2658822536481165e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.63294112682342529" size="0.02 0.63294112682342529" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.62214875221252441" mass="0.12442975044250489" diaginertia="0.01605396148030724 0.01605396148030724 1.2442975044262932e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.62214875221252441" size="0.02 0.62214875221252441" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4536235332489014" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4430549144744873" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.81228327751159668" mass="0.16245665550231936" diaginertia="0.035728525524200132 0.035728525524200132 1.6245665550248183e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.81228327751159668" size="0.02 0.81228327751159668" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.79926443099975586" mass="0.15985288619995119" diaginertia="0.034038023953058515 0.034038023953058515 1.5985288620011106e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.79926443099975586" size="0.02 0.79926443099975586" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4422011375427246" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4199974536895752" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.61573410034179688" mass="0.12314682006835938" diaginertia="0.015562504296596946 0.015562504296596946 1.2314682006848253e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.61573410034179688" size="0.02 0.61573410034179688" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.60743629932403564" mass="0.12148725986480713" diaginertia="0.014941787703175623 0.014941787703175623 1.2148725986492862e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.60743629932403564" size="0.02 0.60743629932403564" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

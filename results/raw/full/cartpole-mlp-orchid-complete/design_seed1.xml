@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4995434284210205" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1189255714416504" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51601517200469971" mass="0.10320303440093995" diaginertia="0.0091599807655234067 0.0091599807655234067 1.0320303440104316e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51601517200469971" size="0.02 0.51601517200469971" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.49671617150306702" mass="0.099343234300613412" diaginertia="0.0081702244037930843 0.0081702244037930843 9.9343234300712757e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.49671617150306702" size="0.02 0.49671617150306702" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4303617477416992" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.3708779811859131" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.5135807991027832" mass="0.10271615982055665" diaginertia="0.0090309558084428077 0.0090309558084428077 1.0271615982065936e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.5135807991027832" size="0.02 0.5135807991027832" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.51797747611999512" mass="0.10359549522399902" diaginertia="0.0092648755290451086 0.0092648755290451086 1.0359549522410264e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.51797747611999512" size="0.02 0.51797747611999512" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.3774161338806152" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1222074031829834" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.13152098655700684" mass="0.026304197311401368" diaginertia="0.00015179040511632336 0.00015179040511632336 2.6304197311427672e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.13152098655700684" size="0.02 0.13152098655700684" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45427769422531128" mass="0.090855538845062256" diaginertia="0.0062499779984131884 0.0062499779984131884 9.0855538845153116e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45427769422531128" size="0.02 0.45427769422531128" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

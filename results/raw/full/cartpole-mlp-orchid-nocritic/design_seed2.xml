@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0166218280792236" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0931930541992188" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.46382877230644226" mass="0.092765754461288458" diaginertia="0.006652517407900997 0.006652517407900997 9.2765754461381224e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.46382877230644226" size="0.02 0.46382877230644226" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50528800487518311" mass="0.10105760097503663" diaginertia="0.0086005289901664086 0.0086005289901664086 1.0105760097513769e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50528800487518311" size="0.02 0.50528800487518311" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

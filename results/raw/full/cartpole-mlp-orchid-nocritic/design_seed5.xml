@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.9800572395324707" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96951007843017578" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.4704194962978363" mass="0.094083899259567269" diaginertia="0.0069401372410474223 0.0069401372410474223 9.4083899259661353e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.4704194962978363" size="0.02 0.4704194962978363" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47420570254325867" mass="0.094841140508651736" diaginertia="0.007109056561994077 0.007109056561994077 9.4841140508746586e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47420570254325867" size="0.02 0.47420570254325867" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0352950096130371" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0694615840911865" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47767326235771179" mass="0.095534652471542358" diaginertia="0.007266144512758867 0.007266144512758867 9.5534652471637894e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47767326235771179" size="0.02 0.47767326235771179" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.5003281831741333" mass="0.10006563663482666" diaginertia="0.0083497526078033062 0.0083497526078033062 1.0006563663492674e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.5003281831741333" size="0.02 0.5003281831741333" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.44959831237792969" mass="0.8906937837600708" diaginertia="0.060014629368389819 0.060014629368389819 8.9069378376096159e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.44959831237792969" size="0.040000000000000001 0.44959831237792969" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.43024551868438721" mass="0.92938530445098877" diaginertia="0.057346665569723586 0.057346665569723586 9.2938530445191823e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.43024551868438721" size="0.040000000000000001 0.43024551868438721" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

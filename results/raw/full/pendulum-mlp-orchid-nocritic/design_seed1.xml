@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.53165870904922485" mass="0.84576582908630371" diaginertia="0.07968827827272662 0.07968827827272662 8.4576582908714957e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.53165870904922485" size="0.040000000000000001 0.53165870904922485" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.53626704216003418" mass="1.0416346788406372" diaginertia="0.099851834670635783 0.099851834670635783 1.041634678841679e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.53626704216003418" size="0.040000000000000001 0.53626704216003418" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.47685706615447998" mass="0.94478106498718262" diaginertia="0.07161213636510684 0.07161213636510684 9.4478106498812753e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.47685706615447998" size="0.040000000000000001 0.47685706615447998" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.52494907379150391" mass="0.95270705223083496" diaginertia="0.087512931307670169 0.087512931307670169 9.5270705223178777e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.52494907379150391" size="0.040000000000000001 0.52494907379150391" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

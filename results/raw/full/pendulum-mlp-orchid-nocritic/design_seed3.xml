@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.50313431024551392" mass="0.8612743616104126" diaginertia="0.072675512094813738 0.072675512094813738 8.612743616112739e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.50313431024551392" size="0.040000000000000001 0.50313431024551392" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.47950077056884766" mass="0.93370938301086426" diaginertia="0.071559832415301783 0.071559832415301783 9.33709383011798e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.47950077056884766" size="0.040000000000000001 0.47950077056884766" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.5197640061378479" mass="0.95100939273834229" diaginertia="0.085639822694328543 0.085639822694328543 9.5100939273929338e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.5197640061378479" size="0.040000000000000001 0.5197640061378479" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.44665360450744629" mass="0.85558605194091797" diaginertia="0.056896399849848532 0.056896399849848532 8.555860519417736e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.44665360450744629" size="0.040000000000000001 0.44665360450744629" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.4706079363822937" mass="0.79740571975708008" diaginertia="0.058867680109193396 0.058867680109193396 7.9740571975787752e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.4706079363822937" size="0.040000000000000001 0.4706079363822937" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.46667295694351196" mass="0.98477506637573242" diaginertia="0.071489365833667912 0.071489365833667912 9.8477506637671732e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.46667295694351196" size="0.040000000000000001 0.46667295694351196" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.53927522897720337" mass="1.0069035291671753" diaginertia="0.097608398322152151 0.097608398322152151 1.0069035291681822e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.53927522897720337" size="0.040000000000000001 0.53927522897720337" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.51983630657196045" mass="0.9179847240447998" diaginertia="0.082688901255594027 0.082688901255594027 9.1798472404571786e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.51983630657196045" size="0.040000000000000001 0.51983630657196045" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

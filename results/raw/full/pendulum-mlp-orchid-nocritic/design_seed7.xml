@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.45497304201126099" mass="0.71173214912414551" diaginertia="0.049109690755116536 0.049109690755116536 7.1173214912485726e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.45497304201126099" size="0.040000000000000001 0.45497304201126099" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.56866210699081421" mass="1.0024769306182861" diaginertia="0.10805904398632325 0.10805904398632325 1.0024769306192888e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.56866210699081421" size="0.040000000000000001 0.56866210699081421" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.52299851179122925" mass="0.95507895946502686" diaginertia="0.087080057047642323 0.087080057047642323 9.5507895946598203e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.52299851179122925" size="0.040000000000000001 0.52299851179122925" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.52204835414886475" mass="1.0018144845962524" diaginertia="0.091009619413531653 0.091009619413531653 1.0018144845972543e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.52204835414886475" size="0.040000000000000001 0.52204835414886475" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

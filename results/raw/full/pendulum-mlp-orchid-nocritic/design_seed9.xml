@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.52403098344802856" mass="1.0579465627670288" diaginertia="0.096840310814510042 0.096840310814510042 1.0579465627680869e-06" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.52403098344802856" size="0.040000000000000001 0.52403098344802856" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.52270156145095825" mass="1.0646222829818726" diaginertia="0.096957558436951877 0.096957558436951877 1.0646222829829374e-06" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.52270156145095825" size="0.040000000000000001 0.52270156145095825" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>
