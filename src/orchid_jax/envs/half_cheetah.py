@@ -44,8 +44,7 @@ shin 0.3065, foot 0.1955 m; front thigh 0.2719, shin 0.217, foot 0.1532 m.
 - Not designed: the gears, for the hopper's reason (the control cost is on the action).
 
 Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are conservative ones
-copied from the contact-free systems, not tuned (the tuning waits for a contact-capable
-lean step).
+copied from the contact-free systems, not tuned yet.
 """
 
 from __future__ import annotations

@@ -50,8 +50,7 @@ toe 0.26 m (the heel, 0.13 m behind the ankle, scales with it).
   a gear is a design variable once motor mass or power enters the task.
 
 Training: its settings (``orchid_jax/learn/tuned/hopper.py``) are conservative ones
-copied from the contact-free systems, not tuned for the hopper (the tuning waits for a
-contact-capable lean step; ``mjx.step`` of this model compiles and runs slowly).
+copied from the contact-free systems, not tuned for the hopper yet.
 """
 
 from __future__ import annotations

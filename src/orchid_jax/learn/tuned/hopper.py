@@ -1,8 +1,8 @@
 """hopper's training settings: untuned placeholders, copied from the contact-free systems.
 
-No measurement has chosen them yet: tuning waits for a contact-capable lean step (with
-``mjx.step`` this model's differentiated window compiles and runs slowly; see
-benchmarks/RESULTS.md). Design steps take the system's default units ("range").
+No measurement has chosen them yet. The system takes the lean step with contacts
+(benchmarks/RESULTS.md, "Checkpointed physics steps", has a first 300k-step run); the tuning is
+still to do. Design steps take the system's default units ("range").
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
