@@ -28,9 +28,9 @@ by up to 0.94 rad/s once a joint limit engaged; with 50, MuJoCo's default, writt
 they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` steps, each a
 ``lax.cond`` that does nothing once converged; under ``vmap`` a ``cond`` evaluates both
 branches, so a batch pays for all 50 (not measured apart; the step's rates are in
-benchmarks/RESULTS.md, "Legged systems"). ``hopper`` and ``half_cheetah`` set ``physics = "lean"``: the lean step with limits and contacts
-(``physics/constraint_step.py``) steps these models as MuJoCo C does, and with the frame skip's
-physics steps rematerialised in reverse mode (``jax.checkpoint`` per step, below) their
+benchmarks/RESULTS.md, "Legged systems"). ``hopper`` and ``half_cheetah`` set
+``physics = "lean"``: the lean step with limits and contacts (``physics/constraint_step.py``)
+steps these models as MuJoCo C does, and with the frame skip's physics steps rematerialised in reverse mode (``jax.checkpoint`` per step, below) their
 differentiated window compiles in 0.8-0.9 of ``mjx.step``'s time and runs 1.6-1.8x faster
 (forward 2.2-2.5x; benchmarks/RESULTS.md, "Checkpointed physics steps"). A subclass for a
 model the lean step refuses sets ``physics = "mjx"`` (or ``"auto"``).
