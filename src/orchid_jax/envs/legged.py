@@ -30,8 +30,8 @@ they agree to 1e-14). MJX runs the line search as a scan of ``ls_iterations`` st
 branches, so a batch pays for all 50 (not measured apart; the step's rates are in
 benchmarks/RESULTS.md, "Legged systems"). ``hopper`` and ``half_cheetah`` set
 ``physics = "lean"``: the lean step with limits and contacts (``physics/constraint_step.py``)
-steps these models as MuJoCo C does, and with the frame skip's physics steps rematerialised in reverse mode (``jax.checkpoint`` per step, below) their
-differentiated window compiles in 0.8-0.9 of ``mjx.step``'s time and runs 1.6-1.8x faster
+steps these models as MuJoCo C does, and with the frame skip's physics steps rematerialised
+in reverse mode (``jax.checkpoint`` per step, below) their differentiated window compiles in 0.8-0.9 of ``mjx.step``'s time and runs 1.6-1.8x faster
 (forward 2.2-2.5x; benchmarks/RESULTS.md, "Checkpointed physics steps"). A subclass for a
 model the lean step refuses sets ``physics = "mjx"`` (or ``"auto"``).
 
