@@ -109,8 +109,10 @@ class Env:
     #: (``constraint_step.unsupported``) and whose observation reads only what it computes,
     #: and ``mjx.step`` otherwise; "lean" the lean step, joint limits and contacts included,
     #: or an error; "mjx" always ``mjx.step``. Models with limits or contacts take the lean
-    #: step only when asked: it runs faster, but its differentiated window compiles longer
-    #: than ``mjx.step``'s (docs/design.md, "The lean step with limits and contacts").
+    #: step only when asked: one physics step per control step, without the checkpointed
+    #: frame-skip loop of the legged envs (which set "lean"), its differentiated window
+    #: compiles longer than ``mjx.step``'s (docs/design.md, "The lean step with limits and
+    #: contacts").
     physics: str = "auto"
 
     @classmethod
