@@ -6,7 +6,7 @@
   <worldbody>
     <body name="car" pos="0 0 0">
       <joint name="track" type="slide" axis="1 0 0" />
-      <geom name="car" type="box" size="0.05 0.03 0.02" mass="1.1365636587142944" contype="0" conaffinity="0" rgba="0.2 0.6 0.3 1" />
+      <geom name="car" type="box" size="0.05 0.03 0.02" mass="1.136562705039978" contype="0" conaffinity="0" rgba="0.2 0.6 0.3 1" />
     </body>
   </worldbody>
   <actuator>

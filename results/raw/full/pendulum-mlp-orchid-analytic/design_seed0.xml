@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43982970714569092" mass="0.40634536743164062" diaginertia="0.026202572934748848 0.026202572934748848 4.0634536743204701e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43982970714569092" size="0.040000000000000001 0.43982970714569092" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.42815381288528442" mass="0.41929316520690918" diaginertia="0.025621060866889908 0.025621060866889908 4.192931652073285e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.42815381288528442" size="0.040000000000000001 0.42815381288528442" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

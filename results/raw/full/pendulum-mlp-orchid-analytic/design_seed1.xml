@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.44308209419250488" mass="0.4020388126373291" diaginertia="0.0263096965370107 0.0263096965370107 4.0203881263773116e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.44308209419250488" size="0.040000000000000001 0.44308209419250488" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.4235605001449585" mass="0.41293549537658691" diaginertia="0.024694082311226079 0.024694082311226079 4.1293549537699987e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.4235605001449585" size="0.040000000000000001 0.4235605001449585" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

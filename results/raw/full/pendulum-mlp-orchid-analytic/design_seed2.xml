@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43614917993545532" mass="0.41226696968078613" diaginertia="0.026141362869721251 0.026141362869721251 4.1226696968119844e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43614917993545532" size="0.040000000000000001 0.43614917993545532" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.41981279850006104" mass="0.42166900634765625" diaginertia="0.024772102321486807 0.024772102321486807 4.2166900634807796e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.41981279850006104" size="0.040000000000000001 0.41981279850006104" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43169206380844116" mass="0.41406106948852539" diaginertia="0.02572125553782096 0.02572125553782096 4.140610694889395e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43169206380844116" size="0.040000000000000001 0.43169206380844116" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.40665465593338013" mass="0.42369389533996582" diaginertia="0.023355210375882059 0.023355210375882059 4.2369389534038956e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.40665465593338013" size="0.040000000000000001 0.40665465593338013" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.44314968585968018" mass="0.40576982498168945" diaginertia="0.026561958629074151 0.026561958629074151 4.0576982498209527e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.44314968585968018" size="0.040000000000000001 0.44314968585968018" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.42172598838806152" mass="0.41379761695861816" diaginertia="0.024531749258751373 0.024531749258751373 4.1379761695903198e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.42172598838806152" size="0.040000000000000001 0.42172598838806152" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.44225108623504639" mass="0.40411639213562012" diaginertia="0.026346550005320647 0.026346550005320647 4.0411639213602426e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.44225108623504639" size="0.040000000000000001 0.44225108623504639" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.42158049345016479" mass="0.42445731163024902" diaginertia="0.025146343260807866 0.025146343260807866 4.2445731163067354e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.42158049345016479" size="0.040000000000000001 0.42158049345016479" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

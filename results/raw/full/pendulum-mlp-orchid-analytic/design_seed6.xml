@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43879473209381104" mass="0.40838241577148438" diaginertia="0.026210141579193356 0.026210141579193356 4.0838241577189279e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43879473209381104" size="0.040000000000000001 0.43879473209381104" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.41550588607788086" mass="0.4190208911895752" diaginertia="0.024114038491425394 0.024114038491425394 4.1902089118999426e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.41550588607788086" size="0.040000000000000001 0.41550588607788086" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

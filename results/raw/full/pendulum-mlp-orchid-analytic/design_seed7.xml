@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43595337867736816" mass="0.41401147842407227" diaginertia="0.02622841489064567 0.02622841489064567 4.1401147842448633e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43595337867736816" size="0.040000000000000001 0.43595337867736816" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.43525862693786621" mass="0.41513490676879883" diaginertia="0.026215829643276518 0.026215829643276518 4.1513490676921401e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.43525862693786621" size="0.040000000000000001 0.43525862693786621" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

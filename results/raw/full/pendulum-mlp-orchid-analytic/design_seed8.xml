@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43930959701538086" mass="0.40791177749633789" diaginertia="0.026241408464181843 0.026241408464181843 4.0791177749674585e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43930959701538086" size="0.040000000000000001 0.43930959701538086" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.4188687801361084" mass="0.41694951057434082" diaginertia="0.024384805999833555 0.024384805999833555 4.1694951057475781e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.4188687801361084" size="0.040000000000000001 0.4188687801361084" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.43618643283843994" mass="0.41258525848388672" diaginertia="0.026166014426662793 0.026166014426662793 4.1258525848429931e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.43618643283843994" size="0.040000000000000001 0.43618643283843994" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.41350901126861572" mass="0.42439723014831543" diaginertia="0.024189252424367074 0.024189252424367074 4.2439723014873986e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.41350901126861572" size="0.040000000000000001 0.41350901126861572" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.55969983339309692" mass="0.34788250923156738" diaginertia="0.036326300250304394 0.036326300250304394 3.478825092319153e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.55969983339309692" size="0.040000000000000001 0.55969983339309692" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.557914137840271" mass="0.27114605903625488" diaginertia="0.028133014015047319 0.028133014015047319 2.7114605903652606e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.557914137840271" size="0.040000000000000001 0.557914137840271" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

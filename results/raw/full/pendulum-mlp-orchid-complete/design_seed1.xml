@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.61132180690765381" mass="0.2919008731842041" diaginertia="0.036362442959929971 0.036362442959929971 2.9190087318449601e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.61132180690765381" size="0.040000000000000001 0.61132180690765381" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.62079095840454102" mass="0.28280353546142578" diaginertia="0.036328998890894491 0.036328998890894491 2.8280353546170864e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.62079095840454102" size="0.040000000000000001 0.62079095840454102" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

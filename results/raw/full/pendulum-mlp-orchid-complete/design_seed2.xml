@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.63642716407775879" mass="0.23628401756286621" diaginertia="0.03190138294766981 0.03190138294766981 2.3628401756310251e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.63642716407775879" size="0.040000000000000001 0.63642716407775879" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.62675666809082031" mass="0.26715254783630371" diaginertia="0.034981227470187948 0.034981227470187948 2.6715254783657091e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.62675666809082031" size="0.040000000000000001 0.62675666809082031" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

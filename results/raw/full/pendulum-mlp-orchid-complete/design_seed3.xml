@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.60468405485153198" mass="0.32293105125427246" diaginertia="0.039359063906375648 0.039359063906375648 3.2293105125459544e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.60468405485153198" size="0.040000000000000001 0.60468405485153198" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.58725970983505249" mass="0.31930160522460938" diaginertia="0.03670620981251279 0.03670620981251279 3.193016052249287e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.58725970983505249" size="0.040000000000000001 0.58725970983505249" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

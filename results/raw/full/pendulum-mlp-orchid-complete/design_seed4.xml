@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.62758046388626099" mass="0.31080484390258789" diaginertia="0.040804156436628179 0.040804156436628179 3.1080484390289874e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.62758046388626099" size="0.040000000000000001 0.62758046388626099" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.60441631078720093" mass="0.24353456497192383" diaginertia="0.029655884642033295 0.029655884642033295 2.435345649721674e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.60441631078720093" size="0.040000000000000001 0.60441631078720093" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.65328472852706909" mass="0.26608848571777344" diaginertia="0.037853736965789628 0.037853736965789628 2.6608848571803955e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.65328472852706909" size="0.040000000000000001 0.65328472852706909" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.65632063150405884" mass="0.22791028022766113" diaginertia="0.032724549762540599 0.032724549762540599 2.2791028022788907e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.65632063150405884" size="0.040000000000000001 0.65632063150405884" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

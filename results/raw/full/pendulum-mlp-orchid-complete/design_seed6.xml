@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.61646157503128052" mass="0.29098963737487793" diaginertia="0.036861024371652638 0.036861024371652638 2.9098963737516894e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.61646157503128052" size="0.040000000000000001 0.61646157503128052" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.60513603687286377" mass="0.27844738960266113" diaginertia="0.033988116847258054 0.033988116847258054 2.7844738960293961e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.60513603687286377" size="0.040000000000000001 0.60513603687286377" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.75207436084747314" mass="0.23433518409729004" diaginertia="0.044181083076637241 0.044181083076637241 2.343351840975244e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.75207436084747314" size="0.040000000000000001 0.75207436084747314" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.71154439449310303" mass="0.23110556602478027" diaginertia="0.039002445153301167 0.039002445153301167 2.3110556602501139e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.71154439449310303" size="0.040000000000000001 0.71154439449310303" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.64216923713684082" mass="0.25848913192749023" diaginertia="0.035531946648583439 0.035531946648583439 2.5848913192774873e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.64216923713684082" size="0.040000000000000001 0.64216923713684082" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.71870648860931396" mass="0.22299504280090332" diaginertia="0.038395094510497295 0.038395094510497295 2.2299504280112634e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.71870648860931396" size="0.040000000000000001 0.71870648860931396" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

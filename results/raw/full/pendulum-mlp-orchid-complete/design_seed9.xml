@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.7111814022064209" mass="0.24618983268737793" diaginertia="0.041505755442290536 0.041505755442290536 2.4618983268762413e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.7111814022064209" size="0.040000000000000001 0.7111814022064209" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.68989831209182739" mass="0.23730850219726562" diaginertia="0.037649652425973686 0.037649652425973686 2.3730850219750295e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.68989831209182739" size="0.040000000000000001 0.68989831209182739" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

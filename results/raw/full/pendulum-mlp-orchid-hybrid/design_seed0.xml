@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.53011465072631836" mass="0.25197362899780273" diaginertia="0.023603323698370274 0.023603323698370274 2.5197362899805472e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.53011465072631836" size="0.040000000000000001 0.53011465072631836" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.51889586448669434" mass="0.25850868225097656" diaginertia="0.023201395736341019 0.023201395736341019 2.5850868225123509e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.51889586448669434" size="0.040000000000000001 0.51889586448669434" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

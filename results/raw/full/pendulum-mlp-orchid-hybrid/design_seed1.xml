@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.53943592309951782" mass="0.21506667137145996" diaginertia="0.020860812544930489 0.020860812544930489 2.1506667137167504e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.53943592309951782" size="0.040000000000000001 0.53943592309951782" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.61095559597015381" mass="0.25270462036132812" diaginertia="0.031442014329080642 0.031442014329080642 2.5270462036158085e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.61095559597015381" size="0.040000000000000001 0.61095559597015381" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.55429995059967041" mass="0.2223353385925293" diaginertia="0.022770702836617331 0.022770702836617331 2.2233533859275164e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.55429995059967041" size="0.040000000000000001 0.55429995059967041" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.58678418397903442" mass="0.24357748031616211" diaginertia="0.027955802526625551 0.027955802526625551 2.435774803164057e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.58678418397903442" size="0.040000000000000001 0.58678418397903442" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

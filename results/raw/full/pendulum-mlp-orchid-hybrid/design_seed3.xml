@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.57191622257232666" mass="0.24037289619445801" diaginertia="0.026207672835573948 0.026207672835573948 2.4037289619469841e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.57191622257232666" size="0.040000000000000001 0.57191622257232666" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.56102484464645386" mass="0.25106477737426758" diaginertia="0.026340753007580913 0.026340753007580913 2.5106477737451868e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.56102484464645386" size="0.040000000000000001 0.56102484464645386" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.55345839262008667" mass="0.21456003189086914" diaginertia="0.02190771316752415 0.02190771316752415 2.1456003189108373e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.55345839262008667" size="0.040000000000000001 0.55345839262008667" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.62852352857589722" mass="0.29224824905395508" diaginertia="0.038483342538171171 0.038483342538171171 2.9224824905424737e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.62852352857589722" size="0.040000000000000001 0.62852352857589722" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.54746180772781372" mass="0.21273159980773926" diaginertia="0.021252888973408011 0.021252888973408011 2.1273159980795201e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.54746180772781372" size="0.040000000000000001 0.54746180772781372" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.62186950445175171" mass="0.22393894195556641" diaginertia="0.028867286757872198 0.028867286757872198 2.2393894195579037e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.62186950445175171" size="0.040000000000000001 0.62186950445175171" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

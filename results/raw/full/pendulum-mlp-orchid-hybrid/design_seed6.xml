@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.56694400310516357" mass="0.2217249870300293" diaginertia="0.023755990128937195 0.023755990128937195 2.2172498703025103e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.56694400310516357" size="0.040000000000000001 0.56694400310516357" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.57435977458953857" mass="0.23564553260803223" diaginertia="0.025912263885766913 0.025912263885766913 2.356455326082679e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.57435977458953857" size="0.040000000000000001 0.57435977458953857" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

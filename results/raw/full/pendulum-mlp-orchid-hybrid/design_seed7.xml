@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.72090840339660645" mass="0.21642875671386719" diaginertia="0.037493202163228635 0.037493202163228635 2.1642875671408364e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.72090840339660645" size="0.040000000000000001 0.72090840339660645" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.66711503267288208" mass="0.21767139434814453" diaginertia="0.032290919855149397 0.032290919855149397 2.1767139434836222e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.66711503267288208" size="0.040000000000000001 0.66711503267288208" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

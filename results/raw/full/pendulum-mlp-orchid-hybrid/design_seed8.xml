@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.58369737863540649" mass="0.22381424903869629" diaginertia="0.025417993812244848 0.025417993812244848 2.2381424903892013e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.58369737863540649" size="0.040000000000000001 0.58369737863540649" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.61166501045227051" mass="0.22343850135803223" diaginertia="0.027865264281313883 0.027865264281313883 2.2343850135825569e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.61166501045227051" size="0.040000000000000001 0.61166501045227051" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>

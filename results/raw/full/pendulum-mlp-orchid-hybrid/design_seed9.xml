@@ -6,8 +6,8 @@
   <worldbody>
     <body name="pole" pos="0 0 0">
       <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-      <inertial pos="0 0 0.58470416069030762" mass="0.21022129058837891" diaginertia="0.023956706455581529 0.023956706455581529 2.1022129058858915e-07" quat="1 0 0 0" />
-      <geom name="pole" type="capsule" pos="0 0 0.58470416069030762" size="0.040000000000000001 0.58470416069030762" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
+      <inertial pos="0 0 0.67334038019180298" mass="0.21863150596618652" diaginertia="0.033041491433134743 0.033041491433134743 2.1863150596640517e-07" quat="1 0 0 0" />
+      <geom name="pole" type="capsule" pos="0 0 0.67334038019180298" size="0.040000000000000001 0.67334038019180298" mass="0" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1" quat="1 0 0 0" />
     </body>
   </worldbody>
   <actuator>
