@@ -129,17 +129,25 @@ def train_config(mode: str, cell: Cell) -> dict:
 def config_diff(recorded: dict, want: dict, skip=()) -> dict:
     """The entries of a recorded TrainConfig dict that train differently from ``want``, as
     ``{field: recorded value}``. A field the record lacks counts as its default: it was added
-    later, and its default is what ran before."""
+    later, and its default is what ran before. With ``method="fixed"`` the schedules
+    "design_linear" and "constant" count as one (they differ only in the design's step)."""
     from orchid_jax.train import TrainConfig
 
     norm = lambda x: list(x) if isinstance(x, tuple) else x
     defaults = {f.name: norm(f.default) for f in dataclasses.fields(TrainConfig)}
     missing = object()
+
+    def value(cfg: dict, k: str):
+        v = cfg.get(k, defaults.get(k, missing))
+        # a frozen design has no step to anneal: "fixed" trains the same either way
+        if k == "lr_schedule" and v == "design_linear" and cfg.get("method") == "fixed":
+            return "constant"
+        return norm(v)
+
     diff = {}
     for k in sorted((set(recorded) | set(want)) - set(skip)):
-        r = recorded.get(k, defaults.get(k, missing))
-        if norm(r) != norm(want.get(k, defaults.get(k, missing))):
-            diff[k] = r
+        if value(recorded, k) != value(want, k):
+            diff[k] = recorded.get(k, defaults.get(k, missing))
     return diff
 
 

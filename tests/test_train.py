@@ -215,10 +215,13 @@ def test_fixed_method_freezes_design_and_optimizer_groups():
         _tiny_chunk("nope")
 
 
-def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction():
+@pytest.mark.parametrize("schedule, annealed", [("linear", ("actor", "critic", "design")),
+                                                ("design_linear", ("design",))])
+def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction(schedule, annealed):
     """With lr_schedule="linear" update u of every group is (1 - u / num_updates) times the
     constant schedule's update from the same optimiser state (the last one 1 / num_updates
-    of it)."""
+    of it); with "design_linear" the design's is, and the actor's and critic's are the
+    constant schedule's."""
     import dataclasses
 
     from orchid_jax.train import make_optimizer
@@ -228,15 +231,19 @@ def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction():
     params = {"actor": jnp.ones(3), "critic": jnp.ones(2), "design": jnp.ones(1)}
     grads = jax.tree.map(lambda x: 0.3 * x, params)
     const = make_optimizer(cfg)
-    lin = make_optimizer(dataclasses.replace(cfg, lr_schedule="linear"))
+    lin = make_optimizer(dataclasses.replace(cfg, lr_schedule=schedule))
     sc, sl = const.init(params), lin.init(params)
     for u in range(n):
         uc, sc = const.update(grads, sc, params)
         ul, sl = lin.update(grads, sl, params)
         for g in params:
-            np.testing.assert_allclose(ul[g], (1 - u / n) * uc[g], rtol=1e-6, atol=1e-12)
-    assert float(jnp.abs(ul["actor"]).max()) == pytest.approx(abs(float(uc["actor"][0])) / n)
-    with pytest.raises(ValueError, match="lr_schedule must be one of constant, linear"):
+            factor = (1 - u / n) if g in annealed else 1.0
+            np.testing.assert_allclose(ul[g], factor * uc[g], rtol=1e-6, atol=1e-12)
+    for g in params:
+        last = abs(float(uc[g][0])) / (n if g in annealed else 1)
+        assert float(jnp.abs(ul[g]).max()) == pytest.approx(last)
+    with pytest.raises(ValueError, match="lr_schedule must be one of constant, linear, "
+                                         "design_linear"):
         TrainConfig.for_env("fast", "mlp", lr_schedule="cosine")
 
 

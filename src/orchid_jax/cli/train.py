@@ -20,7 +20,7 @@ from orchid_jax.compile import program_store
 from orchid_jax.compile.xla_cache import setup_compilation_cache
 from orchid_jax.envs import list_envs, make
 from orchid_jax.learn.objective import ESTIMATORS
-from orchid_jax.learn.trainer import TrainConfig
+from orchid_jax.learn.trainer import DESIGN_UNITS, LR_SCHEDULES, TrainConfig
 from orchid_jax.runs import hosts, rundir, watch
 from orchid_jax.runs.resume import resume
 from orchid_jax.runs.runner import run_training
@@ -65,13 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr-critic", type=positive_float, default=None, help="critic learning rate")
     p.add_argument("--lr-design", type=positive_float, default=None,
                    help="design learning rate (Adam; per update, in the units of --design-units)")
-    p.add_argument("--design-units", choices=("si", "range"), default=None,
+    p.add_argument("--design-units", choices=DESIGN_UNITS, default=None,
                    help="units of the design steps: 'range' (--lr-design is a fraction of "
                         "each parameter's bounds per update) or 'si' (SI units per update); "
                         "default: the system's")
-    p.add_argument("--lr-schedule", choices=("constant", "linear"), default=None,
-                   help="learning rates of every group: constant, or annealed linearly to 0 "
-                        "at the last update")
+    p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=None,
+                   help="learning rates: constant, every group's annealed linearly to 0 at "
+                        "the last update (linear), or the design's alone (design_linear)")
     p.add_argument("--entropy-coef", type=float, default=None, help="entropy bonus weight")
     p.add_argument("--gamma", type=float, default=None, help="discount")
     p.add_argument("--no-critic-design", action="store_true",

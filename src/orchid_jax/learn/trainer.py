@@ -35,7 +35,7 @@ CONTROLLERS = ("mlp", "pid")
 #: measurement behind the choice).
 RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
-LR_SCHEDULES = ("constant", "linear")
+LR_SCHEDULES = ("constant", "linear", "design_linear")
 DESIGN_UNITS = ("si", "range")
 
 
@@ -67,7 +67,10 @@ class TrainConfig:
         choice (``Env.design_units``); a config built directly defaults to "si", which every
         run before the option had.
       lr_schedule: "constant", or "linear": every group's step is scaled by a factor that
-        falls linearly from 1 at the first update to 0 after the last (PPO's annealing).
+        falls linearly from 1 at the first update to 0 after the last (PPO's annealing), or
+        "design_linear": the design's step alone falls so, and the actor's and critic's stay
+        constant (a decreasing step makes the design settle; the controller keeps learning
+        at the design it settles on).
       clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
       critic_conditioning: feed the design to the critic (False: ablation).
       normalize_advantages: standardise advantages per update (A2C practice).
@@ -290,15 +293,17 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     ``design_units="range"`` the design's gradient is scaled by each parameter's range
     before clipping and Adam, and its update by the range after them. With
     ``lr_schedule="linear"`` each group's update is scaled by ``1 - u / num_updates`` at update
-    u (the constant schedule adds nothing to the state, so its checkpoints stay as they were).
+    u, and with ``"design_linear"`` the design's alone (the constant schedule adds nothing to
+    the state, so its checkpoints stay as they were).
     """
-    def group(clip, lr):
+    def group(clip, lr, annealed=cfg.lr_schedule == "linear"):
         g = _group(clip, lr)
-        if cfg.lr_schedule == "linear":
+        if annealed:
             g = optax.chain(g, optax.scale_by_schedule(
                 optax.linear_schedule(1.0, 0.0, cfg.num_updates)))
         return g
 
+    design_annealed = cfg.lr_schedule in ("linear", "design_linear")
     if cfg.method == "fixed":
         design = optax.set_to_zero()
     elif cfg.design_units == "range":
@@ -306,10 +311,11 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
         width = jnp.asarray(space.upper - space.lower, jnp.float32)
         # Adam on w / width: the gradient in those units is g * width, and a step of the
         # normalised parameter is a step of width times as many SI units.
-        design = optax.chain(_scale_by(width), group(cfg.clip_design, cfg.lr_design),
+        design = optax.chain(_scale_by(width),
+                             group(cfg.clip_design, cfg.lr_design, design_annealed),
                              _scale_by(width))
     else:
-        design = group(cfg.clip_design, cfg.lr_design)
+        design = group(cfg.clip_design, cfg.lr_design, design_annealed)
     return optax.partition(
         {"actor": group(cfg.clip_actor, cfg.lr_actor),
          "critic": group(cfg.clip_critic, cfg.lr_critic),

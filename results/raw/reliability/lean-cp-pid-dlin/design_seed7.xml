@@ -1,0 +1,21 @@
+<mujoco model="cartpole">
+  <compiler angle="radian" />
+  <option timestep="0.02" integrator="Euler" gravity="0 0 -9.8">
+    <flag contact="disable" />
+  </option>
+  <worldbody>
+    <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
+    <body name="cart" pos="0 0 0">
+      <joint name="slider" type="slide" axis="1 0 0" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.067126989364624" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <body name="pole" pos="0 0 0">
+        <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
+        <inertial pos="0 0 0.40641182661056519" mass="0.08128236532211304" diaginertia="0.0044752895159026907 0.0044752895159026907 8.1282365322194329e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40641182661056519" size="0.02 0.40641182661056519" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="force" joint="slider" gear="10" ctrllimited="true" ctrlrange="-1 1" />
+  </actuator>
+</mujoco>
