@@ -9,11 +9,11 @@ control steps of ``env.step`` in a ``lax.scan``:
   with respect to the designs v and the action sequences.
 
 Each system runs with ``--physics``: "mjx" (``mjx.step``) and "lean" (the lean step of
-``orchid_jax/physics/tree_step.py``, what ``env.step`` uses for the four contact-free systems).
-The legged systems (hopper, half_cheetah: contacts, ``frame_skip`` physics steps per control
-step) run only with ``--legged`` or when named in ``--systems``, so the default invocation
-costs what it did; the lean step refuses their contacts, so they run "mjx" only (said in
-the output). A rollout loss's gradient that is not finite (MJX's contact gradients can be
+``orchid_jax/physics/``, what ``env.step`` uses for every built-in system). The legged
+systems (hopper, half_cheetah: contacts and joint limits, ``frame_skip`` physics steps per
+control step, each checkpointed as ``env.step`` does) run only with ``--legged`` or when
+named in ``--systems``, so the default invocation costs what it did. A system the lean step
+cannot take (``Env.lean_reason``) runs "mjx" only (said in the output). A rollout loss's gradient that is not finite (MJX's contact gradients can be
 NaN, mujoco #1517) is reported. For cartpole
 the same two programs run on a hand-written pure-JAX cart-pole with the same equations
 (``handwritten_cartpole.py``), after checking that both agree over the rollout, and the
@@ -51,7 +51,6 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import handwritten_cartpole as hw  # noqa: E402
 
 import orchid_jax  # noqa: E402
-from orchid_jax.physics import tree_step  # noqa: E402
 
 LEGGED = ("hopper", "half_cheetah")
 
@@ -185,12 +184,12 @@ def main(argv=None):
         envs = {}
         for physics in a.physics:  # a fresh instance each: physics is read once per Env
             env = type(orchid_jax.make(name))()
-            why = tree_step.unsupported(env.model.mj_model)
-            if physics == "lean" and why:
+            env.physics = physics
+            why = env.lean_reason if physics == "lean" else None
+            if why:
                 meta.setdefault("skipped", []).append(f"{name}: no lean step ({why})")
                 print(meta["skipped"][-1], flush=True)
                 continue
-            env.physics = physics
             envs[physics] = env
         for n in a.n:
             for physics, env in envs.items():

@@ -8,7 +8,9 @@ design with
 - an untrained controller and critic (the trainer's initialisation, seed 0),
 
 plus, where the run moved the design, the trained policy at the run's final design (the
-design it was trained on at the end). Windows: the system's training window K and 4K.
+design it was trained on at the end). Windows: the system's training window K and 4K. The
+legged systems (hopper, half_cheetah) are checked with an untrained policy only, on episodes
+truncated at ``HORIZON`` steps, until their training is tuned.
 
 Each training run and each check is cached in ``results/raw/gradcheck/`` (a run is reused when
 its config.json is the system's default configuration today; a check when its settings are
@@ -42,6 +44,13 @@ SEED = 0
 KINDS = (("trained", "default"), ("untrained", "default"), ("trained", "run"))
 #: a run design this close to the default (relative, every parameter) is not checked again
 MOVED = 0.05
+#: the legged systems: untrained policies only (no default run has been tuned yet), episodes
+#: truncated at HORIZON steps (an untrained hopper falls within it; a half-cheetah never
+#: terminates, and 200 of its 1000 steps keep the check within minutes), fewer episodes
+LEGGED = ("hopper", "half_cheetah")
+LEGGED_KINDS = (("untrained", "default"),)
+LEGGED_EPISODES = (256, 64)
+HORIZON = 200
 
 NOTES = {
     "cartpole": (
@@ -113,12 +122,16 @@ RECOMMENDATION = (
 
 
 def settings(env: str, kind: tuple[str, str], window: int) -> dict:
-    episodes, batch = EPISODES.get(env, DEFAULT_EPISODES)
+    episodes, batch = (LEGGED_EPISODES if env in LEGGED
+                       else EPISODES.get(env, DEFAULT_EPISODES))
     # the run's configuration too: a retrained default run invalidates its checks
-    return dict(policy=kind[0], design=kind[1], estimators=list(ESTIMATORS),
-                windows=[window, 4 * window], episodes=episodes, batch=batch, seed=SEED,
-                critic="run" if kind[0] == "trained" else "fresh",
-                train_config=default_config(env))
+    out = dict(policy=kind[0], design=kind[1], estimators=list(ESTIMATORS),
+               windows=[window, 4 * window], episodes=episodes, batch=batch, seed=SEED,
+               critic="run" if kind[0] == "trained" else "fresh",
+               train_config=default_config(env))
+    if env in LEGGED:
+        out["horizon"] = HORIZON
+    return out
 
 
 def run_dir(results: pathlib.Path, env: str) -> pathlib.Path:
@@ -171,8 +184,9 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     from orchid_jax import gradcheck
     from orchid_jax.runs import rundir
 
-    cfg = json.loads((run / "config.json").read_text())
-    want = settings(env, kind, cfg["window"])
+    window = (json.loads((run / "config.json").read_text())["window"] if run is not None
+              else default_config(env)["window"])
+    want = settings(env, kind, window)
     path = check_path(results, env, kind)
     try:
         cached = json.loads(path.read_text())
@@ -185,15 +199,20 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     from orchid_jax.compile.xla_cache import setup_compilation_cache
 
     setup_compilation_cache()
-    cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
-    trained = gradcheck.DesignGradientCheck.from_trained(
-        cfg, params, design=kind[1], critic="run", source=f"{common._rel(run)}, seed 0")
-    if kind[0] == "trained":
-        check = trained
+    if run is None:  # a legged system: an untrained policy of its default configuration
+        from orchid_jax.envs import make
+        from orchid_jax.train import TrainConfig
+
+        check = gradcheck.DesignGradientCheck.fresh(
+            make(env), jax.random.PRNGKey(SEED), config=TrainConfig.for_env(env, "mlp"),
+            critic="fresh", horizon=want["horizon"])
     else:
-        check = gradcheck.DesignGradientCheck.fresh(trained.env, jax.random.PRNGKey(SEED),
-                                                    config=trained.run_config,
-                                                    design=trained.design, critic="fresh")
+        cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
+        trained = gradcheck.DesignGradientCheck.from_trained(
+            cfg, params, design=kind[1], critic="run", source=f"{common._rel(run)}, seed 0")
+        check = trained if kind[0] == "trained" else gradcheck.DesignGradientCheck.fresh(
+            trained.env, jax.random.PRNGKey(SEED), config=trained.run_config,
+            design=trained.design, critic="fresh")
     print(f"[gradcheck] {env}: {kind[0]} policy at the {kind[1]} design, K={want['windows']}",
           flush=True)
     result = check.run(ESTIMATORS, want["windows"], episodes=want["episodes"],
@@ -266,8 +285,8 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
                 f"{pk['mean_return']:.4g} | {pk['window']} | "
                 + " | ".join(_cos_cell(rows[e]) for e in ESTIMATORS) + " |")
     lines += ["", "## What it means, system by system", ""]
-    for env in common.ENVS:
-        if any(e == env for e, _ in checks):
+    for env in common.ENVS + LEGGED:
+        if any(e == env for e, _ in checks) and env in NOTES:
             lines += [f"**{env}.** {NOTES[env]}", ""]
     lines += [RECOMMENDATION, "", "## Every check in full", ""]
     for (env, kind), res in checks.items():
@@ -283,7 +302,7 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--env", action="append", choices=common.ENVS, default=None)
+    p.add_argument("--env", action="append", choices=common.ENVS + LEGGED, default=None)
     p.add_argument("--results-dir", default=str(common.RESULTS))
     p.add_argument("--report-only", action="store_true",
                    help="do not compute: write the markdown from the cached checks")
@@ -291,15 +310,14 @@ def main():
     results = pathlib.Path(args.results_dir)
     t0 = time.perf_counter()
     checks = {}
-    for env in common.ENVS:
-        run = run_dir(results, env)
-        for kind in KINDS:
+    for env in common.ENVS + LEGGED:
+        for kind in LEGGED_KINDS if env in LEGGED else KINDS:
             if args.report_only or (args.env and env not in args.env):
                 path = check_path(results, env, kind)
                 if path.exists():
                     checks[(env, kind)] = json.loads(path.read_text())
                 continue
-            run = ensure_run(results, env)
+            run = None if env in LEGGED else ensure_run(results, env)
             if kind[1] == "run" and not design_moved(run):
                 continue
             checks[(env, kind)] = ensure_check(results, env, kind, run)

@@ -115,7 +115,8 @@ def build(results: pathlib.Path) -> str:
     lines = []
     groups = sorted({(e, c) for e, c, *_ in runs},
                     key=lambda g: (common.ENVS.index(g[0]), g[1]))
-    summary = ["| group | defaults solved | best lever |", "|---|---|---|"]
+    summary = [f"| group | defaults solved | defaults' design settled (every seed's late move "
+               f"< {CONVERGED}) | best lever |", "|---|---|---|---|"]
     for env, ctrl in groups:
         lines += [f"## {env} / {ctrl}", "",
                   "| run | solved | median | min | reached | late move | returned |",
@@ -128,15 +129,20 @@ def build(results: pathlib.Path) -> str:
         lines.append("")
         levers = [(diff, s) for diff, _, s in mine if diff]
         best = max(levers, key=lambda x: solved(x[1]), default=None)  # the first of a tie
-        d = next((s for diff, _, s in mine if not diff), None)
+        d_run, d = next(((run, s) for diff, run, s in mine if not diff), (None, None))
         solved_d = f"{solved(d)}/{len(d['eval_return'])}" if d else "–"
+        if d:
+            largest = max(late_move(d_run, d))
+            settled = f"{'yes' if largest < CONVERGED else 'no'} (largest {largest:.3f})"
+        else:
+            settled = "–"
         if best is None:
             best_txt = "– (none tried)"
         elif d and solved(best[1]) <= solved(d):
             best_txt = f"none of {len(levers)} solves more seeds"
         else:
             best_txt = f"`{best[0]}`: {solved(best[1])}/{len(best[1]['eval_return'])}"
-        summary.append(f"| {env} / {ctrl} | {solved_d} | {best_txt} |")
+        summary.append(f"| {env} / {ctrl} | {solved_d} | {settled} | {best_txt} |")
     return "\n".join(head + ["## Overview", ""] + summary + [""] + lines)
 
 

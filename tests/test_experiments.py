@@ -367,4 +367,5 @@ def test_reliability_counts_solved_seeds_and_the_late_design_move(tmp_path):
     assert moves[0] == 0.0 and moves[1] == pytest.approx(0.1, rel=1e-6)
     md = reliability.build(tmp_path)
     assert "| defaults | 1/2 | 449.5 | 449.0 | 1/2 | 0.050 / 0.100 | 0.50 / 0.25 |" in md
-    assert "| cartpole / mlp | 1/2 | – (none tried) |" in md
+    # seed 1's 0.1 of the range is above the 0.02 at which a design counts as settled
+    assert "| cartpole / mlp | 1/2 | no (largest 0.100) | – (none tried) |" in md

@@ -10,9 +10,9 @@
       <geom name="wheels" type="cylinder" size="0.035 0.06" quat="0.7071067811865476 0.7071067811865476 0 0" mass="0.06" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1" />
       <body name="chassis" pos="0 0 0">
         <joint name="pitch" type="hinge" axis="0 1 0" />
-        <geom name="chassis" type="box" size="0.04 0.05 0.03" mass="0.16742366552352905" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+        <geom name="chassis" type="box" size="0.04 0.05 0.03" mass="0.19220149517059326" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
         <body name="upright" pos="0 0 0.03">
-          <geom name="upright" type="cylinder" pos="0 0 0.11080658435821533" size="0.0080000000000000002 0.11080658435821533" mass="0.047488536153520847" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+          <geom name="upright" type="cylinder" pos="0 0 0.12265908718109131" size="0.0080000000000000002 0.12265908718109132" mass="0.052568180220467699" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
         </body>
       </body>
     </body>

@@ -10,9 +10,9 @@
       <geom name="wheels" type="cylinder" size="0.035 0.06" quat="0.7071067811865476 0.7071067811865476 0 0" mass="0.06" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1" />
       <body name="chassis" pos="0 0 0">
         <joint name="pitch" type="hinge" axis="0 1 0" />
-        <geom name="chassis" type="box" size="0.04 0.05 0.03" mass="0.53945028781890869" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+        <geom name="chassis" type="box" size="0.04 0.05 0.03" mass="0.53594374656677246" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
         <body name="upright" pos="0 0 0.03">
-          <geom name="upright" type="cylinder" pos="0 0 0.15081143379211426" size="0.0080000000000000002 0.15081143379211426" mass="0.064633471625191813" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+          <geom name="upright" type="cylinder" pos="0 0 0.11887605488300323" size="0.0080000000000000002 0.11887605488300323" mass="0.050946880664144233" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
         </body>
       </body>
     </body>

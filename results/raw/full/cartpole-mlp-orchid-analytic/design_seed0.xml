@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4052484035491943" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2695169448852539" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.83741796016693115" mass="0.16748359203338625" diaginertia="0.039148829832802351 0.039148829832802351 1.6748359203355376e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.83741796016693115" size="0.02 0.83741796016693115" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.69022524356842041" mass="0.13804504871368409" diaginertia="0.0219214295966925 0.0219214295966925 1.3804504871382214e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.69022524356842041" size="0.02 0.69022524356842041" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4446656703948975" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2610409259796143" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.90869534015655518" mass="0.18173906803131104" diaginertia="0.050020205901765362 0.050020205901765362 1.8173906803149279e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.90869534015655518" size="0.02 0.90869534015655518" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.63399338722229004" mass="0.12679867744445802" diaginertia="0.01698842332794346 0.01698842332794346 1.2679867744458481e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.63399338722229004" size="0.02 0.63399338722229004" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4652791023254395" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2592282295227051" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.61956667900085449" mass="0.1239133358001709" diaginertia="0.015854911144719187 0.015854911144719187 1.2391333580029483e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.61956667900085449" size="0.02 0.61956667900085449" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.44968754053115845" mass="0.089937508106231689" diaginertia="0.0060624401225509274 0.0060624401225509274 8.9937508106321634e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.44968754053115845" size="0.02 0.44968754053115845" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

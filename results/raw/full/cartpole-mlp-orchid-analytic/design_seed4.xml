@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4311480522155762" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2502186298370361" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.62214875221252441" mass="0.12442975044250489" diaginertia="0.01605396148030724 0.01605396148030724 1.2442975044262932e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.62214875221252441" size="0.02 0.62214875221252441" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.43269675970077515" mass="0.086539351940155038" diaginertia="0.0054009282315753034 0.0054009282315753034 8.6539351940241572e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.43269675970077515" size="0.02 0.43269675970077515" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4332125186920166" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2520537376403809" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.67597746849060059" mass="0.13519549369812012" diaginertia="0.020591766301411556 0.020591766301411556 1.3519549369825533e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.67597746849060059" size="0.02 0.67597746849060059" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46920284628868103" mass="0.093840569257736206" diaginertia="0.0068864308016360794 0.0068864308016360794 9.3840569257830051e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46920284628868103" size="0.02 0.46920284628868103" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4430549144744873" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2539536952972412" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.79926443099975586" mass="0.15985288619995119" diaginertia="0.034038023953058515 0.034038023953058515 1.5985288620011106e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.79926443099975586" size="0.02 0.79926443099975586" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.52838027477264404" mass="0.10567605495452881" diaginertia="0.0098343532941856018 0.0098343532941856018 1.0567605495463449e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.52838027477264404" size="0.02 0.52838027477264404" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

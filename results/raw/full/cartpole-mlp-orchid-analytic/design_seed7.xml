@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4523749351501465" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2641417980194092" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.84693372249603271" mass="0.16938674449920654" diaginertia="0.040498602917765955 0.040498602917765955 1.6938674449937594e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.84693372249603271" size="0.02 0.84693372249603271" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.57181692123413086" mass="0.11436338424682618" diaginertia="0.012464464217282588 0.012464464217282588 1.1436338424694054e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.57181692123413086" size="0.02 0.57181692123413086" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4199974536895752" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2504875659942627" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.60743629932403564" mass="0.12148725986480713" diaginertia="0.014941787703175623 0.014941787703175623 1.2148725986492862e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.60743629932403564" size="0.02 0.60743629932403564" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.44418269395828247" mass="0.088836538791656497" diaginertia="0.0058425253123168567 0.0058425253123168567 8.8836538791745342e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.44418269395828247" size="0.02 0.44418269395828247" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

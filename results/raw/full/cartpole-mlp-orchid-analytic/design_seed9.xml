@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4803183078765869" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2555632591247559" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.77580177783966064" mass="0.15516035556793215" diaginertia="0.03112761298489496 0.03112761298489496 1.551603555680873e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.77580177783966064" size="0.02 0.77580177783966064" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.51836633682250977" mass="0.10367326736450196" diaginertia="0.0092857566509307512 0.0092857566509307512 1.0367326736460564e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.51836633682250977" size="0.02 0.51836633682250977" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

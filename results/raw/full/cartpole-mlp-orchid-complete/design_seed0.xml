@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0858089923858643" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.3382105827331543" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51146960258483887" mass="0.10229392051696778" diaginertia="0.0089200454961478014 0.0089200454961478014 1.0229392051707009e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51146960258483887" size="0.02 0.51146960258483887" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.56361114978790283" mass="0.11272222995758058" diaginertia="0.011935535782384038 0.011935535782384038 1.1272222995769331e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.56361114978790283" size="0.02 0.56361114978790283" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1189255714416504" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.110292911529541" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.49671617150306702" mass="0.099343234300613412" diaginertia="0.0081702244037930843 0.0081702244037930843 9.9343234300712757e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.49671617150306702" size="0.02 0.49671617150306702" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.49767813086509705" mass="0.09953562617301942" diaginertia="0.0082177827611664526 0.0082177827611664526 9.9535626173118963e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.49767813086509705" size="0.02 0.49767813086509705" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1155717372894287" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1889238357543945" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.49784168601036072" mass="0.099568337202072144" diaginertia="0.0082258870842230568 0.0082258870842230568 9.9568337202171717e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.49784168601036072" size="0.02 0.49784168601036072" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.49569299817085266" mass="0.099138599634170543" diaginertia="0.0081198414449716316 0.0081198414449716316 9.91385996342697e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.49569299817085266" size="0.02 0.49569299817085266" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

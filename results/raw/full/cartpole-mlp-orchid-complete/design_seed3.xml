@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.4611361026763916" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0764880180358887" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51417255401611328" mass="0.10283451080322266" diaginertia="0.0090622073823733058 0.0090622073823733058 1.0283451080332551e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51417255401611328" size="0.02 0.51417255401611328" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50126039981842041" mass="0.10025207996368408" diaginertia="0.0083965097881706779 0.0083965097881706779 1.0025207996378434e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50126039981842041" size="0.02 0.50126039981842041" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0858011245727539" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.08209228515625" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51216840744018555" mass="0.10243368148803711" diaginertia="0.0089566556053820665 0.0089566556053820665 1.0243368148813956e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51216840744018555" size="0.02 0.51216840744018555" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.51364028453826904" mass="0.10272805690765381" diaginertia="0.0090340940811013265 0.0090340940811013265 1.0272805690775654e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.51364028453826904" size="0.02 0.51364028453826904" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

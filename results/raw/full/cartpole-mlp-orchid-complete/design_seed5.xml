@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.113187313079834" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1064667701721191" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51081621646881104" mass="0.10216324329376221" diaginertia="0.0088859052308722444 0.0088859052308722444 1.0216324329386438e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51081621646881104" size="0.02 0.51081621646881104" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.51093018054962158" mass="0.10218603610992433" diaginertia="0.0088918537175061048 0.0088918537175061048 1.0218603611002652e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.51093018054962158" size="0.02 0.51093018054962158" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.086578369140625" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0826823711395264" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.52057158946990967" mass="0.10411431789398194" diaginertia="0.0094047684988159633 0.0094047684988159633 1.0411431789408605e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.52057158946990967" size="0.02 0.52057158946990967" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.52043092250823975" mass="0.10408618450164796" diaginertia="0.0093971468729506687 0.0093971468729506687 1.0408618450175205e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.52043092250823975" size="0.02 0.52043092250823975" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

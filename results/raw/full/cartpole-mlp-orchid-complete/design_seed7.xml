@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0840198993682861" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0801460742950439" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.50662600994110107" mass="0.10132520198822022" diaginertia="0.0086690301084475629 0.0086690301084475629 1.0132520198832155e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.50662600994110107" size="0.02 0.50662600994110107" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50653696060180664" mass="0.10130739212036133" diaginertia="0.0086644598398146443 0.0086644598398146443 1.0130739212046265e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50653696060180664" size="0.02 0.50653696060180664" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

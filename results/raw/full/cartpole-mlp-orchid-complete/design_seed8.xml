@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.3708779811859131" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1621265411376953" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51797747611999512" mass="0.10359549522399902" diaginertia="0.0092648755290451086 0.0092648755290451086 1.0359549522410264e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51797747611999512" size="0.02 0.51797747611999512" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50666749477386475" mass="0.10133349895477295" diaginertia="0.0086711597782227132 0.0086711597782227132 1.013334989548743e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50666749477386475" size="0.02 0.50666749477386475" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2046279907226562" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1625056266784668" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.49052920937538147" mass="0.098105841875076302" diaginertia="0.0078687251636884014 0.0078687251636884014 9.8105841875174402e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.49052920937538147" size="0.02 0.49052920937538147" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47472617030143738" mass="0.094945234060287487" diaginertia="0.0071324890031439483 0.0071324890031439483 9.4945234060382436e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47472617030143738" size="0.02 0.47472617030143738" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

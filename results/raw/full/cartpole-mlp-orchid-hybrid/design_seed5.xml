@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1471309661865234" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1376590728759766" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.39300829172134399" mass="0.078601658344268799" diaginertia="0.004046970134113587 0.004046970134113587 7.8601658344347404e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.39300829172134399" size="0.02 0.39300829172134399" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.41150957345962524" mass="0.082301914691925049" diaginertia="0.0046458050542043661 0.0046458050542043661 8.2301914692007354e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.41150957345962524" size="0.02 0.41150957345962524" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2317891120910645" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2158927917480469" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.33077442646026611" mass="0.066154885292053225" diaginertia="0.0024128926338957859 0.0024128926338957859 6.6154885292119387e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.33077442646026611" size="0.02 0.33077442646026611" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.44802838563919067" mass="0.089605677127838138" diaginertia="0.005995587259576495 0.005995587259576495 8.9605677127927743e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.44802838563919067" size="0.02 0.44802838563919067" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

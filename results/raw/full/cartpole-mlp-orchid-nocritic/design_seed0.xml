@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96556806564331055" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98356485366821289" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47636297345161438" mass="0.095272594690322884" diaginertia="0.0072065164682738403 0.0072065164682738403 9.5272594690418162e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47636297345161438" size="0.02 0.47636297345161438" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48152300715446472" mass="0.09630460143089295" diaginertia="0.0074432380128888788 0.0074432380128888788 9.6304601430989249e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48152300715446472" size="0.02 0.48152300715446472" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

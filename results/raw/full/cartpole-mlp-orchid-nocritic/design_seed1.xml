@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96045780181884766" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.94592571258544922" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.44434279203414917" mass="0.088868558406829834" diaginertia="0.0058488447850505755 0.0058488447850505755 8.886855840691871e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.44434279203414917" size="0.02 0.44434279203414917" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46657267212867737" mass="0.093314534425735479" diaginertia="0.006771275781939326 0.006771275781939326 9.3314534425828794e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46657267212867737" size="0.02 0.46657267212867737" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0931930541992188" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.99393391609191895" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.50528800487518311" mass="0.10105760097503663" diaginertia="0.0086005289901664086 0.0086005289901664086 1.0105760097513769e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.50528800487518311" size="0.02 0.50528800487518311" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45827361941337585" mass="0.091654723882675176" diaginertia="0.0064163533899089529 0.0064163533899089529 9.1654723882766837e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45827361941337585" size="0.02 0.45827361941337585" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

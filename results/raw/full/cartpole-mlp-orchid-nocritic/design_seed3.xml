@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.97079992294311523" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98414850234985352" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.45102852582931519" mass="0.090205705165863043" diaginertia="0.0061168345999989687 0.0061168345999989687 9.0205705165953253e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.45102852582931519" size="0.02 0.45102852582931519" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46899935603141785" mass="0.09379987120628358" diaginertia="0.0068774752913307088 0.0068774752913307088 9.379987120637739e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46899935603141785" size="0.02 0.46899935603141785" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0943222045898438" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0384452342987061" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47555992007255554" mass="0.095111984014511111" diaginertia="0.0071701332097885463 0.0071701332097885463 9.5111984014606232e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47555992007255554" size="0.02 0.47555992007255554" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.49485483765602112" mass="0.098970967531204226" diaginertia="0.0080787235373012325 0.0080787235373012325 9.8970967531303212e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.49485483765602112" size="0.02 0.49485483765602112" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

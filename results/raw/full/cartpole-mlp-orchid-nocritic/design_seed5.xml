@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96951007843017578" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98352646827697754" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47420570254325867" mass="0.094841140508651736" diaginertia="0.007109056561994077 0.007109056561994077 9.4841140508746586e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47420570254325867" size="0.02 0.47420570254325867" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48408034443855286" mass="0.096816068887710577" diaginertia="0.0075624554597638598 0.0075624554597638598 9.6816068887807397e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48408034443855286" size="0.02 0.48408034443855286" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

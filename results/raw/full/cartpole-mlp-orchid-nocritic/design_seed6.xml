@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0205316543579102" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98723030090332031" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.4998309314250946" mass="0.099966186285018924" diaginertia="0.0083248831006498495 0.0083248831006498495 9.9966186285118899e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.4998309314250946" size="0.02 0.4998309314250946" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48196098208427429" mass="0.09639219641685487" diaginertia="0.0074635658695167608 0.0074635658695167608 9.6392196416951273e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48196098208427429" size="0.02 0.48196098208427429" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

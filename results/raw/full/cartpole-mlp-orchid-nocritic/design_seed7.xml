@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.99775242805480957" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0247397422790527" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.44828468561172485" mass="0.089656937122344973" diaginertia="0.0060058821751517062 0.0060058821751517062 8.965693712243464e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.44828468561172485" size="0.02 0.44828468561172485" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.4852118194103241" mass="0.09704236388206483" diaginertia="0.0076156060074250827 0.0076156060074250827 9.7042363882161883e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.4852118194103241" size="0.02 0.4852118194103241" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

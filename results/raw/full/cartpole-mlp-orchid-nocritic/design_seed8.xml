@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0694615840911865" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0014975070953369" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.5003281831741333" mass="0.10006563663482666" diaginertia="0.0083497526078033062 0.0083497526078033062 1.0006563663492674e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.5003281831741333" size="0.02 0.5003281831741333" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46681389212608337" mass="0.093362778425216675" diaginertia="0.0067817830623992312 0.0067817830623992312 9.3362778425310047e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46681389212608337" size="0.02 0.46681389212608337" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0031576156616211" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.95896291732788086" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.48163565993309021" mass="0.096327131986618048" diaginertia="0.0074484630682189346 0.0074484630682189346 9.6327131986714383e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.48163565993309021" size="0.02 0.48163565993309021" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45855215191841125" mass="0.091710430383682262" diaginertia="0.0064280592627784308 0.0064280592627784308 9.1710430383773985e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45855215191841125" size="0.02 0.45855215191841125" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.99706435203552246" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.99122285842895508" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47524401545524597" mass="0.095048803091049197" diaginertia="0.0071558544171939579 0.0071558544171939579 9.5048803091144253e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47524401545524597" size="0.02 0.47524401545524597" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47418418526649475" mass="0.094836837053298956" diaginertia="0.0071080889199310578 0.0071080889199310578 9.4836837053393794e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47418418526649475" size="0.02 0.47418418526649475" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

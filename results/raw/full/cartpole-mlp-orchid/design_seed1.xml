@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.94519186019897461" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0063996315002441" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.45521339774131775" mass="0.091042679548263561" diaginertia="0.0062886761089777383 0.0062886761089777383 9.1042679548354612e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.45521339774131775" size="0.02 0.45521339774131775" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46748200058937073" mass="0.093496400117874148" diaginertia="0.0068109418742382999 0.0068109418742382999 9.3496400117967645e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46748200058937073" size="0.02 0.46748200058937073" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

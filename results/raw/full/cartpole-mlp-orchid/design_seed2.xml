@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96261119842529297" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98376059532165527" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.463563472032547" mass="0.092712694406509408" diaginertia="0.0066411091672183131 0.0066411091672183131 9.2712694406602124e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.463563472032547" size="0.02 0.463563472032547" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47927555441856384" mass="0.095855110883712777" diaginertia="0.007339506812595006 0.007339506812595006 9.5855110883808628e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47927555441856384" size="0.02 0.47927555441856384" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

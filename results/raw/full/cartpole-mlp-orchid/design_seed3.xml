@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96798539161682129" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0260980129241943" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.45641818642616272" mass="0.091283637285232547" diaginertia="0.0063387376549563414 0.0063387376549563414 9.128363728532384e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.45641818642616272" size="0.02 0.45641818642616272" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48005291819572449" mass="0.0960105836391449" diaginertia="0.0073752762778949016 0.0073752762778949016 9.601058363924091e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48005291819572449" size="0.02 0.48005291819572449" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

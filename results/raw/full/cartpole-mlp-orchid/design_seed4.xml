@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0364129543304443" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.01194167137146" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.5065467357635498" mass="0.10130934715270996" diaginertia="0.0086649614507710495 0.0086649614507710495 1.0130934715281128e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.5065467357635498" size="0.02 0.5065467357635498" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.49032244086265564" mass="0.098064488172531133" diaginertia="0.007858779264813846 0.007858779264813846 9.8064488172629205e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.49032244086265564" size="0.02 0.49032244086265564" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

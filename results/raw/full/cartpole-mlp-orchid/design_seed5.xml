@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.89833307266235352" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.95992112159729004" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.43241924047470093" mass="0.086483848094940197" diaginertia="0.0053905434508421182 0.0053905434508421182 8.6483848095026689e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.43241924047470093" size="0.02 0.43241924047470093" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45818272233009338" mass="0.091636544466018682" diaginertia="0.0064125363403484013 0.0064125363403484013 9.1636544466110322e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45818272233009338" size="0.02 0.45818272233009338" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.97214937210083008" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98830866813659668" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.48040279746055603" mass="0.096080559492111209" diaginertia="0.0073914134071437244 0.0073914134071437244 9.6080559492207302e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.48040279746055603" size="0.02 0.48040279746055603" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48748698830604553" mass="0.097497397661209115" diaginertia="0.0077232337738362767 0.0077232337738362767 9.7497397661306617e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48748698830604553" size="0.02 0.48748698830604553" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0264010429382324" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0169954299926758" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.46861729025840759" mass="0.09372345805168153" diaginertia="0.0068606817378212151 0.0068606817378212151 9.3723458051775257e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.46861729025840759" size="0.02 0.46861729025840759" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48103252053260803" mass="0.096206504106521609" diaginertia="0.0074205167686602165 0.0074205167686602165 9.6206504106617826e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48103252053260803" size="0.02 0.48103252053260803" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96178340911865234" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.959564208984375" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47033455967903137" mass="0.094066911935806283" diaginertia="0.0069363788589636823 0.0069363788589636823 9.4066911935900353e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47033455967903137" size="0.02 0.47033455967903137" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46992829442024231" mass="0.093985658884048473" diaginertia="0.0069184206904565077 0.0069184206904565077 9.398565888414247e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46992829442024231" size="0.02 0.46992829442024231" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

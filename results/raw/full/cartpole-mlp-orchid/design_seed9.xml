@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.90762710571289062" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.93840312957763672" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.4437214732170105" mass="0.088744294643402111" diaginertia="0.0058243452226496642 0.0058243452226496642 8.8744294643490865e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.4437214732170105" size="0.02 0.4437214732170105" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45755168795585632" mass="0.091510337591171276" diaginertia="0.006386078983319235 0.006386078983319235 9.1510337591262792e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45755168795585632" size="0.02 0.45755168795585632" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2801523208618164" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1663339138031006" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.33351129293441772" mass="0.066702258586883542" diaginertia="0.0024732776976933296 0.0024732776976933296 6.6702258586950241e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.33351129293441772" size="0.02 0.33351129293441772" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.42849260568618774" mass="0.085698521137237554" diaginertia="0.0052450322065342508 0.0052450322065342508 8.5698521137323251e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.42849260568618774" size="0.02 0.42849260568618774" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1920392513275146" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2591633796691895" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.36320710182189941" mass="0.072641420364379886" diaginertia="0.0031944423853364663 0.0031944423853364663 7.2641420364452527e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.36320710182189941" size="0.02 0.36320710182189941" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.36152118444442749" mass="0.072304236888885501" diaginertia="0.003150168465047861 0.003150168465047861 7.230423688895781e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.36152118444442749" size="0.02 0.36152118444442749" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.3315219879150391" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2221169471740723" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.19167804718017578" mass="0.038335609436035159" diaginertia="0.00046965299300228775 0.00046965299300228775 3.8335609436073495e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.19167804718017578" size="0.02 0.19167804718017578" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.32497352361679077" mass="0.064994704723358152" diaginertia="0.0022881700932147588 0.0022881700932147588 6.499470472342314e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.32497352361679077" size="0.02 0.32497352361679077" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

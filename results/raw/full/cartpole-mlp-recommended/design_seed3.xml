@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1795191764831543" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1277532577514648" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.42057472467422485" mass="0.084114944934844976" diaginertia="0.0049596270495542811 0.0049596270495542811 8.4114944934929097e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.42057472467422485" size="0.02 0.42057472467422485" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.4502447247505188" mass="0.090048944950103765" diaginertia="0.0060850018932115755 0.0060850018932115755 9.0048944950193812e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.4502447247505188" size="0.02 0.4502447247505188" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

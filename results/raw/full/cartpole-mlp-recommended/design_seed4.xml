@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2832696437835693" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.214092493057251" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.22544103860855103" mass="0.045088207721710211" diaginertia="0.00076402888489038301 0.00076402888489038301 4.5088207721755304e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.22544103860855103" size="0.02 0.22544103860855103" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.30073690414428711" mass="0.060147380828857427" diaginertia="0.0018134888220286995 0.0018134888220286995 6.0147380828917572e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.30073690414428711" size="0.02 0.30073690414428711" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

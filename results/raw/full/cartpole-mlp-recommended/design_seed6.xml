@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.161787748336792" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1682839393615723" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.38559150695800781" mass="0.077118301391601571" diaginertia="0.0038221601163072449 0.0038221601163072449 7.7118301391678688e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.38559150695800781" size="0.02 0.38559150695800781" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.35636025667190552" mass="0.071272051334381109" diaginertia="0.0030171838147954023 0.0030171838147954023 7.1272051334452382e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.35636025667190552" size="0.02 0.35636025667190552" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

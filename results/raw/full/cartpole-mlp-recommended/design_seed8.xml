@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1222074031829834" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2091081142425537" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.45427769422531128" mass="0.090855538845062256" diaginertia="0.0062499779984131884 0.0062499779984131884 9.0855538845153116e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.45427769422531128" size="0.02 0.45427769422531128" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.45969519019126892" mass="0.09193903803825379" diaginertia="0.0064762467859535008 0.0064762467859535008 9.193903803834573e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.45969519019126892" size="0.02 0.45969519019126892" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

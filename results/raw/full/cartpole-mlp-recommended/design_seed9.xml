@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.3602652549743652" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1760749816894531" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.34910959005355835" mass="0.069821918010711678" diaginertia="0.0028367526558393092 0.0028367526558393092 6.9821918010781496e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.34910959005355835" size="0.02 0.34910959005355835" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.40899962186813354" mass="0.081799924373626709" diaginertia="0.0045613179444879302 0.0045613179444879302 8.1799924373708516e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40899962186813354" size="0.02 0.40899962186813354" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

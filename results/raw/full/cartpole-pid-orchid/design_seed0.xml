@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0884718894958496" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0741465091705322" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.46605589985847473" mass="0.093211179971694952" diaginertia="0.0067488022872730239 0.0067488022872730239 9.3211179971788167e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.46605589985847473" size="0.02 0.46605589985847473" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46896162629127502" mass="0.09379232525825501" diaginertia="0.0068758156769889583 0.0068758156769889583 9.3792325258348808e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46896162629127502" size="0.02 0.46896162629127502" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2548122406005859" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0687389373779297" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47195139527320862" mass="0.094390279054641729" diaginertia="0.0070081558837108678 0.0070081558837108678 9.439027905473612e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47195139527320862" size="0.02 0.47195139527320862" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.4602448046207428" mass="0.092048960924148562" diaginertia="0.0064995025915562396 0.0064995025915562396 9.2048960924240613e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.4602448046207428" size="0.02 0.4602448046207428" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

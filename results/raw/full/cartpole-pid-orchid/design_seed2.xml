@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2180244922637939" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1008808612823486" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.49350926280021667" mass="0.098701852560043338" diaginertia="0.0080130039398998675 0.0080130039398998675 9.870185256014205e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.49350926280021667" size="0.02 0.49350926280021667" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.4898088276386261" mass="0.097961765527725231" diaginertia="0.0078341099144197193 0.0078341099144197193 9.79617655278232e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.4898088276386261" size="0.02 0.4898088276386261" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

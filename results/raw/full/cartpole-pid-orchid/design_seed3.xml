@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2524337768554688" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1159913539886475" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.50716376304626465" mass="0.10143275260925294" diaginertia="0.0086966633082141854 0.0086966633082141854 1.0143275260935436e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.50716376304626465" size="0.02 0.50716376304626465" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.48401841521263123" mass="0.096803683042526248" diaginertia="0.0075595535213346847 0.0075595535213346847 9.6803683042623065e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.48401841521263123" size="0.02 0.48401841521263123" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

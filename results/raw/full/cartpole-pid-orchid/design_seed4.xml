@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1852490901947021" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0841898918151855" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.46895864605903625" mass="0.093791729211807257" diaginertia="0.0068756845971876934 0.0068756845971876934 9.3791729211901056e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.46895864605903625" size="0.02 0.46895864605903625" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47694972157478333" mass="0.095389944314956676" diaginertia="0.0072331774428455765 0.0072331774428455765 9.538994431505208e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47694972157478333" size="0.02 0.47694972157478333" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

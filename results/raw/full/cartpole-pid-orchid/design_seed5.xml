@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.2831630706787109" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0654313564300537" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.4855358898639679" mass="0.097107177972793585" diaginertia="0.0076308748235657644 0.0076308748235657644 9.7107177972890692e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.4855358898639679" size="0.02 0.4855358898639679" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46986725926399231" mass="0.09397345185279847" diaginertia="0.0069157254307793056 0.0069157254307793056 9.3973451852892447e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46986725926399231" size="0.02 0.46986725926399231" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.262540340423584" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0801434516906738" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51538717746734619" mass="0.10307743549346925" diaginertia="0.0091265793967974518 0.0091265793967974518 1.0307743549357233e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51538717746734619" size="0.02 0.51538717746734619" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.4891180694103241" mass="0.097823613882064828" diaginertia="0.0078010135970897612 0.0078010135970897612 9.7823613882162643e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.4891180694103241" size="0.02 0.4891180694103241" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0974466800689697" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0742101669311523" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.46754887700080872" mass="0.093509775400161754" diaginertia="0.0068138652103315331 0.0068138652103315331 9.350977540025527e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.46754887700080872" size="0.02 0.46754887700080872" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.46533015370368958" mass="0.093066030740737923" diaginertia="0.0067173249308472493 0.0067173249308472493 9.3066030740830985e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.46533015370368958" size="0.02 0.46533015370368958" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1512489318847656" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1069409847259521" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.47249892354011536" mass="0.094499784708023074" diaginertia="0.0070325743573250278 0.0070325743573250278 9.449978470811758e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.47249892354011536" size="0.02 0.47249892354011536" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.47178706526756287" mass="0.094357413053512584" diaginertia="0.00700083819582398 0.00700083819582398 9.4357413053606949e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.47178706526756287" size="0.02 0.47178706526756287" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.1481304168701172" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0533099174499512" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.45771691203117371" mass="0.091543382406234747" diaginertia="0.0063929992809998951 0.0063929992809998951 9.1543382406326292e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.45771691203117371" size="0.02 0.45771691203117371" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.4658304750919342" mass="0.093166095018386852" diaginertia="0.0067390145678916233 0.0067390145678916233 9.3166095018480027e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.4658304750919342" size="0.02 0.4658304750919342" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96474361419677734" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0676643848419189" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.27270793914794922" mass="0.054541587829589844" diaginertia="0.001352270638241458 0.001352270638241458 5.4541587829644385e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.27270793914794922" size="0.02 0.27270793914794922" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.40637153387069702" mass="0.08127430677413941" diaginertia="0.0044739586524372753 0.0044739586524372753 8.1274306774220682e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40637153387069702" size="0.02 0.40637153387069702" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.96527218818664551" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0623753070831299" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.26523476839065552" mass="0.053046953678131108" diaginertia="0.0012441325089882602 0.0012441325089882602 5.3046953678184156e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.26523476839065552" size="0.02 0.26523476839065552" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.40297561883926392" mass="0.080595123767852786" diaginertia="0.0043627377904154503 0.0043627377904154503 8.059512376793339e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40297561883926392" size="0.02 0.40297561883926392" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.89305925369262695" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0416431427001953" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.24803030490875244" mass="0.049606060981750494" diaginertia="0.0010174259494764887 0.0010174259494764887 4.9606060981800105e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.24803030490875244" size="0.02 0.24803030490875244" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.38956284523010254" mass="0.077912569046020508" diaginertia="0.0039414697363111652 0.0039414697363111652 7.7912569046098423e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.38956284523010254" size="0.02 0.38956284523010254" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

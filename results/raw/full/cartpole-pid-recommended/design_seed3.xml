@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.97846651077270508" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0599169731140137" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.2411959171295166" mass="0.048239183425903324" diaginertia="0.00093563079898697371 0.00093563079898697371 4.823918342595156e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.2411959171295166" size="0.02 0.2411959171295166" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.38735222816467285" mass="0.077470445632934579" diaginertia="0.0038747552537239933 0.0038747552537239933 7.7470445633012044e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.38735222816467285" size="0.02 0.38735222816467285" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0249261856079102" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0963113307952881" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.30038654804229736" mass="0.060077309608459473" diaginertia="0.0018071588023132266 0.0018071588023132266 6.0077309608519559e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.30038654804229736" size="0.02 0.30038654804229736" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.40506595373153687" mass="0.081013190746307376" diaginertia="0.0044309781801395234 0.0044309781801395234 8.1013190746388394e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40506595373153687" size="0.02 0.40506595373153687" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

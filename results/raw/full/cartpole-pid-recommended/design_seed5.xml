@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.91608333587646484" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0512800216674805" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.22947114706039429" mass="0.045894229412078859" diaginertia="0.00080573206299289993 0.00080573206299289993 4.5894229412124754e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.22947114706039429" size="0.02 0.22947114706039429" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.39374059438705444" mass="0.0787481188774109" diaginertia="0.0040696333216783242 0.0040696333216783242 7.8748118877489658e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.39374059438705444" size="0.02 0.39374059438705444" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

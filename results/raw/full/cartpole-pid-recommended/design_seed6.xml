@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.9272618293762207" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0628771781921387" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.24629122018814087" mass="0.049258244037628178" diaginertia="0.00099617780218415244 0.00099617780218415244 4.9258244037677433e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.24629122018814087" size="0.02 0.24629122018814087" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.39361351728439331" mass="0.078722703456878665" diaginertia="0.0040656945077462746 0.0040656945077462746 7.8722703456957394e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.39361351728439331" size="0.02 0.39361351728439331" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0203409194946289" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.067126989364624" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.30212163925170898" mass="0.060424327850341797" diaginertia="0.0018386520384265762 0.0018386520384265762 6.0424327850402224e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.30212163925170898" size="0.02 0.30212163925170898" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.40641182661056519" mass="0.08128236532211304" diaginertia="0.0044752895159026907 0.0044752895159026907 8.1282365322194329e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40641182661056519" size="0.02 0.40641182661056519" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.98537778854370117" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.064882755279541" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.2829323410987854" mass="0.056586468219757081" diaginertia="0.0015101213155998452 0.0015101213155998452 5.6586468219813673e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.2829323410987854" size="0.02 0.2829323410987854" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.39123815298080444" mass="0.078247630596160897" diaginertia="0.0039925360110899108 0.0039925360110899108 7.8247630596239147e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.39123815298080444" size="0.02 0.39123815298080444" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

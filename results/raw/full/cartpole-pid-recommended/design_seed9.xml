@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="0.8860621452331543" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0633180141448975" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.22440630197525024" mass="0.044881260395050054" diaginertia="0.00075355885855158203 0.00075355885855158203 4.4881260395094941e-07" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.22440630197525024" size="0.02 0.22440630197525024" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.40114611387252808" mass="0.080229222774505615" diaginertia="0.0043035904363795691 0.0043035904363795691 8.0229222774585857e-07" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.40114611387252808" size="0.02 0.40114611387252808" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0421547889709473" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0227041244506836" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.51040089130401611" mass="0.10208017826080323" diaginertia="0.0088642493073871464 0.0088642493073871464 1.020801782609053e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.51040089130401611" size="0.02 0.51040089130401611" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50779461860656738" mass="0.10155892372131348" diaginertia="0.0087291554872802862 0.0087291554872802862 1.0155892372141504e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50779461860656738" size="0.02 0.50779461860656738" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>

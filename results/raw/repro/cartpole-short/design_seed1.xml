@@ -7,11 +7,11 @@
     <geom name="rail" type="box" pos="0 0 0" size="2.4 0.01 0.01" contype="0" conaffinity="0" rgba="0.3 0.3 0.3 1" />
     <body name="cart" pos="0 0 0">
       <joint name="slider" type="slide" axis="1 0 0" />
-      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0414605140686035" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
+      <geom name="cart" type="box" size="0.2 0.1 0.05" mass="1.0227522850036621" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1" />
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" pos="0 0 0" />
-        <inertial pos="0 0 0.50300681591033936" mass="0.10060136318206787" diaginertia="0.0084845739673524902 0.0084845739673524902 1.0060136318216848e-06" quat="1 0 0 0" />
-        <geom name="pole" type="cylinder" pos="0 0 0.50300681591033936" size="0.02 0.50300681591033936" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
+        <inertial pos="0 0 0.50406646728515625" mass="0.10081329345703126" diaginertia="0.0085383065637046618 0.0085383065637046618 1.0081329345713207e-06" quat="1 0 0 0" />
+        <geom name="pole" type="cylinder" pos="0 0 0.50406646728515625" size="0.02 0.50406646728515625" mass="0" contype="0" conaffinity="0" rgba="0.9 0.6 0.2 1" quat="1 0 0 0" />
       </body>
     </body>
   </worldbody>
