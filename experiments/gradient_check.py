@@ -104,6 +104,22 @@ NOTES = {
         "higher here, and the chassis mass sits at its upper bound (0.6 kg); the paper's "
         "shorter upright is not uphill on this model. Pick \"analytic\" with the short "
         "default window (K=16), and expect noisy design steps."),
+    "hopper": (
+        "Through contacts and joint limits (the lean step, one Newton iteration), an untrained "
+        "policy on 256 episodes truncated at 200 steps: the hopper falls after about 19 steps "
+        "(mean return 18-19, +1 per healthy step), so the return measures how long it stays "
+        "up. The truth is barely determined with 256 episodes (its standard errors are as "
+        "large as its entries, and the 0.3 % and 3 % steps differ from the 1 % one by 42-229 "
+        "%), but both its estimates say shorter thigh and leg segments keep the untrained "
+        "hopper up longer. \"analytic\" agrees in sign and points uphill at K=64 (cosine "
+        "+0.85, interval [+0.31, +0.97], norm ratio 0.64) and leans uphill at K=16 (+0.56, "
+        "interval reaching -0.08, norm ratio 0.1: the window cuts off most of the effect); "
+        "\"complete\" equals it to two digits (the score term is small for a fresh, wide "
+        "policy). The paper's \"orchid\" is 1e-4 to 1e-2 of the truth and points downhill "
+        "(cosine -0.86, interval [-0.96, -0.10] at K=64). So the physics gradient through "
+        "the hopper's contacts carries the signal the contact-free systems showed; a trained "
+        "hopper policy, the case that decides co-design, is not checked yet (no tuned run "
+        "exists)."),
 }
 
 RECOMMENDATION = (
