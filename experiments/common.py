@@ -48,7 +48,7 @@ METHOD_LABEL = {"fixed": "fixed (A2C/PID)", "cmaes": "CMA-ES", "random": "random
 RECOMMENDED = "recommended"
 #: the estimator of "orchid" cells: the paper's (the claims are about the paper's method)
 PAPER_ESTIMATOR = "orchid"
-SEEDS = {"full": 10, "quick": 3}
+SEEDS = {"full": 10, "quick": 3, "legged": 5}
 QUICK_UPDATES, QUICK_ENVS, QUICK_EVAL = 16, 16, 4
 FULL_SEARCH = dict(population=6, generations=4, inner_fraction=8)
 QUICK_SEARCH = dict(population=2, generations=2, inner_fraction=2)
