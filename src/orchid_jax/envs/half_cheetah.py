@@ -43,8 +43,9 @@ shin 0.3065, foot 0.1955 m; front thigh 0.2719, shin 0.217, foot 0.1532 m.
   (computed with MuJoCo as for the hopper; 2-10 % at the default design).
 - Not designed: the gears, for the hopper's reason (the control cost is on the action).
 
-Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are conservative ones
-copied from the contact-free systems, not tuned yet.
+Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are the hopper's first
+choice, taken over unmeasured, not tuned yet; results/legged.md has what they give against
+the fixed design.
 """
 
 from __future__ import annotations

@@ -1,15 +1,19 @@
-"""half_cheetah's training settings: untuned placeholders, copied from the contact-free systems.
+"""half_cheetah's training settings: the hopper's first choice, taken over without a measurement
+of its own.
 
-No measurement has chosen them yet. The system takes the lean step with contacts
-(benchmarks/RESULTS.md, "Checkpointed physics steps", has its window's compile and run
-times); the tuning is still to do. Design steps take the system's default units ("range").
+"hybrid" and the design schedule as the hopper's (``tuned/hopper.py``), whose design
+gradient results/gradient_check.md checked through contacts; the half-cheetah's has not been
+checked. 300k steps per seed keeps a run within the issue's 20 minutes on 2 cores
+(benchmarks/RESULTS.md: its differentiated window runs about 1.5x the hopper's).
+results/legged.md holds the cells these settings give.
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
 
 TUNED = Tuned(
     system="half_cheetah",
-    common=Settings(num_envs=64, window=16, total_steps=1_000_000),
+    common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="hybrid",
+                    lr_schedule="design_linear"),
     mlp=Settings(lr_actor=1e-3),
-    evidence=(),
+    evidence=("benchmarks/RESULTS.md", "results/legged.md"),
 )
