@@ -51,6 +51,10 @@ LEGGED = ("hopper", "half_cheetah")
 LEGGED_KINDS = (("untrained", "default"),)
 LEGGED_EPISODES = (256, 64)
 HORIZON = 200
+#: TrainConfig fields an untrained check does not read (it runs every estimator, and no
+#: update is taken): retuning them leaves an untrained check valid
+TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_critic",
+                 "lr_design", "snapshots", "snapshot_episodes", "eval_episodes")
 
 NOTES = {
     "cartpole": (
@@ -150,6 +154,21 @@ def settings(env: str, kind: tuple[str, str], window: int) -> dict:
     return out
 
 
+def same_settings(cached: dict, want: dict) -> bool:
+    """Whether a cached check's settings are ``want``. For an untrained policy the training
+    configurations are compared as the experiment cache compares them
+    (:func:`common.config_diff`: a field added later counts as its default), up to the
+    ``TRAINING_ONLY`` fields."""
+    if not isinstance(cached, dict):
+        return False
+    if want["policy"] != "untrained":
+        return cached == want
+    rest = lambda s: {k: v for k, v in s.items() if k != "train_config"}
+    return (rest(cached) == rest(want) and isinstance(cached.get("train_config"), dict)
+            and not common.config_diff(cached["train_config"], want["train_config"],
+                                       skip=TRAINING_ONLY))
+
+
 def run_dir(results: pathlib.Path, env: str) -> pathlib.Path:
     return results / "raw" / "gradcheck" / f"{env}-train"
 
@@ -206,7 +225,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     path = check_path(results, env, kind)
     try:
         cached = json.loads(path.read_text())
-        if cached.get("settings") == want:
+        if same_settings(cached.get("settings"), want):
             return cached
     except (OSError, ValueError):
         pass

@@ -23,6 +23,8 @@ import claims  # noqa: E402
 import common  # noqa: E402
 import fig3  # noqa: E402
 import fig4  # noqa: E402
+import gradient_check  # noqa: E402
+import legged  # noqa: E402
 import table1  # noqa: E402
 import table2  # noqa: E402
 import tuning  # noqa: E402
@@ -369,3 +371,46 @@ def test_reliability_counts_solved_seeds_and_the_late_design_move(tmp_path):
     assert "| defaults | 1/2 | 449.5 | 449.0 | 1/2 | 0.050 / 0.100 | 0.50 / 0.25 |" in md
     # seed 1's 0.1 of the range is above the 0.02 at which a design counts as settled
     assert "| cartpole / mlp | 1/2 | no (largest 0.100) | – (none tried) |" in md
+
+
+def test_untrained_gradient_checks_survive_retuning_but_not_a_new_policy():
+    """An untrained check takes no update: a new budget, estimator or schedule (or a field
+    added to TrainConfig since) leaves it valid; another window or policy width does not,
+    and a trained check is stale under any change of its run's configuration."""
+    kind = ("untrained", "default")
+    want = gradient_check.settings("hopper", kind, 16)
+    old = json.loads(json.dumps(want))
+    old["train_config"].update(total_steps=1_000_000, estimator="analytic",
+                               lr_schedule="constant")
+    del old["train_config"]["snapshot_episodes"]
+    assert gradient_check.same_settings(old, want)
+    for field, value in (("window", 32), ("init_log_std", 0.0)):
+        stale = json.loads(json.dumps(want))
+        stale["train_config"][field] = value
+        assert not gradient_check.same_settings(stale, want), field
+    assert not gradient_check.same_settings({**want, "horizon": 100}, want)
+    trained = gradient_check.settings("cartpole", ("trained", "default"), 16)
+    retuned = json.loads(json.dumps(trained))
+    retuned["train_config"]["total_steps"] += 1
+    assert gradient_check.same_settings(json.loads(json.dumps(trained)), trained)
+    assert not gradient_check.same_settings(retuned, trained)
+
+
+def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
+    """results/legged.md from two cached cells: the medians, and their ratio."""
+    for method, returns in (("fixed", [100.0, 200.0, 300.0]), ("recommended", [300.0, 400.0, 500.0])):
+        cell = common.Cell("hopper", "mlp", method)
+        out = common.cell_dir(tmp_path, legged.MODE, cell)
+        out.mkdir(parents=True)
+        design = {"thigh_length": 0.5, "leg_length": 0.55, "foot_length": 0.3}
+        s = dict(status="ok", estimator="hybrid", eval_return=returns, design=[design] * 3,
+                 env_steps=299008, wall_time_s=10.0, compile_time_s=4.0,
+                 experiment=dict(budget=common.budget(legged.MODE, cell),
+                                 train_config=common.train_config(legged.MODE, cell),
+                                 design_space=common.design_space("hopper"),
+                                 physics=common.physics("hopper")))
+        (out / "summary.json").write_text(json.dumps(s))
+    text = legged.build(tmp_path, [], 0.0)
+    assert "| hopper | fixed | hybrid | 3 | 200.0 | 100.0 | 300.0 |" in text
+    assert "recommended median 400.0 against fixed 200.0 at equal env steps: 2.00x" in text
+    assert common.budget(legged.MODE, common.Cell("hopper", "mlp", "fixed"))["seeds"] == 5
