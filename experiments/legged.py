@@ -16,6 +16,9 @@ fixed design's at equal env steps.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import hashlib
+import json
 import pathlib
 import sys
 import time
@@ -53,8 +56,97 @@ def _median_design(summary):
     return ", ".join(f"{n}={np.median([d[n] for d in designs]):.3g}" for n in designs[0])
 
 
-def build(results: pathlib.Path, argv: list[str], wall_s: float) -> str:
-    """The report of every legged cell present under ``results``."""
+GAIT_EPISODES = 4
+
+
+def gait(run: pathlib.Path) -> dict:
+    """Each seed's deterministic final policy on its final design, ``GAIT_EPISODES`` episodes:
+    the steps it stays healthy and its forward speed (m/s, root x travelled over the time
+    it ran). Cached in ``run/gait.json`` beside the checkpoint it was measured from."""
+    from orchid_jax.runs import rundir
+
+    path = run / "gait.json"
+    stamp = hashlib.sha256((run / "checkpoint.msgpack").read_bytes()).hexdigest()
+    try:
+        cached = json.loads(path.read_text())
+        if cached.get("checkpoint_sha256") == stamp:
+            return cached
+    except (OSError, ValueError):
+        pass
+    import jax
+    import jax.numpy as jnp
+
+    from orchid_jax.learn.rollout import deterministic_qpos
+    from orchid_jax.runs.checkpoint import load_run
+    from orchid_jax.train import Trainer
+
+    cfg, _, raw = load_run(run, 0)
+    trainer = Trainer(cfg)
+    env = trainer.env
+
+    def episode(params, key):
+        sys_ = env.system(trainer.space.bound(params["design"]))
+        first = trainer.objective.init_carry(sys_, key)
+        qpos, alive = deterministic_qpos(env, trainer.objective.policy, params["actor"], sys_,
+                                         first)
+        steps = alive.sum()
+        x0 = first.state.data.qpos[0]
+        x1 = qpos[jnp.maximum(steps - 1, 0), 0]
+        return steps, (x1 - x0) / (steps * env.dt)
+
+    run_all = jax.jit(jax.vmap(episode, in_axes=(None, 0)))
+    keys = jax.random.split(jax.random.PRNGKey(0), GAIT_EPISODES)
+    steps, speed = [], []
+    for seed in range(int(raw.get("seeds", 1))):
+        n, v = run_all(load_run(run, seed)[1], keys)
+        steps.append([int(x) for x in n])
+        speed.append([float(x) for x in v])
+    out = dict(checkpoint_sha256=stamp, episodes=GAIT_EPISODES, steps=steps, speed=speed)
+    rundir.atomic_write_json(path, out)
+    return out
+
+
+def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
+    st = _stats(s["eval_return"])
+    g = gait(run) if gaits and (run / "checkpoint.msgpack").exists() else None
+    steps = f"{np.median(g['steps']):.0f}" if g else "–"
+    speed = f"{np.median(g['speed']):.2f}" if g else "–"
+    return (f"| {s['env']} | {label} | {s.get('estimator')} | {st['n']} | {st['median']:.1f} | "
+            f"{st['min']:.1f} | {st['max']:.1f} | {steps} | {speed} | {s['env_steps']:,} | "
+            f"{s['wall_time_s']:.0f} ({s['compile_time_s']:.0f}) | {_median_design(s)} |")
+
+
+def _other_runs(results: pathlib.Path, shown: set) -> list:
+    """(run dir, summary, how its TrainConfig differs from today's defaults) of every finished
+    run under ``raw/legged/`` that is not one of today's cells."""
+    from orchid_jax.train import TrainConfig
+
+    out = []
+    root = results / "raw" / MODE
+    for run in sorted(root.iterdir()) if root.is_dir() else ():
+        if run.name in shown:
+            continue
+        try:
+            s = json.loads((run / "summary.json").read_text())
+            cfg = json.loads((run / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if s.get("status") != "ok":
+            continue
+        method = "fixed" if cfg.get("method") == "fixed" else "recommended"
+        want = common.train_config(MODE, Cell(cfg["env"], "mlp", method))
+        if method == "fixed":
+            want.update(estimator=cfg.get("estimator"))
+        fields = {f.name for f in dataclasses.fields(TrainConfig)}
+        diff = common.config_diff({k: v for k, v in cfg.items() if k in fields}, want,
+                                  skip=("method",))
+        out.append((run, s, ", ".join(f"{k}={v}" for k, v in diff.items()) or "today's"))
+    return out
+
+
+def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = True) -> str:
+    """The report of every legged cell present under ``results`` (``gaits``: measure the
+    final policies' gait where a checkpoint is present, else leave it out)."""
     from orchid_jax.envs import make
 
     cells = cells_for(SYSTEMS, METHODS)
@@ -66,21 +158,29 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float) -> str:
               "reward, forward velocity, control cost), over seeds. `fixed` trains the same "
               "controller at the default design; `recommended` is `python -m "
               "orchid_jax.train --env <system>` with the system's defaults. env steps: per "
-              "seed. Cells not yet trained are left out.", "",
-              "| system | method | estimator | seeds | median | min | max | env steps | "
-              "wall s (compile s) | median final design |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "seed. healthy steps and forward speed: the final policy's %d deterministic "
+              "episodes per seed (root x travelled over the time it ran), medians over all "
+              "of them. Cells not yet trained are left out." % GAIT_EPISODES, "",
+              "| system | method | estimator | seeds | median | min | max | healthy steps | "
+              "forward m/s | env steps | wall s (compile s) | median final design |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     medians = {}
     for c in cells:
         s = loaded[c]
         if s is None:
             continue
-        st = _stats(s["eval_return"])
-        medians[c.env, c.method] = st["median"]
-        lines.append(
-            f"| {c.env} | {c.method} | {s.get('estimator')} | {st['n']} | {st['median']:.1f} | "
-            f"{st['min']:.1f} | {st['max']:.1f} | {s['env_steps']:,} | "
-            f"{s['wall_time_s']:.0f} ({s['compile_time_s']:.0f}) | {_median_design(s)} |")
+        medians[c.env, c.method] = _stats(s["eval_return"])["median"]
+        lines.append(_row(common.cell_dir(results, MODE, c), s, c.method, gaits))
+    others = _other_runs(results, {common.cell_dir(results, MODE, c).name for c in cells
+                                   if loaded[c] is not None})
+    if others:
+        lines += ["", "Runs at other settings (levers and earlier defaults): the settings "
+                  "column gives how each differs from its system's defaults today.", "",
+                  "| system | run | estimator | seeds | median | min | max | healthy steps | "
+                  "forward m/s | env steps | wall s (compile s) | median final design | "
+                  "settings |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for run, s, diff in others:
+            lines.append(_row(run, s, run.name, gaits) + f" {diff} |")
     lines.append("")
     for env in SYSTEMS:
         fixed, rec = medians.get((env, "fixed")), medians.get((env, "recommended"))

@@ -403,14 +403,24 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
         out = common.cell_dir(tmp_path, legged.MODE, cell)
         out.mkdir(parents=True)
         design = {"thigh_length": 0.5, "leg_length": 0.55, "foot_length": 0.3}
-        s = dict(status="ok", estimator="hybrid", eval_return=returns, design=[design] * 3,
+        s = dict(status="ok", env="hopper", estimator="hybrid", eval_return=returns, design=[design] * 3,
                  env_steps=299008, wall_time_s=10.0, compile_time_s=4.0,
                  experiment=dict(budget=common.budget(legged.MODE, cell),
                                  train_config=common.train_config(legged.MODE, cell),
                                  design_space=common.design_space("hopper"),
                                  physics=common.physics("hopper")))
         (out / "summary.json").write_text(json.dumps(s))
-    text = legged.build(tmp_path, [], 0.0)
-    assert "| hopper | fixed | hybrid | 3 | 200.0 | 100.0 | 300.0 |" in text
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "| hopper | fixed | hybrid | 3 | 200.0 | 100.0 | 300.0 | – | – |" in text
     assert "recommended median 400.0 against fixed 200.0 at equal env steps: 2.00x" in text
     assert common.budget(legged.MODE, common.Cell("hopper", "mlp", "fixed"))["seeds"] == 5
+    assert "Runs at other settings" not in text
+    # a run at another budget is listed apart, with how it differs from the defaults
+    old = tmp_path / "raw" / legged.MODE / "hopper-mlp-recommended-short"
+    old.mkdir()
+    (old / "summary.json").write_text((out / "summary.json").read_text())
+    cfg = dict(common.train_config(legged.MODE, cell), total_steps=1024)
+    (old / "config.json").write_text(json.dumps(cfg))
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "| hopper | hopper-mlp-recommended-short | hybrid | 3 | 400.0 |" in text
+    assert "| total_steps=1024 |" in text
