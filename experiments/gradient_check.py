@@ -9,8 +9,9 @@ design with
 
 plus, where the run moved the design, the trained policy at the run's final design (the
 design it was trained on at the end). Windows: the system's training window K and 4K. The
-legged systems (hopper, half_cheetah) are checked with an untrained policy only, on episodes
-truncated at ``HORIZON`` steps, until their training is tuned.
+legged systems (hopper, half_cheetah) are checked with an untrained policy and with seed 0 of
+their fixed-design cell (``experiments/legged.py``, trained at the default design), on
+episodes truncated at ``HORIZON`` steps.
 
 Each training run and each check is cached in ``results/raw/gradcheck/`` (a run is reused when
 its config.json is the system's default configuration today; a check when its settings are
@@ -44,11 +45,13 @@ SEED = 0
 KINDS = (("trained", "default"), ("untrained", "default"), ("trained", "run"))
 #: a run design this close to the default (relative, every parameter) is not checked again
 MOVED = 0.05
-#: the legged systems: untrained policies only (no default run has been tuned yet), episodes
-#: truncated at HORIZON steps (an untrained hopper falls within it; a half-cheetah never
-#: terminates, and 200 of its 1000 steps keep the check within minutes), fewer episodes
+#: the legged systems: an untrained policy, and the policy of seed 0 of the fixed-design cell
+#: of results/legged.md (trained at the default design, where it is checked) once that cell
+#: exists; episodes truncated at HORIZON steps (an untrained hopper falls within it; a
+#: half-cheetah never terminates, and 200 of its 1000 steps keep the check within minutes),
+#: fewer episodes
 LEGGED = ("hopper", "half_cheetah")
-LEGGED_KINDS = (("untrained", "default"),)
+LEGGED_KINDS = (("untrained", "default"), ("trained", "default"))
 LEGGED_EPISODES = (256, 64)
 HORIZON = 200
 #: TrainConfig fields an untrained check does not read (it runs every estimator, and no
@@ -141,14 +144,16 @@ RECOMMENDATION = (
     "with 1024 episodes: use the short default window (K=16) and expect noisy design steps.")
 
 
-def settings(env: str, kind: tuple[str, str], window: int) -> dict:
+def settings(env: str, kind: tuple[str, str], window: int, run_config=None) -> dict:
+    """A check's settings (its cache key); ``run_config``: the training configuration of the
+    policy's run when it is not the system's default one (the legged fixed-design cell)."""
     episodes, batch = (LEGGED_EPISODES if env in LEGGED
                        else EPISODES.get(env, DEFAULT_EPISODES))
     # the run's configuration too: a retrained default run invalidates its checks
     out = dict(policy=kind[0], design=kind[1], estimators=list(ESTIMATORS),
                windows=[window, 4 * window], episodes=episodes, batch=batch, seed=SEED,
                critic="run" if kind[0] == "trained" else "fresh",
-               train_config=default_config(env))
+               train_config=run_config or default_config(env))
     if env in LEGGED:
         out["horizon"] = HORIZON
     return out
@@ -170,7 +175,18 @@ def same_settings(cached: dict, want: dict) -> bool:
 
 
 def run_dir(results: pathlib.Path, env: str) -> pathlib.Path:
+    """The run a system's trained checks take their policy from."""
+    if env in LEGGED:
+        return results / "raw" / "legged" / f"{env}-mlp-fixed"
     return results / "raw" / "gradcheck" / f"{env}-train"
+
+
+def _config_fields(run: pathlib.Path) -> dict:
+    """The TrainConfig fields of a run's config.json."""
+    from orchid_jax.train import TrainConfig
+
+    raw = json.loads((run / "config.json").read_text())
+    return {f.name: raw[f.name] for f in dataclasses.fields(TrainConfig) if f.name in raw}
 
 
 def check_path(results: pathlib.Path, env: str, kind) -> pathlib.Path:
@@ -221,7 +237,8 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
 
     window = (json.loads((run / "config.json").read_text())["window"] if run is not None
               else default_config(env)["window"])
-    want = settings(env, kind, window)
+    legged_trained = env in LEGGED and kind[0] == "trained"
+    want = settings(env, kind, window, _config_fields(run) if legged_trained else None)
     path = check_path(results, env, kind)
     try:
         cached = json.loads(path.read_text())
@@ -234,7 +251,12 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     from orchid_jax.compile.xla_cache import setup_compilation_cache
 
     setup_compilation_cache()
-    if run is None:  # a legged system: an untrained policy of its default configuration
+    if legged_trained:
+        cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
+        check = gradcheck.DesignGradientCheck.from_trained(
+            cfg, params, design="default", critic="run", horizon=want["horizon"],
+            source=f"{common._rel(run)}, seed 0")
+    elif run is None:  # a legged system: an untrained policy of its default configuration
         from orchid_jax.envs import make
         from orchid_jax.train import TrainConfig
 
@@ -275,13 +297,17 @@ def _cos_cell(r) -> str:
             f"· {r['norm_ratio']:.2g}")
 
 
-def _policy_label(kind) -> str:
+def _policy_label(kind, env: str = "") -> str:
     """Table label: whose policy, and where (the default design unless said)."""
+    if env in LEGGED and kind[0] == "trained":
+        return "fixed-design cell's"
     return {"trained": "default run's", "untrained": "untrained"}[kind[0]] + \
         ("" if kind[1] == "default" else ", at the run's design")
 
 
-def _title(kind) -> str:
+def _title(kind, env: str = "") -> str:
+    if env in LEGGED and kind[0] == "trained":
+        return "the fixed-design cell's policy (seed 0) at the default design"
     who = {"trained": "the default run's policy", "untrained": "an untrained policy"}[kind[0]]
     return who + {"default": " at the default design", "run": " at the run's final design"}[kind[1]]
 
@@ -316,7 +342,7 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
         for pk in res["per_window"]:
             rows = {r["estimator"]: r for r in res["rows"] if r["window"] == pk["window"]}
             lines.append(
-                f"| {env} | {_policy_label(kind)} | {'yes' if pk['truth']['stable'] else 'NO'} | "
+                f"| {env} | {_policy_label(kind, env)} | {'yes' if pk['truth']['stable'] else 'NO'} | "
                 f"{pk['mean_return']:.4g} | {pk['window']} | "
                 + " | ".join(_cos_cell(rows[e]) for e in ESTIMATORS) + " |")
     lines += ["", "## What it means, system by system", ""]
@@ -325,7 +351,7 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
             lines += [f"**{env}.** {NOTES[env]}", ""]
     lines += [RECOMMENDATION, "", "## Every check in full", ""]
     for (env, kind), res in checks.items():
-        lines.append(gradcheck.format_markdown(res, title=f"{env}: {_title(kind)}"))
+        lines.append(gradcheck.format_markdown(res, title=f"{env}: {_title(kind, env)}"))
         how = f"Computed in {res['seconds']:.0f} s"
         if res.get("copied_from"):
             how += (f", first by `python -m orchid_jax.gradcheck {' '.join(res['argv'])}` "
@@ -352,7 +378,12 @@ def main():
                 if path.exists():
                     checks[(env, kind)] = json.loads(path.read_text())
                 continue
-            run = None if env in LEGGED else ensure_run(results, env)
+            if env in LEGGED:
+                run = run_dir(results, env) if kind[0] == "trained" else None
+                if run is not None and not (run / "checkpoint.msgpack").exists():
+                    continue  # the fixed-design cell is not trained yet (experiments/legged.py)
+            else:
+                run = ensure_run(results, env)
             if kind[1] == "run" and not design_moved(run):
                 continue
             checks[(env, kind)] = ensure_check(results, env, kind, run)
