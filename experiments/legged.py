@@ -32,9 +32,16 @@ from common import Cell  # noqa: E402
 SCRIPT = "experiments/legged.py"
 MODE = "legged"
 SYSTEMS = ("hopper", "half_cheetah")
-#: fixed and the recommended co-design first; the search baselines cost 4 budgets a seed
-METHODS = ("fixed", "recommended", "orchid", "cmaes", "random")
+#: fixed and the recommended co-design first; the search baselines cost 4 budgets a seed;
+#: "ppo" is Brax's PPO at the default design (the ecosystem's reference, no co-design)
+METHODS = ("fixed", "recommended", "orchid", "cmaes", "random", "ppo")
 DEFAULT_METHODS = ("fixed", "recommended")
+#: Brax PPO's settings: those of benchmarks/bench_brax.py (Brax's inverted-pendulum settings
+#: scaled to 64 environments on a CPU); num_timesteps is the system's per-seed budget
+PPO = dict(num_envs=64, batch_size=64, num_minibatches=8, unroll_length=16,
+           num_updates_per_batch=4, discounting=0.97, learning_rate=3e-4, entropy_cost=1e-2,
+           reward_scaling=10.0, normalize_observations=True, num_evals=6, num_eval_envs=16,
+           deterministic_eval=True)
 
 
 def cells_for(envs, methods):
@@ -106,6 +113,55 @@ def gait(run: pathlib.Path) -> dict:
     return out
 
 
+def run_ppo(results: pathlib.Path, env: str) -> dict:
+    """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design, one
+    call per seed, at the system's per-seed budget; its final deterministic evaluation (mean
+    over ``num_eval_envs`` episodes) is the seed's return. Cached in
+    ``raw/legged/<env>-mlp-ppo/summary.json`` when the settings and budget are the same."""
+    from orchid_jax.brax import BraxEnv
+    from orchid_jax.compile.xla_cache import setup_compilation_cache
+    from orchid_jax.runs import rundir
+
+    cell = Cell(env, "mlp", "ppo")
+    out = common.cell_dir(results, MODE, cell)
+    steps = common.base_budget(env, "mlp")
+    seeds = common.SEEDS[MODE]
+    want = dict(ppo=PPO, steps=steps, seeds=seeds, design_space=common.design_space(env),
+                physics=common.physics(env))
+    try:
+        cached = json.loads((out / "summary.json").read_text())
+        if cached.get("status") == "ok" and cached.get("experiment") == want:
+            return cached
+    except (OSError, ValueError):
+        pass
+    from brax.training.agents.ppo import train as ppo
+
+    setup_compilation_cache()
+    out.mkdir(parents=True, exist_ok=True)
+    benv = BraxEnv(env)
+    returns, env_steps, walls = [], [], []
+    for seed in range(seeds):
+        curve, t = [], time.perf_counter()
+        ppo.train(benv, num_timesteps=steps, episode_length=benv.episode_length, seed=seed,
+                  progress_fn=lambda n, m: curve.append((int(n),
+                                                         float(m["eval/episode_reward"]))),
+                  **PPO)
+        walls.append(time.perf_counter() - t)
+        env_steps.append(curve[-1][0])
+        returns.append(curve[-1][1])
+        print(f"[{MODE}] {env} Brax PPO seed {seed}: return {returns[-1]:.1f} after "
+              f"{env_steps[-1]:,} env steps ({walls[-1]:.0f} s)", flush=True)
+    design = dict(zip(benv.env.design_space.names, (float(x) for x in benv.design)))
+    s = dict(status="ok", env=env, method="ppo", estimator="Brax PPO", eval_return=returns,
+             design=[design] * seeds, env_steps=max(env_steps), wall_time_s=sum(walls),
+             compile_time_s=None, seconds_per_seed=walls,
+             command=f"brax.training.agents.ppo.train(orchid_jax.brax.BraxEnv({env!r}), "
+                     f"num_timesteps={steps}, seed=k, **experiments.legged.PPO)",
+             experiment=want)
+    rundir.atomic_write_json(out / "summary.json", s)
+    return s
+
+
 def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
     st = _stats(s["eval_return"])
     g = gait(run) if gaits and (run / "checkpoint.msgpack").exists() else None
@@ -113,7 +169,8 @@ def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
     speed = f"{np.median(g['speed']):.2f}" if g else "–"
     return (f"| {s['env']} | {label} | {s.get('estimator')} | {st['n']} | {st['median']:.1f} | "
             f"{st['min']:.1f} | {st['max']:.1f} | {steps} | {speed} | {s['env_steps']:,} | "
-            f"{s['wall_time_s']:.0f} ({s['compile_time_s']:.0f}) | {_median_design(s)} |")
+            f"{s['wall_time_s']:.0f} ({common.fmt(s['compile_time_s'], 0)}) | "
+            f"{_median_design(s)} |")
 
 
 def _other_runs(results: pathlib.Path, shown: set) -> list:
@@ -144,13 +201,22 @@ def _other_runs(results: pathlib.Path, shown: set) -> list:
     return out
 
 
+def _load(results: pathlib.Path, c: Cell):
+    if c.method != "ppo":
+        return common.load_cell(results, MODE, c)
+    try:
+        return json.loads((common.cell_dir(results, MODE, c) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = True) -> str:
     """The report of every legged cell present under ``results`` (``gaits``: measure the
     final policies' gait where a checkpoint is present, else leave it out)."""
     from orchid_jax.envs import make
 
     cells = cells_for(SYSTEMS, METHODS)
-    loaded = {c: common.load_cell(results, MODE, c) for c in cells}
+    loaded = {c: _load(results, c) for c in cells}
     lines = [common.header("Legged co-design: hopper and half-cheetah", MODE, argv, wall_s,
                            list(loaded.values()), SCRIPT, results)]
     lines += ["Final evaluation return (mean over the evaluation episodes of each seed's final "
@@ -192,6 +258,16 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         lines.append(f"- {env}: recommended median {rec:.1f} against fixed {fixed:.1f} "
                      f"at equal env steps: {ratio} (issue 20's goal: >= 1.25x). Default "
                      f"design: {default}.")
+        rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
+        for m in ("cmaes", "random", "ppo"):
+            b = loaded.get(Cell(env, "mlp", m))
+            if b is None:
+                continue
+            steps = b.get("env_steps_total", b["env_steps"] * len(b["eval_return"]))
+            steps /= len(b["eval_return"])
+            lines.append(f"- {env}: recommended median {rec:.1f} against {m}'s "
+                         f"{medians[env, m]:.1f}, with {rec_steps / steps:.2f} of its env "
+                         f"steps per seed (goal: above it with <= 1/3).")
     lines.append("")
     return "\n".join(lines)
 
@@ -214,7 +290,10 @@ def main():
     argv = sys.argv[1:]
     if not args.report_only:
         for c in cells_for(args.env or ("hopper",), args.method or DEFAULT_METHODS):
-            common.run_cell(results, MODE, c, quiet=args.quiet)
+            if c.method == "ppo":
+                run_ppo(results, c.env)
+            else:
+                common.run_cell(results, MODE, c, quiet=args.quiet)
             common.write_text(results / "legged.md", build(results, argv, time.perf_counter() - t0))
     common.write_text(results / "legged.md", build(results, argv, time.perf_counter() - t0))
     print(f"wrote {results / 'legged.md'}")
