@@ -124,9 +124,18 @@ NOTES = {
         "\"complete\" equals it to two digits (the score term is small for a fresh, wide "
         "policy). The paper's \"orchid\" is 1e-4 to 1e-2 of the truth and points downhill "
         "(cosine -0.86, interval [-0.96, -0.10] at K=64). So the physics gradient through "
-        "the hopper's contacts carries the signal the contact-free systems showed; a trained "
-        "hopper policy, the case that decides co-design, is not checked yet (no tuned run "
-        "exists)."),
+        "the hopper's contacts carries the signal the contact-free systems showed. With a "
+        "trained policy (seed 0 of the fixed-design cell of results/legged.md, return 192 on "
+        "these episodes, falling after about 90 steps) the truth is again barely determined: "
+        "its two estimates (each K has its own 256 episodes) are [+240, +359, +274] and "
+        "[-86, -56, +142] per m, each entry about +-140. \"analytic\" at K=16 points uphill "
+        "of its own truth with a tight interval (cosine +0.89 [+0.49, +0.99], norm ratio "
+        "0.42: longer segments), at K=64 it is undetermined (+0.38 [-0.97, +0.96]); "
+        "\"orchid\" and \"complete\" are undetermined at both windows, and at K=64 their "
+        "norms are 34-73x the truth's (exploding contact gradients through the policy's "
+        "reaction). So the recommended co-design run moves the legs the way this check "
+        "finds uphill (longer), and still ends below the fixed design (results/legged.md): "
+        "what fails there is not the design gradient's direction at the default design."),
 }
 
 RECOMMENDATION = (
