@@ -292,15 +292,19 @@ def test_a_field_added_later_matches_its_default_only():
     assert not common.same_config(dict(old, lr_actor=want["lr_actor"] * 2), want)
 
 
-def test_fixed_cells_ignore_only_the_design_schedule():
-    """A frozen design has no step to anneal: a fixed cell trained with the constant schedule
-    is still cached when the system now anneals the design's step alone, and stale when
-    every group's step is annealed; a cell whose design moves is stale either way."""
+def test_fixed_cells_ignore_only_the_design_step():
+    """A frozen design takes no step: a fixed cell trained with the constant schedule, or
+    another design learning rate or clip, is still cached when the system now anneals the
+    design's step alone or retunes its rate; it is stale when every group's step is annealed
+    or the actor's rate changes; a cell whose design moves is stale under every change."""
     for method, cached in (("fixed", True), ("orchid", False)):
         want = common.train_config("quick", Cell("cartpole", "mlp", method))
         old = dict(want, lr_schedule="constant")
         assert common.same_config(old, dict(want, lr_schedule="design_linear")) is cached
         assert not common.same_config(old, dict(want, lr_schedule="linear"))
+        for field in ("lr_design", "clip_design"):
+            assert common.same_config(dict(want, **{field: 0.5}), want) is cached
+        assert not common.same_config(dict(want, lr_actor=0.5), want)
 
 
 def test_tuning_table_puts_each_candidate_beside_the_defaults(tmp_path):

@@ -215,6 +215,36 @@ def test_fixed_method_freezes_design_and_optimizer_groups():
         _tiny_chunk("nope")
 
 
+def test_fixed_method_updates_do_not_read_the_design_step_settings():
+    """The experiment cache treats fixed cells that differ only in the design's learning
+    rate, clip or schedule as one (experiments/common.py): their optimisers must give
+    bitwise the same updates in every group, step after step."""
+    import dataclasses
+
+    from orchid_jax.train import make_optimizer
+
+    base = TrainConfig.for_env("fast", "mlp", **dict(TINY, method="fixed"))
+    params = {"actor": jnp.linspace(-1.0, 1.0, 5), "critic": jnp.ones(2), "design": jnp.ones(2)}
+    grads = [jax.tree.map(lambda x, k=k: jnp.sin(x * (k + 1.0)) * 3.0, params) for k in range(4)]
+
+    def updates(cfg):
+        opt = make_optimizer(cfg)
+        state, out = opt.init(params), []
+        for g in grads:
+            u, state = opt.update(g, state, params)
+            out.append(u)
+        return out
+
+    ref = updates(base)
+    for change in (dict(lr_design=0.5), dict(clip_design=0.01),
+                   dict(lr_schedule="design_linear")):
+        got = updates(dataclasses.replace(base, **change))
+        for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(got)):
+            assert np.array_equal(np.asarray(a), np.asarray(b)), change
+    moved = updates(dataclasses.replace(base, lr_actor=base.lr_actor * 2))
+    assert not np.array_equal(np.asarray(moved[0]["actor"]), np.asarray(ref[0]["actor"]))
+
+
 @pytest.mark.parametrize("schedule, annealed", [("linear", ("actor", "critic", "design")),
                                                 ("design_linear", ("design",))])
 def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction(schedule, annealed):

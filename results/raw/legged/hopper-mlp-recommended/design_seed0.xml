@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.2674455344676972" name="thigh_geom" size="0.050000000000000003 0.26744553446769714" type="capsule" mass="4.7246234071938664" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.78489106893539429">
+        <geom friction="0.9" pos="0 0 -0.24493563175201422" name="thigh_geom" size="0.050000000000000003 0.24493563175201413" type="capsule" mass="4.3710386821708127" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.73987126350402832">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.29409888386726379" type="capsule" mass="3.2246870306626607" pos="0 0 -0.044098883867263794" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.43819776773452757">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.2716999351978302" type="capsule" mass="2.9995082383809732" pos="0 0 -0.0216999351978302" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.39339987039566038">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.051579807996749882 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.23526057600975037" type="capsule" mass="6.2262475445889134" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.060203825235366833 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.20938852429389951" type="capsule" mass="5.6410355218414647" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.25207257270812994" name="thigh_geom" size="0.050000000000000003 0.25207257270812983" type="capsule" mass="4.4831454885549986" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.75414514541625977">
+        <geom friction="0.9" pos="0 0 -0.24394856393337253" name="thigh_geom" size="0.050000000000000003 0.24394856393337247" type="capsule" mass="4.355533857132615" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.737897127866745">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.28107911348342896" type="capsule" mass="3.0937980226969604" pos="0 0 -0.031079113483428955" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.41215822696685789">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.26969814300537109" type="capsule" mass="2.9793840283142758" pos="0 0 -0.019698143005371094" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.38939628601074217">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.053112273216247556 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.23066318035125735" type="capsule" mass="6.1222569047190687" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.059780140519142148 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.21065957844257358" type="capsule" mass="5.6697860893471468" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.25307074189186096" name="thigh_geom" size="0.050000000000000003 0.25307074189186091" type="capsule" mass="4.4988246934282445" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.75614148378372181">
+        <geom friction="0.9" pos="0 0 -0.24044312536716464" name="thigh_geom" size="0.050000000000000003 0.24044312536716458" type="capsule" mass="4.3004705568965695" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.73088625073432922">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.2814483642578125" type="capsule" mass="3.0975101363613944" pos="0 0 -0.0314483642578125" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.41289672851562498">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.26546359062194824" type="capsule" mass="2.9368136646054679" pos="0 0 -0.015463590621948242" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.38092718124389646">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.05420183122158051 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.22739450633525848" type="capsule" mass="6.0483212403344471" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.060643260478973393 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.20807021856307983" type="capsule" mass="5.611216148727741" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

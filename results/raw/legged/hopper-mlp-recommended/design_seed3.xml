@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.27706915140151983" name="thigh_geom" size="0.050000000000000003 0.27706915140151978" type="capsule" mass="4.8757908284951634" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.80413830280303955">
+        <geom friction="0.9" pos="0 0 -0.23874679207801819" name="thigh_geom" size="0.050000000000000003 0.23874679207801813" type="capsule" mass="4.273824615900458" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.72749358415603627">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.30332174897193909" type="capsule" mass="3.3174053834879333" pos="0 0 -0.053321748971939087" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.45664349794387815">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.26432067155838013" type="capsule" mass="2.9253237889774577" pos="0 0 -0.014320671558380127" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.37864134311676023">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.050696213841438298 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.23791135847568512" type="capsule" mass="6.2862068313818789" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.059826676845550542 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.21051996946334839" type="capsule" mass="5.6666282086338828" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

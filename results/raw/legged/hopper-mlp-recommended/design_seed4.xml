@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.2538099884986878" name="thigh_geom" size="0.050000000000000003 0.25380998849868774" type="capsule" mass="4.5104367519742361" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.75761997699737549">
+        <geom friction="0.9" pos="0 0 -0.23199595510959625" name="thigh_geom" size="0.050000000000000003 0.2319959551095962" type="capsule" mass="4.1677827167725745" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.71399191021919239">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.28206643462181091" type="capsule" mass="3.1037236573691991" pos="0 0 -0.032066434621810913" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.4141328692436218">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.25665754079818726" type="capsule" mass="2.8482855960183544" pos="0 0 -0.0066575407981872559" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.36331508159637449">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.052259971499443059 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.23322008550167084" type="capsule" mass="6.1800927366616145" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.061190997362136852 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.20642700791358945" type="capsule" mass="5.5740475994936149" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>
