@@ -247,6 +247,17 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                   "settings |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for run, s, diff in others:
             lines.append(_row(run, s, run.name, gaits) + f" {diff} |")
+    stopped = []
+    for c in cells:
+        try:
+            raw = json.loads((common.cell_dir(results, MODE, c) / "summary.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if raw.get("status") not in (None, "ok"):
+            stopped.append(f"- {c.name}: stopped ({raw['status']}): {raw.get('error', '')}")
+    if stopped:
+        lines += ["", "Cells that stopped (their files up to the stop are in "
+                  "`raw/legged/<cell>/`):", ""] + stopped
     lines.append("")
     for env in SYSTEMS:
         fixed, rec = medians.get((env, "fixed")), medians.get((env, "recommended"))
@@ -288,16 +299,26 @@ def main():
     results.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     argv = sys.argv[1:]
+    failed = []
     if not args.report_only:
         for c in cells_for(args.env or ("hopper",), args.method or DEFAULT_METHODS):
-            if c.method == "ppo":
-                run_ppo(results, c.env)
-            else:
-                common.run_cell(results, MODE, c, quiet=args.quiet)
+            try:
+                if c.method == "ppo":
+                    run_ppo(results, c.env)
+                else:
+                    common.run_cell(results, MODE, c, quiet=args.quiet)
+            except RuntimeError as e:  # a stopped run: its files and message stay, go on
+                print(f"legged.py: {e}", file=sys.stderr, flush=True)
+                failed.append(c.name)
             common.write_text(results / "legged.md", build(results, argv, time.perf_counter() - t0))
     common.write_text(results / "legged.md", build(results, argv, time.perf_counter() - t0))
     print(f"wrote {results / 'legged.md'}")
+    if failed:
+        print(f"legged.py: {len(failed)} cell(s) stopped: {', '.join(failed)} (results/legged.md "
+              "says why)", file=sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -428,3 +428,10 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "| hopper | hopper-mlp-recommended-short | hybrid | 3 | 400.0 |" in text
     assert "| total_steps=1024 |" in text
+    # a cell that stopped on a non-finite value is reported with the run's own message
+    stop = common.cell_dir(tmp_path, legged.MODE, common.Cell("half_cheetah", "mlp", "fixed"))
+    stop.mkdir(parents=True)
+    (stop / "summary.json").write_text(json.dumps(dict(status="nonfinite",
+                                                       error="update 30 (seed 3): non-finite loss")))
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "- half_cheetah-mlp-fixed: stopped (nonfinite): update 30 (seed 3): non-finite loss" in text
