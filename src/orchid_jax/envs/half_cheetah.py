@@ -44,8 +44,8 @@ shin 0.3065, foot 0.1955 m; front thigh 0.2719, shin 0.217, foot 0.1532 m.
 - Not designed: the gears, for the hopper's reason (the control cost is on the action).
 
 Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are the hopper's first
-choice, taken over unmeasured, not tuned yet; results/legged.md has what they give against
-the fixed design.
+choice, taken over unmeasured, not tuned yet; with them the first cell stopped on a
+non-finite loss (results/legged.md).
 """
 
 from __future__ import annotations
