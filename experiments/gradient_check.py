@@ -190,6 +190,15 @@ def run_dir(results: pathlib.Path, env: str) -> pathlib.Path:
     return results / "raw" / "gradcheck" / f"{env}-train"
 
 
+def _finished(run: pathlib.Path) -> bool:
+    """Whether a run finished (a run stopped on a non-finite value keeps a checkpoint too)."""
+    try:
+        return (json.loads((run / "summary.json").read_text()).get("status") == "ok"
+                and (run / "checkpoint.msgpack").exists())
+    except (OSError, ValueError):
+        return False
+
+
 def _config_fields(run: pathlib.Path) -> dict:
     """The TrainConfig fields of a run's config.json."""
     from orchid_jax.train import TrainConfig
@@ -389,8 +398,8 @@ def main():
                 continue
             if env in LEGGED:
                 run = run_dir(results, env) if kind[0] == "trained" else None
-                if run is not None and not (run / "checkpoint.msgpack").exists():
-                    continue  # the fixed-design cell is not trained yet (experiments/legged.py)
+                if run is not None and not _finished(run):
+                    continue  # the fixed-design cell is not trained (experiments/legged.py)
             else:
                 run = ensure_run(results, env)
             if kind[1] == "run" and not design_moved(run):
