@@ -164,7 +164,9 @@ def run_ppo(results: pathlib.Path, env: str) -> dict:
 
 def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
     st = _stats(s["eval_return"])
-    g = gait(run) if gaits and (run / "checkpoint.msgpack").exists() else None
+    # a search cell's run files are a study's (its refit's parameters are read by the search)
+    g = (gait(run) if gaits and (run / "checkpoint.msgpack").exists()
+         and s.get("method") in ("orchid", "fixed") else None)
     steps = f"{np.median(g['steps']):.0f}" if g else "–"
     speed = f"{np.median(g['speed']):.2f}" if g else "–"
     return (f"| {s['env']} | {label} | {s.get('estimator')} | {st['n']} | {st['median']:.1f} | "
