@@ -136,6 +136,16 @@ NOTES = {
         "reaction). So the recommended co-design run moves the legs the way this check "
         "finds uphill (longer), and still ends below the fixed design (results/legged.md): "
         "what fails there is not the design gradient's direction at the default design."),
+    "half_cheetah": (
+        "An untrained policy on 256 episodes truncated at 200 steps (the half-cheetah never "
+        "falls; mean return -45 to -55). The truth is undetermined (its standard errors are "
+        "as large as its entries and the step sizes disagree by 89-728 %). Every estimator's "
+        "design gradient explodes through the contacts: its norm is 1e3-1e4 times the "
+        "truth's at K=16 and 1e17-1e19 times at K=64, with cosines whose intervals straddle "
+        "zero. Through this chaotic contact system (docs/design.md: runs 1e-14 apart part by "
+        "O(1) within 60 control steps) a window's pathwise gradient is not usable as it is; "
+        "the half-cheetah's first training cell stopped on a non-finite loss "
+        "(results/legged.md). A trained-policy check waits for a finished fixed cell."),
 }
 
 RECOMMENDATION = (
