@@ -155,6 +155,13 @@ def config_diff(recorded: dict, want: dict, skip=()) -> dict:
     return diff
 
 
+def train_fields(cfg: dict) -> dict:
+    """The TrainConfig fields of a run's config.json (which records more beside them)."""
+    from orchid_jax.train import TrainConfig
+
+    return {f.name: cfg[f.name] for f in dataclasses.fields(TrainConfig) if f.name in cfg}
+
+
 def same_config(recorded, want: dict, skip=()) -> bool:
     """Whether a recorded TrainConfig dict trains what ``want`` trains (:func:`config_diff`)."""
     return isinstance(recorded, dict) and not config_diff(recorded, want, skip)

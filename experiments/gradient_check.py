@@ -209,14 +209,6 @@ def _finished(run: pathlib.Path) -> bool:
         return False
 
 
-def _config_fields(run: pathlib.Path) -> dict:
-    """The TrainConfig fields of a run's config.json."""
-    from orchid_jax.train import TrainConfig
-
-    raw = json.loads((run / "config.json").read_text())
-    return {f.name: raw[f.name] for f in dataclasses.fields(TrainConfig) if f.name in raw}
-
-
 def check_path(results: pathlib.Path, env: str, kind) -> pathlib.Path:
     return results / "raw" / "gradcheck" / f"{env}-{kind[0]}-{kind[1]}.json"
 
@@ -263,10 +255,10 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     from orchid_jax import gradcheck
     from orchid_jax.runs import rundir
 
-    window = (json.loads((run / "config.json").read_text())["window"] if run is not None
-              else default_config(env)["window"])
+    run_cfg = (common.train_fields(json.loads((run / "config.json").read_text()))
+               if run is not None else default_config(env))
     legged_trained = env in LEGGED and kind[0] == "trained"
-    want = settings(env, kind, window, _config_fields(run) if legged_trained else None)
+    want = settings(env, kind, run_cfg["window"], run_cfg if legged_trained else None)
     path = check_path(results, env, kind)
     try:
         cached = json.loads(path.read_text())

@@ -16,7 +16,6 @@ fixed design's at equal env steps.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import pathlib
@@ -27,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import common  # noqa: E402
+import fig3  # noqa: E402
 from common import Cell  # noqa: E402
 
 SCRIPT = "experiments/legged.py"
@@ -36,31 +36,10 @@ SYSTEMS = ("hopper", "half_cheetah")
 #: "ppo" is Brax's PPO at the default design (the ecosystem's reference, no co-design)
 METHODS = ("fixed", "recommended", "orchid", "cmaes", "random", "ppo")
 DEFAULT_METHODS = ("fixed", "recommended")
-#: Brax PPO's settings: those of benchmarks/bench_brax.py (Brax's inverted-pendulum settings
-#: scaled to 64 environments on a CPU); num_timesteps is the system's per-seed budget
-PPO = dict(num_envs=64, batch_size=64, num_minibatches=8, unroll_length=16,
-           num_updates_per_batch=4, discounting=0.97, learning_rate=3e-4, entropy_cost=1e-2,
-           reward_scaling=10.0, normalize_observations=True, num_evals=6, num_eval_envs=16,
-           deterministic_eval=True)
 
 
 def cells_for(envs, methods):
     return [Cell(env, "mlp", m) for env in envs for m in METHODS if m in methods]
-
-
-def _stats(values):
-    v = np.asarray([x for x in values if x is not None], float)
-    if v.size == 0:
-        return None
-    return dict(n=int(v.size), median=float(np.median(v)), min=float(v.min()),
-                max=float(v.max()))
-
-
-def _median_design(summary):
-    designs = [d for d in summary["design"] if d]
-    if not designs:
-        return ""
-    return ", ".join(f"{n}={np.median([d[n] for d in designs]):.3g}" for n in designs[0])
 
 
 GAIT_EPISODES = 4
@@ -114,13 +93,18 @@ def gait(run: pathlib.Path) -> dict:
 
 
 def run_ppo(results: pathlib.Path, env: str) -> dict:
-    """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design, one
-    call per seed, at the system's per-seed budget; its final deterministic evaluation (mean
+    """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design with
+    ``benchmarks/bench_brax.py``'s settings, one call per seed, at the system's per-seed budget; its final deterministic evaluation (mean
     over ``num_eval_envs`` episodes) is the seed's return. Cached in
     ``raw/legged/<env>-mlp-ppo/summary.json`` when the settings and budget are the same."""
     from orchid_jax.brax import BraxEnv
     from orchid_jax.compile.xla_cache import setup_compilation_cache
     from orchid_jax.runs import rundir
+
+    # Brax's inverted-pendulum settings scaled to 64 CPU environments, as the cart-pole peer
+    # benchmark runs them; num_timesteps is the system's per-seed budget
+    sys.path.insert(0, str(common.REPO / "benchmarks"))
+    from bench_brax import PPO
 
     cell = Cell(env, "mlp", "ppo")
     out = common.cell_dir(results, MODE, cell)
@@ -156,14 +140,14 @@ def run_ppo(results: pathlib.Path, env: str) -> dict:
              design=[design] * seeds, env_steps=max(env_steps), wall_time_s=sum(walls),
              compile_time_s=None, seconds_per_seed=walls,
              command=f"brax.training.agents.ppo.train(orchid_jax.brax.BraxEnv({env!r}), "
-                     f"num_timesteps={steps}, seed=k, **experiments.legged.PPO)",
+                     f"num_timesteps={steps}, seed=k, **benchmarks.bench_brax.PPO)",
              experiment=want)
     rundir.atomic_write_json(out / "summary.json", s)
     return s
 
 
 def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
-    st = _stats(s["eval_return"])
+    st = fig3.stats(s["eval_return"])
     # a search cell's run files are a study's (its refit's parameters are read by the search)
     g = (gait(run) if gaits and (run / "checkpoint.msgpack").exists()
          and s.get("method") in ("orchid", "fixed") else None)
@@ -172,14 +156,12 @@ def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
     return (f"| {s['env']} | {label} | {s.get('estimator')} | {st['n']} | {st['median']:.1f} | "
             f"{st['min']:.1f} | {st['max']:.1f} | {steps} | {speed} | {s['env_steps']:,} | "
             f"{s['wall_time_s']:.0f} ({common.fmt(s['compile_time_s'], 0)}) | "
-            f"{_median_design(s)} |")
+            f"{', '.join(f'{n}={v:.3g}' for n, v in fig3.median_design(s).items())} |")
 
 
 def _other_runs(results: pathlib.Path, shown: set) -> list:
     """(run dir, summary, how its TrainConfig differs from today's defaults) of every finished
     run under ``raw/legged/`` that is not one of today's cells."""
-    from orchid_jax.train import TrainConfig
-
     out = []
     root = results / "raw" / MODE
     for run in sorted(root.iterdir()) if root.is_dir() else ():
@@ -196,9 +178,7 @@ def _other_runs(results: pathlib.Path, shown: set) -> list:
         want = common.train_config(MODE, Cell(cfg["env"], "mlp", method))
         if method == "fixed":
             want.update(estimator=cfg.get("estimator"))
-        fields = {f.name for f in dataclasses.fields(TrainConfig)}
-        diff = common.config_diff({k: v for k, v in cfg.items() if k in fields}, want,
-                                  skip=("method",))
+        diff = common.config_diff(common.train_fields(cfg), want, skip=("method",))
         out.append((run, s, ", ".join(f"{k}={v}" for k, v in diff.items()) or "today's"))
     return out
 
@@ -239,7 +219,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         s = loaded[c]
         if s is None:
             continue
-        medians[c.env, c.method] = _stats(s["eval_return"])["median"]
+        medians[c.env, c.method] = fig3.stats(s["eval_return"])["median"]
         lines.append(_row(common.cell_dir(results, MODE, c), s, c.method, gaits))
     others = _other_runs(results, {common.cell_dir(results, MODE, c).name for c in cells
                                    if loaded[c] is not None})
