@@ -26,7 +26,7 @@ from orchid_jax.train import TrainConfig, Trainer, make_train
 
 
 @functools.lru_cache(maxsize=None)
-def _objective(name, window, estimator="orchid"):
+def _objective(name, window, estimator="orchid", score_through_states=True):
     """One objective per (system, window, estimator), so that the tests asking for the same
     one share its compiled gradient (``_design_grad``)."""
     env = orchid_jax.make(name)
@@ -36,7 +36,8 @@ def _objective(name, window, estimator="orchid"):
     critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
                     tuple(ds.lower), tuple(ds.upper))
     return Objective(env=env, policy=policy, critic=critic, estimator=estimator,
-                     window=window, gamma=0.9, normalize_advantages=False)
+                     window=window, gamma=0.9, normalize_advantages=False,
+                     score_through_states=score_through_states)
 
 
 # start away from rest so the steps are not near a fixed point: (qpos, qvel) offsets
@@ -162,6 +163,64 @@ def test_hybrid_takes_each_gradient_from_its_estimator(x64, name):
     # the two design gradients differ, so the test can tell which one hybrid took
     assert not np.allclose(np.asarray(grads["orchid"]["design"]),
                            np.asarray(grads["analytic"]["design"]), rtol=1e-3)
+
+
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_constant_state_score_is_the_a2c_gradient(x64, name):
+    """``score_through_states=False`` under "hybrid": theta's gradient is the textbook A2C
+    one, sum_t -(A_t/K) dlog N(a_t; mu_theta(s_t), sigma)/dtheta with the states s_t of the
+    window (replayed by hand with the physics step) held constant; the design's is
+    "analytic"'s; and the one-rollout path equals differentiating the definition."""
+    obj = _objective(name, window=3, estimator="hybrid", score_through_states=False)
+    env, space = obj.env, obj.env.design_space
+    params, carries, key = _setup(obj)
+    grads, aux = _design_grad(obj, params, carries, key)
+    adv = np.asarray(aux["advantages"])[0]
+    acts = np.asarray(aux["actions"])[0]
+    state0 = jax.tree.map(lambda x: x[0], carries.state)
+    sys = env.system(space.bound(params["design"]))
+    states = [state0]
+    for t in range(2):
+        states.append(jax.jit(env.step)(sys, states[-1], jnp.tanh(jnp.asarray(acts[t]))))
+
+    def score_loss(actor):
+        from orchid_jax.learn.networks import gaussian_log_prob
+        total = 0.0
+        for t in range(3):
+            mean, log_std, _ = obj.policy.apply(actor, states[t].obs, (), env.dt)
+            total = total - adv[t] / 3 * gaussian_log_prob(jnp.asarray(acts[t]), mean, log_std)
+        return total
+
+    by_hand = jax.grad(score_loss)(params["actor"])
+    for a, b in zip(jax.tree.leaves(grads["actor"]), jax.tree.leaves(by_hand)):
+        # the actor's parameters are float32 under x64 too
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-9)
+    # the paper's score term (through the states) differs, so the test can tell them apart
+    paper, _ = _design_grad(_objective(name, window=3, estimator="hybrid"), params, carries,
+                            key)
+    assert not np.allclose(np.asarray(paper["actor"]["net"]["params"]["Dense_0"]["kernel"]),
+                           np.asarray(grads["actor"]["net"]["params"]["Dense_0"]["kernel"]), rtol=1e-3)
+    analytic, _ = _design_grad(_objective(name, window=3, estimator="analytic"), params,
+                               carries, key)
+    np.testing.assert_allclose(np.asarray(grads["design"]), np.asarray(analytic["design"]),
+                               rtol=1e-10, atol=1e-14)
+    bound = space.bound
+    (l_one, _), g_one = jax.jit(lambda p, c, k: obj.value_and_grad(p, c, k, bound))(
+        params, carries, key)
+    (l_ref, _), g_ref = jax.jit(lambda p, c, k: jax.value_and_grad(obj.loss, has_aux=True)(
+        p, c, k, bound))(params, carries, key)
+    np.testing.assert_allclose(float(l_one), float(l_ref), rtol=1e-12)
+    for a, b in zip(jax.tree.leaves(g_one), jax.tree.leaves(g_ref)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-14)
+
+
+def test_constant_state_score_is_refused_where_it_has_no_meaning():
+    with pytest.raises(ValueError, match="no gradient"):
+        TrainConfig(env="fast", estimator="orchid", score_through_states=False)
+    with pytest.raises(ValueError, match="by definition"):
+        TrainConfig(env="fast", estimator="analytic", score_through_states=False)
+    TrainConfig(env="fast", estimator="orchid", method="fixed", score_through_states=False)
+    TrainConfig(env="fast", estimator="hybrid", score_through_states=False)
 
 
 @pytest.mark.parametrize("name", SYSTEMS)

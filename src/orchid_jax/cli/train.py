@@ -76,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=float, default=None, help="discount")
     p.add_argument("--no-critic-design", action="store_true",
                    help="do not condition the critic on the design (ablation)")
+    p.add_argument("--score-through-states", action=argparse.BooleanOptionalAction,
+                   default=None,
+                   help="differentiate the controller's score term through the states (the "
+                        "paper's update) or hold them constant (--no-score-through-states: "
+                        "the A2C policy gradient; estimator hybrid or --method fixed); "
+                        "default: the system's")
     p.add_argument("--design-init", default=None,
                    help="initial design as comma-separated SI values in the order of the "
                         "design space (default: the MJCF's default design)")
@@ -159,7 +165,8 @@ def config_from_args(args):
                         ("lr_schedule", "lr_schedule"), ("design_units", "design_units"),
                         ("entropy_coef", "entropy_coef"), ("gamma", "gamma"),
                         ("eval_episodes", "eval_episodes"), ("snapshots", "snapshots"),
-                        ("snapshot_episodes", "snapshot_episodes")):
+                        ("snapshot_episodes", "snapshot_episodes"),
+                        ("score_through_states", "score_through_states")):
         val = getattr(args, flag)
         if val is not None:
             overrides[field] = val

@@ -26,6 +26,14 @@ the critic at the window end and on truncation, not on termination) and
   writes it as two rollouts, :meth:`Objective.value_and_grad` computes the same gradients
   from one.
 
+With ``score_through_states=False`` the score term ``log N(a_t; mu(s_t), sigma)`` sees the
+states (and the controller's memory) as constants: theta gets the textbook A2C/PPO policy
+gradient, which never passes through the dynamics, and the rollout runs with theta held
+constant. Only "hybrid" (the design then gets exactly "analytic"'s gradient) and "orchid"
+with a frozen design (method "fixed") accept it: under "orchid" the design's only path is
+the one it cuts, and "analytic" and "complete" differentiate the dynamics for theta by
+definition.
+
 All three add the entropy bonus ``-beta H`` and the critic loss (eq. 10 with the n-step
 target) ``c_v mean (stop_grad(R_t) - V_phi(stop_grad(s_t), stop_grad(v)))^2``, whose
 gradient reaches phi only. The critic never passes gradient into v.
@@ -47,6 +55,26 @@ ESTIMATORS = ("orchid", "analytic", "complete", "hybrid")
 sg = jax.lax.stop_gradient
 
 
+def check_score_states(estimator: str, design_trainable: bool, score_through_states: bool):
+    """Raise ValueError where ``score_through_states=False`` has no meaning (module docstring).
+
+    Args:
+      estimator: one of :data:`ESTIMATORS`.
+      design_trainable: whether the design is trained.
+      score_through_states: the setting to check.
+    """
+    if score_through_states:
+        return
+    if estimator in ("analytic", "complete"):
+        raise ValueError(f"score_through_states=False applies to the score term of 'hybrid' "
+                         f"or 'orchid'; {estimator!r} differentiates the dynamics for the "
+                         f"controller by definition")
+    if estimator == "orchid" and design_trainable:
+        raise ValueError("score_through_states=False leaves the 'orchid' estimator's design no "
+                         "gradient (its only path is through the states): use estimator "
+                         "'hybrid', or freeze the design (method fixed)")
+
+
 @dataclasses.dataclass(frozen=True)
 class Objective:
     """Static description of the loss: which env, controller, critic and estimator.
@@ -63,6 +91,8 @@ class Objective:
       design_trainable: False stops every gradient into the design (method "fixed").
       normalize_advantages: scale A_t to zero mean and unit std over the batch (a constant
         factor per update for the score terms; off for the design-gradient check).
+      score_through_states: False holds the states constant in the controller's score term
+        (module docstring).
     """
 
     env: Env
@@ -75,10 +105,12 @@ class Objective:
     value_coef: float = 0.5
     design_trainable: bool = True
     normalize_advantages: bool = True
+    score_through_states: bool = True
 
     def __post_init__(self):
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        check_score_states(self.estimator, self.design_trainable, self.score_through_states)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
 
@@ -106,6 +138,8 @@ class Objective:
                           truncated=nxt.truncated, final_obs=nxt.obs,
                           finished_return=jnp.where(done, sg(ep_ret), 0.0),
                           finished=done)
+            if not self.score_through_states:
+                record["pcarry"] = c.policy_carry
             cont = EnvCarry(state=nxt, policy_carry=t.policy_carry, episode_return=ep_ret)
             new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
             return new, extra, record
@@ -143,14 +177,21 @@ class Objective:
         n = jax.tree.leaves(carries)[0].shape[0]
         keys = jax.random.split(key, n)
         final, rec = jax.vmap(self._rollout, in_axes=(None, None, 0, 0))(
-            actor, sys, carries, keys)
+            actor if self.score_through_states else sg(actor), sys, carries, keys)
         # rec leaves: (n_envs, K, ...)
         diff = dict(obs=rec["obs"], mean=rec["mean"], log_std=rec["log_std"],
                     reward=rec["reward"], final_obs=rec["final_obs"], end_obs=final.state.obs)
         rest = dict(carries=final, v=v, a=rec["a"], terminated=rec["terminated"],
                     truncated=rec["truncated"], finished_return=rec["finished_return"],
-                    finished=rec["finished"])
+                    finished=rec["finished"], pcarry=rec.get("pcarry"))
         return diff, rest
+
+    def _constant_state_scores(self, actor, diff, rest):
+        """``diff`` with the controller's Gaussian recomputed from the recorded observations
+        and memories as constants (``score_through_states=False``): theta's only path."""
+        apply = lambda o, c: self.policy.apply(actor, o, c, self.env.dt)[:2]
+        mean, log_std = jax.vmap(jax.vmap(apply))(sg(diff["obs"]), sg(rest["pcarry"]))
+        return dict(diff, mean=mean, log_std=log_std)
 
     def _terms(self, estimator, diff, rest, phi):
         """The loss of one estimator from a window's records (``_window``'s outputs).
@@ -213,19 +254,21 @@ class Objective:
             return self._hybrid_loss(params, carries, key, design_bound)
         w = params["design"] if self.design_trainable else sg(params["design"])
         diff, rest = self._window(params["actor"], w, carries, key, design_bound)
+        if not self.score_through_states:
+            diff = self._constant_state_scores(params["actor"], diff, rest)
         return self._terms(self.estimator, diff, rest, params["critic"])
 
     def _hybrid_loss(self, params, carries, key, design_bound):
         """"hybrid" by its definition: the "orchid" loss for theta and phi plus the
         "analytic" window return for the design (each with the other's parameters held
         constant), as two rollouts. :meth:`value_and_grad` gets the same from one."""
-        controller = dataclasses.replace(self, estimator="orchid")
+        controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
         total, aux = controller.loss(dict(params, design=sg(params["design"])), carries, key,
                                      design_bound)
         if not self.design_trainable:
             return total, aux
         design = dataclasses.replace(self, estimator="analytic", entropy_coef=0.0,
-                                     value_coef=0.0)
+                                     value_coef=0.0, score_through_states=True)
         fixed = dict(actor=sg(params["actor"]), critic=sg(params["critic"]),
                      design=params["design"])
         design_term, _ = design.loss(fixed, carries, key, design_bound)
@@ -247,6 +290,8 @@ class Objective:
         if self.estimator != "hybrid" or not self.design_trainable:
             return jax.value_and_grad(self.loss, has_aux=True)(params, carries, key,
                                                                design_bound)
+        if not self.score_through_states:
+            return self._hybrid_constant_states(params, carries, key, design_bound)
         phi = params["critic"]
         (diff, vjp, rest) = jax.vjp(
             lambda actor, w: self._window(actor, w, carries, key, design_bound),
@@ -263,6 +308,27 @@ class Objective:
         g_actor, g_design = _pull_back(vjp, ct_controller, ct_design)
         grads = dict(actor=g_actor, critic=g_critic, design=g_design)
         return (total + design_term, aux), grads
+
+
+    def _hybrid_constant_states(self, params, carries, key, design_bound):
+        """"hybrid" with ``score_through_states=False``: the window is linearised w.r.t. w
+        alone (theta reaches the loss only through :meth:`_constant_state_scores`, which
+        needs no pass back through the physics), so one backward pass serves the design."""
+        actor, phi = params["actor"], params["critic"]
+        diff, vjp_design, rest = jax.vjp(
+            lambda w: self._window(sg(actor), w, carries, key, design_bound),
+            params["design"], has_aux=True)
+        scored, vjp_actor = jax.vjp(lambda a: self._constant_state_scores(a, diff, rest), actor)
+        (total, aux), (ct_scored, g_critic) = jax.value_and_grad(
+            lambda d, p: self._terms("orchid", d, rest, p), argnums=(0, 1),
+            has_aux=True)(scored, phi)
+        analytic = dataclasses.replace(self, entropy_coef=0.0, value_coef=0.0,
+                                       score_through_states=True)
+        design_term, ct_design = jax.value_and_grad(
+            lambda d: analytic._terms("analytic", d, rest, phi)[0])(diff)
+        (g_actor,) = vjp_actor(ct_scored)
+        (g_design,) = vjp_design(ct_design)
+        return (total + design_term, aux), dict(actor=g_actor, critic=g_critic, design=g_design)
 
 
 def _pull_back(vjp, ct_controller, ct_design):

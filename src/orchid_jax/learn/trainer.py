@@ -20,7 +20,7 @@ import optax
 from flax import struct
 
 from orchid_jax.envs import Env, env_class, make
-from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
+from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective, check_score_states
 from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
 from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
@@ -74,6 +74,10 @@ class TrainConfig:
       clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
       critic_conditioning: feed the design to the critic (False: ablation).
       normalize_advantages: standardise advantages per update (A2C practice).
+      score_through_states: True (the paper's): the controller's score term is
+        differentiated through the states its earlier actions led to; False: the states
+        are constants there, the textbook A2C policy gradient, for "hybrid" or a frozen
+        design (:mod:`orchid_jax.learn.objective`).
       eval_episodes: episodes of the deterministic final evaluation.
       snapshots: 0, or how many evenly spaced evaluations select what the run returns: after
         update u for the S values of u at which ``u * S // num_updates`` steps up (the last
@@ -107,6 +111,7 @@ class TrainConfig:
     clip_design: float = 1.0
     critic_conditioning: bool = True
     normalize_advantages: bool = True
+    score_through_states: bool = True
     eval_episodes: int = 16
     snapshots: int = 0
     snapshot_episodes: int = 4
@@ -122,6 +127,7 @@ class TrainConfig:
                 raise ValueError(f"{field} must be one of {', '.join(allowed)}; "
                                  f"got {getattr(self, field)!r}")
         system.check_controller(self.controller)
+        check_score_states(self.estimator, self.method != "fixed", self.score_through_states)
         for field in ("num_envs", "window", "eval_episodes", "snapshot_episodes"):
             if getattr(self, field) < 1:
                 raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
@@ -341,7 +347,8 @@ def make_objective(cfg: TrainConfig) -> Objective:
                      estimator=cfg.estimator, window=cfg.window, gamma=cfg.gamma,
                      entropy_coef=cfg.entropy_coef, value_coef=cfg.value_coef,
                      design_trainable=cfg.method != "fixed",
-                     normalize_advantages=cfg.normalize_advantages)
+                     normalize_advantages=cfg.normalize_advantages,
+                     score_through_states=cfg.score_through_states)
 
 
 class Trainer:

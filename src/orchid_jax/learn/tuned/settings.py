@@ -30,6 +30,7 @@ class Settings:
     clip_design: Optional[float] = None
     critic_conditioning: Optional[bool] = None
     normalize_advantages: Optional[bool] = None
+    score_through_states: Optional[bool] = None
     eval_episodes: Optional[int] = None
     snapshots: Optional[int] = None
     snapshot_episodes: Optional[int] = None
