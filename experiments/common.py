@@ -115,6 +115,9 @@ def train_config(mode: str, cell: Cell) -> dict:
     if cell.method != RECOMMENDED:
         estimator, conditioned = VARIANTS[cell.variant]
         over.update(estimator=estimator, critic_conditioning=conditioned)
+        if cell.method == "orchid" and estimator != "hybrid":
+            # these estimators' controller updates differentiate the states by definition
+            over["score_through_states"] = True
     for flag, field in (("num-envs", "num_envs"), ("eval-episodes", "eval_episodes")):
         if flag in b:
             over[field] = b[flag]

@@ -57,7 +57,13 @@ HORIZON = 200
 #: TrainConfig fields an untrained check does not read (it runs every estimator, and no
 #: update is taken): retuning them leaves an untrained check valid
 TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_critic",
-                 "lr_design", "snapshots", "snapshot_episodes", "eval_episodes")
+                 "lr_design", "snapshots", "snapshot_episodes", "eval_episodes",
+                 "score_through_states")
+#: the lever "contacts softened in the backward pass only" (envs/legged.py): each legged
+#: check is repeated for "analytic" (the design update of every tuned default) at the
+#: training window with these contact time-constant multiples; the truth is the same
+#: exact model's (the forward pass is unchanged)
+SOFTENING = (4.0, 16.0)
 
 NOTES = {
     "cartpole": (
@@ -163,9 +169,11 @@ RECOMMENDATION = (
     "with 1024 episodes: use the short default window (K=16) and expect noisy design steps.")
 
 
-def settings(env: str, kind: tuple[str, str], window: int, run_config=None) -> dict:
+def settings(env: str, kind: tuple[str, str], window: int, run_config=None,
+             softening: float = 1.0) -> dict:
     """A check's settings (its cache key); ``run_config``: the training configuration of the
-    policy's run when it is not the system's default one (the legged fixed-design cell)."""
+    policy's run when it is not the system's default one (the legged fixed-design cell);
+    ``softening``: a lever check (``SOFTENING``)."""
     episodes, batch = (LEGGED_EPISODES if env in LEGGED
                        else EPISODES.get(env, DEFAULT_EPISODES))
     # the run's configuration too: a retrained default run invalidates its checks
@@ -174,7 +182,12 @@ def settings(env: str, kind: tuple[str, str], window: int, run_config=None) -> d
                critic="run" if kind[0] == "trained" else "fresh",
                train_config=run_config or default_config(env))
     if env in LEGGED:
+        from orchid_jax.envs import make
+
         out["horizon"] = HORIZON
+        out["solver_iterations"] = int(make(env).model.mj_model.opt.iterations)
+    if softening != 1.0:
+        out.update(estimators=["analytic"], windows=[window], backward_softening=softening)
     return out
 
 
@@ -209,8 +222,9 @@ def _finished(run: pathlib.Path) -> bool:
         return False
 
 
-def check_path(results: pathlib.Path, env: str, kind) -> pathlib.Path:
-    return results / "raw" / "gradcheck" / f"{env}-{kind[0]}-{kind[1]}.json"
+def check_path(results: pathlib.Path, env: str, kind, softening: float = 1.0) -> pathlib.Path:
+    lever = "" if softening == 1.0 else f"-soft{softening:g}"
+    return results / "raw" / "gradcheck" / f"{env}-{kind[0]}-{kind[1]}{lever}.json"
 
 
 def default_config(env: str) -> dict:
@@ -250,16 +264,19 @@ def design_moved(run: pathlib.Path) -> bool:
     return any(abs(s["design"][0][n] - d) > MOVED * abs(d) for n, d in s["design_default"].items())
 
 
-def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> dict:
-    """One check, from the cache when its settings match."""
+def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
+                 softening: float = 1.0) -> dict:
+    """One check (a lever check with ``softening`` != 1), from the cache when its settings
+    match."""
     from orchid_jax import gradcheck
     from orchid_jax.runs import rundir
 
     run_cfg = (common.train_fields(json.loads((run / "config.json").read_text()))
                if run is not None else default_config(env))
     legged_trained = env in LEGGED and kind[0] == "trained"
-    want = settings(env, kind, run_cfg["window"], run_cfg if legged_trained else None)
-    path = check_path(results, env, kind)
+    want = settings(env, kind, run_cfg["window"], run_cfg if legged_trained else None,
+                    softening)
+    path = check_path(results, env, kind, softening)
     try:
         cached = json.loads(path.read_text())
         if same_settings(cached.get("settings"), want):
@@ -274,14 +291,15 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
     if legged_trained:
         cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
         check = gradcheck.DesignGradientCheck.from_trained(
-            cfg, params, design="default", critic="run", horizon=want["horizon"],
-            source=f"{common._rel(run)}, seed 0")
+            dataclasses.replace(cfg, backward_softening=softening), params, design="default",
+            critic="run", horizon=want["horizon"], source=f"{common._rel(run)}, seed 0")
     elif run is None:  # a legged system: an untrained policy of its default configuration
         from orchid_jax.envs import make
         from orchid_jax.train import TrainConfig
 
+        system = make(env) if softening == 1.0 else make(env).with_backward_softening(softening)
         check = gradcheck.DesignGradientCheck.fresh(
-            make(env), jax.random.PRNGKey(SEED), config=TrainConfig.for_env(env, "mlp"),
+            system, jax.random.PRNGKey(SEED), config=TrainConfig.for_env(env, "mlp"),
             critic="fresh", horizon=want["horizon"])
     else:
         cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
@@ -290,9 +308,10 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path) -> di
         check = trained if kind[0] == "trained" else gradcheck.DesignGradientCheck.fresh(
             trained.env, jax.random.PRNGKey(SEED), config=trained.run_config,
             design=trained.design, critic="fresh")
-    print(f"[gradcheck] {env}: {kind[0]} policy at the {kind[1]} design, K={want['windows']}",
+    print(f"[gradcheck] {env}: {kind[0]} policy at the {kind[1]} design, K={want['windows']}"
+          + (f", contacts {softening:g}x softer in the backward pass" if softening != 1 else ""),
           flush=True)
-    result = check.run(ESTIMATORS, want["windows"], episodes=want["episodes"],
+    result = check.run(want["estimators"], want["windows"], episodes=want["episodes"],
                        batch_size=want["batch"], seed=SEED,
                        progress=lambda s: print("  " + s, flush=True))
     result["settings"] = want
@@ -332,8 +351,43 @@ def _title(kind, env: str = "") -> str:
     return who + {"default": " at the default design", "run": " at the run's final design"}[kind[1]]
 
 
-def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
+def lever_lines(checks: dict, levers: dict) -> list[str]:
+    """The softening lever's table: "analytic" at the training window, the exact gradient
+    (from the check itself) against the softened ones, all against the exact truth."""
+    if not levers:
+        return []
+    lines = ["## Lever: contacts softened in the backward pass only", "",
+             "Each legged check again for `analytic` (the tuned defaults' design update) at the "
+             "training window, its gradient taken through contacts with C times the model's "
+             "contact time constant (`backward_softening`, envs/legged.py; `python -m "
+             "orchid_jax.gradcheck --backward-softening C`), the forward pass and so the "
+             "returns and the finite-difference truth those of the exact model. C = 1 is the "
+             "check's own row.", "",
+             "| system | policy | K | C | cosine | 95% interval | P(uphill) | norm ratio | "
+             "95% interval |", "|---|---|---:|---:|---:|---|---:|---:|---|"]
+    for (env, kind), by_factor in levers.items():
+        base = checks.get((env, kind))
+        rows = []
+        if base is not None:
+            k = min(base["windows"])
+            rows += [(1.0, r) for r in base["rows"]
+                     if r["estimator"] == "analytic" and r["window"] == k]
+        rows += [(c, res["rows"][0]) for c, res in sorted(by_factor.items())]
+        for c, r in rows:
+            lo, hi = r["cosine_interval"]
+            nlo, nhi = r["norm_ratio_interval"]
+            lines.append(f"| {env} | {_policy_label(kind, env)} | {r['window']} | {c:g} | "
+                         f"{common.fmt(r['cosine'], 2)} | [{common.fmt(lo, 2)}, "
+                         f"{common.fmt(hi, 2)}] | {r['uphill_fraction']:.2f} | "
+                         f"{'–' if r['norm_ratio'] is None else format(r['norm_ratio'], '.3g')} | "
+                         f"[{nlo:.3g}, {nhi:.3g}] |")
+    return lines + [""]
+
+
+def report(results: pathlib.Path, checks: dict, argv, wall: float, levers=None) -> str:
     from orchid_jax import gradcheck
+
+    levers = levers or {}
 
     lines = [f"# Design-gradient check: does an estimator point uphill?", "",
              f"- command: `python {SCRIPT}` (computes what the cache lacks; this file was "
@@ -342,7 +396,9 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
              f"- machine: {common.machine()}",
              f"- wall time of this invocation: {wall:.0f} s; compute of the checks shown (sum "
              f"of their `seconds`, cached included): "
-             f"{sum(c.get('seconds', 0) for c in checks.values()):.0f} s",
+             f"{sum(c.get('seconds', 0) for c in checks.values()):.0f} s (and "
+             f"{sum(r.get('seconds', 0) for by in levers.values() for r in by.values()):.0f} s "
+             f"of lever checks)",
              "- files: `results/raw/gradcheck/<system>-train/` (the default training runs), "
              "`results/raw/gradcheck/<system>-<policy>-<design>.json` (each check). Some "
              "runs and checks were first made on the same day by the same commands under "
@@ -369,8 +425,10 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float) -> str:
     for env in common.ENVS + LEGGED:
         if any(e == env for e, _ in checks) and env in NOTES:
             lines += [f"**{env}.** {NOTES[env]}", ""]
-    lines += [RECOMMENDATION, "", "## Every check in full", ""]
-    for (env, kind), res in checks.items():
+    lines += [RECOMMENDATION, ""] + lever_lines(checks, levers) + ["## Every check in full", ""]
+    lever_checks = [((env, kind), res) for (env, kind), by in levers.items()
+                    for _, res in sorted(by.items())]
+    for (env, kind), res in list(checks.items()) + lever_checks:
         lines.append(gradcheck.format_markdown(res, title=f"{env}: {_title(kind, env)}"))
         how = f"Computed in {res['seconds']:.0f} s"
         if res.get("copied_from"):
@@ -390,13 +448,23 @@ def main():
     args = p.parse_args()
     results = pathlib.Path(args.results_dir)
     t0 = time.perf_counter()
-    checks = {}
+    checks, levers = {}, {}
+
+    def write():
+        common.write_text(results / "gradient_check.md",
+                          report(results, checks, sys.argv[1:], time.perf_counter() - t0,
+                                 levers))
+
     for env in common.ENVS + LEGGED:
         for kind in LEGGED_KINDS if env in LEGGED else KINDS:
             if args.report_only or (args.env and env not in args.env):
                 path = check_path(results, env, kind)
                 if path.exists():
                     checks[(env, kind)] = json.loads(path.read_text())
+                for c in SOFTENING if env in LEGGED else ():
+                    path = check_path(results, env, kind, c)
+                    if path.exists():
+                        levers.setdefault((env, kind), {})[c] = json.loads(path.read_text())
                 continue
             if env in LEGGED:
                 run = run_dir(results, env) if kind[0] == "trained" else None
@@ -407,10 +475,11 @@ def main():
             if kind[1] == "run" and not design_moved(run):
                 continue
             checks[(env, kind)] = ensure_check(results, env, kind, run)
-            common.write_text(results / "gradient_check.md",
-                              report(results, checks, sys.argv[1:], time.perf_counter() - t0))
-    common.write_text(results / "gradient_check.md",
-                      report(results, checks, sys.argv[1:], time.perf_counter() - t0))
+            write()
+            for c in SOFTENING if env in LEGGED else ():
+                levers.setdefault((env, kind), {})[c] = ensure_check(results, env, kind, run, c)
+                write()
+    write()
     print(f"wrote {results / 'gradient_check.md'}")
 
 

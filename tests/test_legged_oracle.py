@@ -521,3 +521,66 @@ def test_bounds_follow_their_reasons(name):
             worst = max(worst, max(_holding_ratio(m, j) for j in joints))
         assert 0.2 < worst <= 0.21
         assert max(_holding_ratio(compile_(space.default), j) for j in joints) < 0.105
+
+
+def test_backward_softening_differentiates_the_softer_model_at_the_exact_state():
+    """``soft_backward`` (how ``Legged`` softens contacts in the backward pass only): one
+    physics step of the hopper from a state with the foot on the floor gives MuJoCo C's value
+    of the exact model, and its design gradient equals central differences of MuJoCo C on the
+    model whose geoms have 4x the contact time constant, not those of the exact model."""
+    from orchid_jax.envs.base import Env
+    from orchid_jax.envs.legged import soft_backward
+
+    factor = 4.0
+    env = orchid_jax.make("hopper")
+    v0 = np.asarray(env.design_space.default, np.float64)
+    m = env.model.mj_model
+    d = mujoco.MjData(m)
+    start = jax.jit(lambda v: env.reset(env.system(v), jax.random.PRNGKey(1)).data)(
+        jnp.asarray(v0))
+    d.qpos[:], d.qvel[:] = np.asarray(start.qpos), np.asarray(start.qvel)
+    while d.ncon == 0:  # fall onto the floor: the first step with a contact
+        mujoco.mj_step(m, d)
+    q0, u0 = d.qpos.copy(), d.qvel.copy()
+    action = _actions(1, env.action_size, seed=2)[0]
+    w = np.random.default_rng(4).normal(size=m.nq + m.nv)
+
+    def ours(v, soft):
+        sys = env.step_system(v)
+        data = env.reset(sys, jax.random.PRNGKey(1), forward=False).data
+        data = data.replace(qpos=jnp.asarray(q0), qvel=jnp.asarray(u0))
+        step = lambda s, x, a: Env._advance(env, s, x, a)
+        out = (soft_backward(step, factor) if soft else step)(sys, data, jnp.asarray(action))
+        return jnp.dot(jnp.concatenate([out.qpos, out.qvel]), w)
+
+    def theirs(v, c):
+        mm = mujoco.MjModel.from_xml_string(env.to_mjcf(v))
+        mm.geom_solref[:, 0] *= c
+        dd = mujoco.MjData(mm)
+        dd.qpos[:], dd.qvel[:], dd.ctrl[:] = q0, u0, action
+        mujoco.mj_step(mm, dd)
+        assert dd.ncon > 0
+        return float(np.dot(np.concatenate([dd.qpos, dd.qvel]), w))
+
+    value, grad = jax.jit(jax.value_and_grad(lambda v: ours(v, True)))(jnp.asarray(v0))
+    np.testing.assert_allclose(float(value), theirs(v0, 1.0), rtol=1e-10)
+    # 1e-5 m: at 1e-6 one entry of MuJoCo C's own difference quotient moves by 2 % (of the
+    # exact model's too), a step too small for that entry; at 1e-5 both agree with ours to 8 digits
+    eps = 1e-5
+    fd = {c: np.array([(theirs(v0 + e, c) - theirs(v0 - e, c)) / (2 * eps)
+                       for e in np.eye(v0.size) * eps]) for c in (1.0, factor)}
+    np.testing.assert_allclose(np.asarray(grad), fd[factor], rtol=1e-4,
+                               atol=1e-6 * np.abs(fd[factor]).max())
+    # the softer model's gradient is not the exact one's, so the test tells them apart
+    assert np.linalg.norm(fd[factor] - fd[1.0]) > 0.05 * np.linalg.norm(fd[1.0])
+
+
+def test_backward_softening_reaches_the_trainer_and_is_refused_where_meaningless():
+    from orchid_jax.train import TrainConfig, make_objective
+
+    env = make_objective(TrainConfig.for_env("hopper", backward_softening=3.0)).env
+    assert env.backward_softening == 3.0 and orchid_jax.make("hopper").backward_softening == 1.0
+    with pytest.raises(ValueError, match="has none to soften"):
+        TrainConfig(env="cartpole", backward_softening=2.0)
+    with pytest.raises(ValueError, match=">= 1"):
+        orchid_jax.make("hopper").with_backward_softening(0.5)

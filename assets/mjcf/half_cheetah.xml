@@ -5,9 +5,9 @@
        the default robot weigh 14 kg: 1000 * 14 / 21.183717375253927 = 660.8849500774735 kg/m^3
        (21.183717375253927 kg is the robot at MuJoCo's default density 1000). The compiled masses and
        inertias equal Gymnasium's to 1e-15.
-     - <option>: Gymnasium's (Euler, 0.01 s) plus one Newton iteration and 50 line-search
-       iterations, for reverse-mode differentiation through MJX
-       (src/orchid_jax/envs/half_cheetah.py explains both).
+     - <option>: Gymnasium's (Euler, 0.01 s) with two Newton iterations and 50 line-search
+       iterations (src/orchid_jax/envs/half_cheetah.py explains both: one iteration is
+       unstable on this model, in MuJoCo C too).
 -->
 <!-- Cheetah Model
 
@@ -51,7 +51,7 @@
     <motor ctrllimited="true" ctrlrange="-1 1"/>
   </default>
   <size nstack="300000" nuser_geom="1"/>
-  <option gravity="0 0 -9.81" timestep="0.01" iterations="1" ls_iterations="50"/>
+  <option gravity="0 0 -9.81" timestep="0.01" iterations="2" ls_iterations="50"/>
   <asset>
     <texture builtin="gradient" height="100" rgb1="1 1 1" rgb2="0 0 0" type="skybox" width="100"/>
     <texture builtin="flat" height="1278" mark="cross" markrgb="1 1 1" name="texgeom" random="0.01" rgb1="0.8 0.6 0.4" rgb2="0.8 0.6 0.4" type="cube" width="127"/>

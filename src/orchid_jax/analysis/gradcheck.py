@@ -354,6 +354,7 @@ class DesignGradientCheck:
             policy=self.label, critic=self.critic_label, horizon=self.horizon,
             episode_length=self.env.episode_length, gamma=self.gamma, episodes=episodes,
             seed=seed, confidence=confidence, bootstrap=bootstrap,
+            backward_softening=float(getattr(self.env, "backward_softening", 1.0)),
             fd_fractions=list(fd_fractions), estimators=list(estimators),
             windows=list(windows), per_window=per_k, rows=rows,
             seconds=time.perf_counter() - t0)

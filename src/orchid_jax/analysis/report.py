@@ -27,7 +27,9 @@ def _header_lines(result) -> list[str]:
     return [f"{result['env']} at {design}; policy: {result['policy']}; critic: "
             f"{result['critic']}; horizon {result['horizon']} of {result['episode_length']} "
             f"steps; gamma {result['gamma']:g}; {result['episodes']} episodes per K; "
-            f"seed {result['seed']}"]
+            f"seed {result['seed']}"
+            + (f"; contacts {result['backward_softening']:g}x softer in the backward pass"
+               if result.get("backward_softening", 1.0) != 1.0 else "")]
 
 
 def _truth_line(pk, names) -> str:

@@ -4,6 +4,7 @@ of a fresh controller, written as ``<name>.json`` and ``<name>.md``."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import pathlib
 
@@ -12,7 +13,8 @@ import jax
 from orchid_jax.analysis.gradcheck import (CRITIC_MODES, DEFAULT_ESTIMATORS, DEFAULT_FD_STEPS,
                                            DesignGradientCheck, format_markdown, format_table,
                                            validate)
-from orchid_jax.cli._common import Parser, csv_of, nonnegative_int, positive_int, run_main
+from orchid_jax.cli._common import (Parser, csv_of, nonnegative_int, positive_float,
+                                    positive_int, run_main)
 from orchid_jax.compile import compiler
 from orchid_jax.compile.xla_cache import setup_compilation_cache
 from orchid_jax.envs import env_class, make
@@ -72,6 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "or runs/gradcheck-<env>)")
     p.add_argument("--name", default="gradient_check",
                    help="file name stem of the outputs (default gradient_check)")
+    p.add_argument("--backward-softening", type=positive_float, default=1.0, metavar="C",
+                   help="legged systems: the estimators differentiate through contacts C "
+                        "times softer (contact time constant) than the forward pass's, which "
+                        "the returns and the finite-difference truth use (default: 1, exact)")
     p.add_argument("--untrained", action="store_true",
                    help="with --run: also check a freshly initialised controller and critic of "
                         "the run's configuration at the same design (it reuses the compiled "
@@ -115,6 +121,8 @@ def _run(args, argv) -> int:
     programs = functools.partial(compiler.memoized, "gradient check")
     if args.run is not None:
         cfg, params, _ = checkpoint.load_run(args.run, args.seed_index)
+        if args.backward_softening != 1.0:
+            cfg = dataclasses.replace(cfg, backward_softening=args.backward_softening)
         check = DesignGradientCheck.from_trained(
             cfg, params, design=design, critic=args.critic or "run", horizon=args.horizon,
             gamma=args.gamma, source=f"{args.run}, seed {args.seed_index}", programs=programs)
@@ -125,6 +133,11 @@ def _run(args, argv) -> int:
         out = pathlib.Path(args.out or args.run)
     else:
         env = make(env_name)
+        if args.backward_softening != 1.0:
+            if not hasattr(env, "with_backward_softening"):
+                raise ValueError(f"--backward-softening applies to the legged systems' "
+                                 f"contacts; {env_name} has none")
+            env = env.with_backward_softening(args.backward_softening)
         check = DesignGradientCheck.fresh(env, jax.random.PRNGKey(args.seed),
                                           controller=args.controller,
                                           design=None if design == "default" else design,

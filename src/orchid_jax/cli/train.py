@@ -82,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's update) or hold them constant (--no-score-through-states: "
                         "the A2C policy gradient; estimator hybrid or --method fixed); "
                         "default: the system's")
+    p.add_argument("--backward-softening", type=positive_float, default=None, metavar="C",
+                   help="legged systems: differentiate through contacts C times softer "
+                        "(contact time constant) than the forward pass's (1: exact "
+                        "gradients; default: the system's)")
     p.add_argument("--design-init", default=None,
                    help="initial design as comma-separated SI values in the order of the "
                         "design space (default: the MJCF's default design)")
@@ -166,7 +170,8 @@ def config_from_args(args):
                         ("entropy_coef", "entropy_coef"), ("gamma", "gamma"),
                         ("eval_episodes", "eval_episodes"), ("snapshots", "snapshots"),
                         ("snapshot_episodes", "snapshot_episodes"),
-                        ("score_through_states", "score_through_states")):
+                        ("score_through_states", "score_through_states"),
+                        ("backward_softening", "backward_softening")):
         val = getattr(args, flag)
         if val is not None:
             overrides[field] = val

@@ -23,8 +23,15 @@ Gymnasium's v5 definitions, kept exactly (``gymnasium/envs/mujoco/half_cheetah_v
 
 Model changes from Gymnasium (in the MJCF): ``settotalmass="14"`` replaced by the density
 that gives 14 kg (the design map needs masses that follow geometry; MuJoCo deprecates
-``settotalmass``), and ``iterations="1"``, ``ls_iterations="50"`` (why: envs/legged.py;
-Gymnasium's integrator is already Euler). The oracle test runs Gymnasium's own
+``settotalmass``), and ``iterations="2"``, ``ls_iterations="50"`` (Gymnasium's integrator
+is already Euler). The fixed iteration count is what reverse mode needs (envs/legged.py); it
+is two, not the hopper's one, because with one Newton iteration this model is unstable:
+MuJoCo C itself (float64, random actions in [-1, 1], 1000 control steps from Gymnasium's
+reset) blew up (|qvel| > 1e3, then NaN) in 2 of 64 episodes, where with two iterations none
+of 256 did and with MuJoCo's default 100 none of 64 did, the 90th percentile of the
+episodes' largest |qvel| being 85.6, 26.4 and 24.3 rad/s or m/s for 1, 2 and 100 iterations.
+The first 5-seed training cell with one iteration stopped on non-finite states twice
+(results/legged.md). The oracle test runs Gymnasium's own
 ``HalfCheetah-v5`` with the same options set on its MjModel (tests/test_legged_oracle.py).
 
 Design (SI units): the six leg segments' lengths, each a connected :class:`Length` whose

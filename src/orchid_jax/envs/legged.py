@@ -19,9 +19,11 @@ conventions, written once for any design.
   down the tree, the geoms' fixed orientations; the models have no body rotations), so it
   follows the design map exactly and costs a few operations.
 
-Physics. Both MJCFs set the Euler integrator, ``iterations="1"`` and ``ls_iterations="50"``:
-with more than one solver iteration MJX's constraint solver is a ``while_loop``, which reverse
-mode cannot differentiate (mujoco #2259); with one Newton iteration the constraint forces of
+Physics. Both MJCFs set the Euler integrator, a fixed number of solver iterations (hopper 1,
+half_cheetah 2: one is unstable there, envs/half_cheetah.py) and ``ls_iterations="50"``: with
+more than one solver iteration MJX's own constraint solver is a ``while_loop``, which reverse
+mode cannot differentiate (mujoco #2259), while the lean step below runs the model's count as
+a scan; with one Newton iteration the constraint forces of
 a step are those of one Newton step from the warm start, and MuJoCo C and MJX compute the same
 step only when its line search has converged (with 4 line-search iterations MJX left MuJoCo C
 by up to 0.94 rad/s once a joint limit engaged; with 50, MuJoCo's default, written out here,
@@ -35,11 +37,22 @@ in reverse mode (``jax.checkpoint`` per step, below) their differentiated window
 (forward 2.2-2.5x; benchmarks/RESULTS.md, "Checkpointed physics steps"). A subclass for a
 model the lean step refuses sets ``physics = "mjx"`` (or ``"auto"``).
 
+Contacts softened in the backward pass only (``backward_softening``, DiffMJX's idea): with a
+factor c > 1, each physics step's reverse-mode derivative is that of the same step on a model
+whose every geom has c times its contact time constant (``solref[0]``: softer, smoother
+contacts), taken at the exact step's own input; the forward pass, and so every state, reward
+and finite difference, is the exact model's. The gradient is then biased towards the softer
+model's and its explosions through stiff contacts are damped; results/gradient_check.md
+measures what that buys. :meth:`Legged.with_backward_softening` gives the env with it
+(``TrainConfig.backward_softening`` from the command line).
+
 Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
 ground (mujoco #1517), and they are exact only within the one-iteration solver above.
 """
 
 from __future__ import annotations
+
+import copy
 
 import jax
 import jax.numpy as jnp
@@ -48,7 +61,7 @@ import numpy as np
 
 from orchid_jax.envs.base import Env, State
 
-__all__ = ["Legged", "lowest_point"]
+__all__ = ["Legged", "lowest_point", "soften_contacts", "soft_backward"]
 
 _ROUND = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE))
 
@@ -94,6 +107,40 @@ def lowest_point(sys, mj_model: mujoco.MjModel) -> jax.Array:
     return jnp.min(jnp.stack(lows))
 
 
+def soften_contacts(sys, factor):
+    """``sys`` with every geom's contact time constant (``geom_solref[:, 0]``) times ``factor``.
+
+    Args:
+      sys: an ``mjx.Model`` whose geoms set solref as (time constant [s], damping ratio).
+      factor: the multiple (> 0).
+    """
+    return sys.replace(geom_solref=sys.geom_solref.at[:, 0].multiply(factor))
+
+
+def soft_backward(step, factor: float):
+    """``step(sys, data, action)`` whose reverse-mode derivative is that of
+    ``step(soften_contacts(sys, factor), data, action)`` at the same arguments; the value is
+    ``step``'s own.
+
+    Args:
+      step: a physics step, ``(sys, data, action) -> data``.
+      factor: the time-constant multiple of the backward pass's model.
+    """
+    @jax.custom_vjp
+    def f(sys, data, action):
+        return step(sys, data, action)
+
+    def fwd(sys, data, action):
+        return step(sys, data, action), (sys, data, action)
+
+    def bwd(inputs, ct):
+        soft = lambda s, d, a: step(soften_contacts(s, factor), d, a)
+        return jax.vjp(soft, *inputs)[1](ct)
+
+    f.defvjp(fwd, bwd)
+    return f
+
+
 class Legged(Env):
     """A Gymnasium MuJoCo locomotion task (v5) as a co-designable system.
 
@@ -109,6 +156,9 @@ class Legged(Env):
     healthy_reward: float = 0.0
     terminate_when_unhealthy: bool = False
     reset_noise_scale: float = 0.0
+    #: contact time-constant multiple of the backward pass (1: the exact gradient; module
+    #: docstring); set with :meth:`with_backward_softening`.
+    backward_softening: float = 1.0
     controllers = ("mlp",)
     no_pid_reason = ("a legged robot's reference is a gait, not a set point; Gymnasium's "
                      "task defines none")
@@ -122,6 +172,27 @@ class Legged(Env):
         z = [j for j in range(self.model.mj_model.njnt) if
              mujoco.mj_id2name(self.model.mj_model, mujoco.mjtObj.mjOBJ_JOINT, j) == "rootz"]
         self._rootz = int(self.model.mj_model.jnt_qposadr[z[0]])
+
+    def with_backward_softening(self, factor: float) -> "Legged":
+        """This env with contacts ``factor`` times softer in the backward pass only.
+
+        Args:
+          factor: the contact time-constant multiple (>= 1; 1 is the exact gradient).
+
+        Raises:
+          ValueError: for a factor below 1, or a model whose geoms give solref as direct
+            stiffness and damping (negative values), which has no time constant to scale.
+        """
+        factor = float(factor)
+        if not factor >= 1.0:
+            raise ValueError(f"backward_softening must be >= 1 (1: exact gradients), "
+                             f"got {factor}")
+        if (self.model.mj_model.geom_solref[:, 0] <= 0).any():
+            raise ValueError(f"{self.name}: a geom's solref is (-stiffness, -damping); "
+                             f"backward_softening scales time constants only")
+        env = copy.copy(self)
+        env.backward_softening = factor
+        return env
 
     # -- reset ----------------------------------------------------------------------------
 
@@ -183,5 +254,8 @@ class Legged(Env):
         # Each physics step is rematerialised in reverse mode: the loop saves its input data
         # and recomputes the rest, instead of stacking each of the step's ~1,000
         # intermediates per step (benchmarks/RESULTS.md, "Checkpointed physics steps").
-        one = jax.checkpoint(lambda d: super(Legged, self)._advance(sys, d, action))
+        physics = lambda s, d, a: super(Legged, self)._advance(s, d, a)
+        if self.backward_softening != 1.0:
+            physics = soft_backward(physics, self.backward_softening)
+        one = jax.checkpoint(lambda d: physics(sys, d, action))
         return jax.lax.fori_loop(0, self.frame_skip, lambda _, d: one(d), data)

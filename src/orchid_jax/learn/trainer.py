@@ -78,6 +78,9 @@ class TrainConfig:
         differentiated through the states its earlier actions led to; False: the states
         are constants there, the textbook A2C policy gradient, for "hybrid" or a frozen
         design (:mod:`orchid_jax.learn.objective`).
+      backward_softening: contacts this many times softer (contact time constant) in the
+        backward pass only; 1: exact gradients (legged systems,
+        :meth:`orchid_jax.envs.legged.Legged.with_backward_softening`).
       eval_episodes: episodes of the deterministic final evaluation.
       snapshots: 0, or how many evenly spaced evaluations select what the run returns: after
         update u for the S values of u at which ``u * S // num_updates`` steps up (the last
@@ -112,6 +115,7 @@ class TrainConfig:
     critic_conditioning: bool = True
     normalize_advantages: bool = True
     score_through_states: bool = True
+    backward_softening: float = 1.0
     eval_episodes: int = 16
     snapshots: int = 0
     snapshot_episodes: int = 4
@@ -128,6 +132,9 @@ class TrainConfig:
                                  f"got {getattr(self, field)!r}")
         system.check_controller(self.controller)
         check_score_states(self.estimator, self.method != "fixed", self.score_through_states)
+        if self.backward_softening != 1.0 and not hasattr(system, "with_backward_softening"):
+            raise ValueError(f"backward_softening applies to the legged systems' contacts; "
+                             f"{self.env} has none to soften (leave it at 1)")
         for field in ("num_envs", "window", "eval_episodes", "snapshot_episodes"):
             if getattr(self, field) < 1:
                 raise ValueError(f"{field} must be >= 1, got {getattr(self, field)}")
@@ -339,6 +346,8 @@ def make_policy(cfg: TrainConfig, env: Env):
 
 def make_objective(cfg: TrainConfig) -> Objective:
     env = make(cfg.env)
+    if cfg.backward_softening != 1.0:
+        env = env.with_backward_softening(cfg.backward_softening)
     ds = env.design_space
     critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
                     tuple(map(float, ds.lower)), tuple(map(float, ds.upper)),
