@@ -59,11 +59,21 @@ HORIZON = 200
 TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_critic",
                  "lr_design", "snapshots", "snapshot_episodes", "eval_episodes",
                  "score_through_states")
-#: the lever "contacts softened in the backward pass only" (envs/legged.py): each legged
-#: check is repeated for "analytic" (the design update of every tuned default) at the
-#: training window with these contact time-constant multiples; the truth is the same
-#: exact model's (the forward pass is unchanged)
-SOFTENING = (4.0, 16.0)
+#: levers of the design gradient through contacts: each legged check is repeated for
+#: "analytic" (the design update of every tuned default) at the training window with
+#: contacts 4x and 16x softer in the backward pass only (envs/legged.py; the forward pass,
+#: and so the truth, is unchanged) and, for a trained policy, without its critic (V = 0 at
+#: window ends and on truncation)
+LEVERS = {"soft4": dict(backward_softening=4.0), "soft16": dict(backward_softening=16.0),
+          "critic-zero": dict(critic="zero")}
+LEVER_LABEL = {None: "exact, the run's critic (the check's own row)",
+               "soft4": "contacts 4x softer in the backward pass",
+               "soft16": "contacts 16x softer in the backward pass",
+               "critic-zero": "no critic (V = 0)"}
+
+
+def levers_for(kind) -> list[str]:
+    return [k for k, v in LEVERS.items() if "critic" not in v or kind[0] == "trained"]
 
 NOTES = {
     "cartpole": (
@@ -170,10 +180,10 @@ RECOMMENDATION = (
 
 
 def settings(env: str, kind: tuple[str, str], window: int, run_config=None,
-             softening: float = 1.0) -> dict:
+             lever=None) -> dict:
     """A check's settings (its cache key); ``run_config``: the training configuration of the
     policy's run when it is not the system's default one (the legged fixed-design cell);
-    ``softening``: a lever check (``SOFTENING``)."""
+    ``lever``: a key of ``LEVERS``."""
     episodes, batch = (LEGGED_EPISODES if env in LEGGED
                        else EPISODES.get(env, DEFAULT_EPISODES))
     # the run's configuration too: a retrained default run invalidates its checks
@@ -186,8 +196,8 @@ def settings(env: str, kind: tuple[str, str], window: int, run_config=None,
 
         out["horizon"] = HORIZON
         out["solver_iterations"] = int(make(env).model.mj_model.opt.iterations)
-    if softening != 1.0:
-        out.update(estimators=["analytic"], windows=[window], backward_softening=softening)
+    if lever is not None:
+        out.update(estimators=["analytic"], windows=[window], **LEVERS[lever])
     return out
 
 
@@ -222,9 +232,9 @@ def _finished(run: pathlib.Path) -> bool:
         return False
 
 
-def check_path(results: pathlib.Path, env: str, kind, softening: float = 1.0) -> pathlib.Path:
-    lever = "" if softening == 1.0 else f"-soft{softening:g}"
-    return results / "raw" / "gradcheck" / f"{env}-{kind[0]}-{kind[1]}{lever}.json"
+def check_path(results: pathlib.Path, env: str, kind, lever=None) -> pathlib.Path:
+    suffix = "" if lever is None else f"-{lever}"
+    return results / "raw" / "gradcheck" / f"{env}-{kind[0]}-{kind[1]}{suffix}.json"
 
 
 def default_config(env: str) -> dict:
@@ -265,8 +275,8 @@ def design_moved(run: pathlib.Path) -> bool:
 
 
 def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
-                 softening: float = 1.0) -> dict:
-    """One check (a lever check with ``softening`` != 1), from the cache when its settings
+                 lever=None) -> dict:
+    """One check (with ``lever``, a key of ``LEVERS``), from the cache when its settings
     match."""
     from orchid_jax import gradcheck
     from orchid_jax.runs import rundir
@@ -274,9 +284,9 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
     run_cfg = (common.train_fields(json.loads((run / "config.json").read_text()))
                if run is not None else default_config(env))
     legged_trained = env in LEGGED and kind[0] == "trained"
-    want = settings(env, kind, run_cfg["window"], run_cfg if legged_trained else None,
-                    softening)
-    path = check_path(results, env, kind, softening)
+    want = settings(env, kind, run_cfg["window"], run_cfg if legged_trained else None, lever)
+    path = check_path(results, env, kind, lever)
+    softening = want.get("backward_softening", 1.0)
     try:
         cached = json.loads(path.read_text())
         if same_settings(cached.get("settings"), want):
@@ -292,7 +302,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
         cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
         check = gradcheck.DesignGradientCheck.from_trained(
             dataclasses.replace(cfg, backward_softening=softening), params, design="default",
-            critic="run", horizon=want["horizon"], source=f"{common._rel(run)}, seed 0")
+            critic=want["critic"], horizon=want["horizon"], source=f"{common._rel(run)}, seed 0")
     elif run is None:  # a legged system: an untrained policy of its default configuration
         from orchid_jax.envs import make
         from orchid_jax.train import TrainConfig
@@ -309,7 +319,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
             trained.env, jax.random.PRNGKey(SEED), config=trained.run_config,
             design=trained.design, critic="fresh")
     print(f"[gradcheck] {env}: {kind[0]} policy at the {kind[1]} design, K={want['windows']}"
-          + (f", contacts {softening:g}x softer in the backward pass" if softening != 1 else ""),
+          + (f", lever: {LEVER_LABEL[lever]}" if lever else ""),
           flush=True)
     result = check.run(want["estimators"], want["windows"], episodes=want["episodes"],
                        batch_size=want["batch"], seed=SEED,
@@ -352,31 +362,35 @@ def _title(kind, env: str = "") -> str:
 
 
 def lever_lines(checks: dict, levers: dict) -> list[str]:
-    """The softening lever's table: "analytic" at the training window, the exact gradient
-    (from the check itself) against the softened ones, all against the exact truth."""
+    """The levers' table: "analytic" at the training window, the check's own row against
+    each lever's, all against the exact model's truth."""
     if not levers:
         return []
-    lines = ["## Lever: contacts softened in the backward pass only", "",
+    lines = ["## Levers of the design gradient through contacts", "",
              "Each legged check again for `analytic` (the tuned defaults' design update) at the "
-             "training window, its gradient taken through contacts with C times the model's "
-             "contact time constant (`backward_softening`, envs/legged.py; `python -m "
-             "orchid_jax.gradcheck --backward-softening C`), the forward pass and so the "
-             "returns and the finite-difference truth those of the exact model. C = 1 is the "
-             "check's own row.", "",
-             "| system | policy | K | C | cosine | 95% interval | P(uphill) | norm ratio | "
-             "95% interval |", "|---|---|---:|---:|---:|---|---:|---:|---|"]
-    for (env, kind), by_factor in levers.items():
+             "training window: with its gradient taken through contacts with 4 or 16 times the "
+             "model's contact time constant (`backward_softening`, envs/legged.py; `python -m "
+             "orchid_jax.gradcheck --backward-softening C`; the forward pass, and so the returns "
+             "and the finite-difference truth, stay the exact model's), and for a trained "
+             "policy without its critic at window ends (`--critic zero`). The window lengths "
+             "are the tables above (K and 4K).", "",
+             "| system | policy | K | lever | cosine | 95% interval | P(uphill) | norm ratio | "
+             "95% interval |", "|---|---|---:|---|---:|---|---:|---:|---|"]
+    for (env, kind), by_lever in levers.items():
         base = checks.get((env, kind))
         rows = []
         if base is not None:
             k = min(base["windows"])
-            rows += [(1.0, r) for r in base["rows"]
+            rows += [(None, r) for r in base["rows"]
                      if r["estimator"] == "analytic" and r["window"] == k]
-        rows += [(c, res["rows"][0]) for c, res in sorted(by_factor.items())]
-        for c, r in rows:
+        rows += [(name, by_lever[name]["rows"][0]) for name in LEVERS if name in by_lever]
+        for name, r in rows:
             lo, hi = r["cosine_interval"]
             nlo, nhi = r["norm_ratio_interval"]
-            lines.append(f"| {env} | {_policy_label(kind, env)} | {r['window']} | {c:g} | "
+            label = LEVER_LABEL[name]
+            if name is None and kind[0] == "untrained":
+                label = "exact, fresh critic (the check's own row)"
+            lines.append(f"| {env} | {_policy_label(kind, env)} | {r['window']} | {label} | "
                          f"{common.fmt(r['cosine'], 2)} | [{common.fmt(lo, 2)}, "
                          f"{common.fmt(hi, 2)}] | {r['uphill_fraction']:.2f} | "
                          f"{'–' if r['norm_ratio'] is None else format(r['norm_ratio'], '.3g')} | "
@@ -426,8 +440,8 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float, levers=None) 
         if any(e == env for e, _ in checks) and env in NOTES:
             lines += [f"**{env}.** {NOTES[env]}", ""]
     lines += [RECOMMENDATION, ""] + lever_lines(checks, levers) + ["## Every check in full", ""]
-    lever_checks = [((env, kind), res) for (env, kind), by in levers.items()
-                    for _, res in sorted(by.items())]
+    lever_checks = [((env, kind), by[name]) for (env, kind), by in levers.items()
+                    for name in LEVERS if name in by]
     for (env, kind), res in list(checks.items()) + lever_checks:
         lines.append(gradcheck.format_markdown(res, title=f"{env}: {_title(kind, env)}"))
         how = f"Computed in {res['seconds']:.0f} s"
@@ -461,10 +475,10 @@ def main():
                 path = check_path(results, env, kind)
                 if path.exists():
                     checks[(env, kind)] = json.loads(path.read_text())
-                for c in SOFTENING if env in LEGGED else ():
-                    path = check_path(results, env, kind, c)
+                for lever in levers_for(kind) if env in LEGGED else ():
+                    path = check_path(results, env, kind, lever)
                     if path.exists():
-                        levers.setdefault((env, kind), {})[c] = json.loads(path.read_text())
+                        levers.setdefault((env, kind), {})[lever] = json.loads(path.read_text())
                 continue
             if env in LEGGED:
                 run = run_dir(results, env) if kind[0] == "trained" else None
@@ -476,8 +490,9 @@ def main():
                 continue
             checks[(env, kind)] = ensure_check(results, env, kind, run)
             write()
-            for c in SOFTENING if env in LEGGED else ():
-                levers.setdefault((env, kind), {})[c] = ensure_check(results, env, kind, run, c)
+            for lever in levers_for(kind) if env in LEGGED else ():
+                levers.setdefault((env, kind), {})[lever] = ensure_check(results, env, kind,
+                                                                         run, lever)
                 write()
     write()
     print(f"wrote {results / 'gradient_check.md'}")

@@ -400,6 +400,39 @@ def test_untrained_gradient_checks_survive_retuning_but_not_a_new_policy():
     assert not gradient_check.same_settings(retuned, trained)
 
 
+def test_gradient_check_levers_are_own_cache_entries_and_rows():
+    """Each lever of a legged check has its own settings and file, a check made with another
+    solver iteration count is stale, and the levers' table puts every lever's "analytic" row
+    under the check's own."""
+    kind = ("trained", "default")
+    base = gradient_check.settings("hopper", kind, 16)
+    soft = gradient_check.settings("hopper", kind, 16, lever="soft4")
+    zero = gradient_check.settings("hopper", kind, 16, lever="critic-zero")
+    assert soft["backward_softening"] == 4.0 and soft["windows"] == [16]
+    assert zero["critic"] == "zero" and "backward_softening" not in zero
+    assert not gradient_check.same_settings(soft, base)
+    assert not gradient_check.same_settings(zero, soft)
+    assert not gradient_check.same_settings({**base, "solver_iterations": 2}, base)
+    paths = {gradient_check.check_path(pathlib.Path("r"), "hopper", kind, lever)
+             for lever in (None, "soft4", "soft16", "critic-zero")}
+    assert len(paths) == 4
+    assert gradient_check.levers_for(("untrained", "default")) == ["soft4", "soft16"]
+
+    def row(cos, window=16, estimator="analytic"):
+        return dict(estimator=estimator, window=window, cosine=cos,
+                    cosine_interval=[cos - 0.1, cos + 0.1], uphill_fraction=0.9,
+                    norm_ratio=0.5, norm_ratio_interval=[0.4, 0.6])
+
+    checks = {("hopper", kind): dict(windows=[16, 64], rows=[row(0.11), row(0.22, 64),
+                                                              row(0.33, 16, "orchid")])}
+    levers = {("hopper", kind): {"critic-zero": dict(rows=[row(0.44)]),
+                                 "soft4": dict(rows=[row(0.55)])}}
+    lines = [x for x in gradient_check.lever_lines(checks, levers) if x.startswith("| hopper")]
+    assert [x.split(" | ")[3] for x in lines] == [
+        gradient_check.LEVER_LABEL[k] for k in (None, "soft4", "critic-zero")]
+    assert [x.split(" | ")[4] for x in lines] == ["0.11", "0.55", "0.44"]
+
+
 def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     """results/legged.md from two cached cells: the medians, and their ratio."""
     for method, returns in (("fixed", [100.0, 200.0, 300.0]), ("recommended", [300.0, 400.0, 500.0])):
