@@ -412,7 +412,12 @@ def test_gradient_check_levers_are_own_cache_entries_and_rows():
     assert zero["critic"] == "zero" and "backward_softening" not in zero
     assert not gradient_check.same_settings(soft, base)
     assert not gradient_check.same_settings(zero, soft)
-    assert not gradient_check.same_settings({**base, "solver_iterations": 2}, base)
+    import mujoco
+
+    for env in ("hopper", "half_cheetah"):  # the count MuJoCo compiles from the MJCF
+        model = mujoco.MjModel.from_xml_path(str(common.REPO / "assets" / "mjcf" / f"{env}.xml"))
+        assert gradient_check.settings(env, kind, 16)["solver_iterations"] == \
+            model.opt.iterations
     paths = {gradient_check.check_path(pathlib.Path("r"), "hopper", kind, lever)
              for lever in (None, "soft4", "soft16", "critic-zero")}
     assert len(paths) == 4
