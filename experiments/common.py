@@ -134,8 +134,8 @@ def config_diff(recorded: dict, want: dict, skip=()) -> dict:
     ``{field: recorded value}``. A field the record lacks counts as its default: it was added
     later, and its default is what ran before. With ``method="fixed"`` the schedules
     "design_linear" and "constant" count as one (they differ only in the design's step), and
-    the design's learning rate and clip are not compared (a frozen design takes no step:
-    ``make_optimizer`` gives it ``optax.set_to_zero()``)."""
+    the design's learning rate, clip and non-finite guard are not compared (a frozen design
+    takes no step: ``make_optimizer`` gives it ``optax.set_to_zero()``)."""
     from orchid_jax.train import TrainConfig
 
     norm = lambda x: list(x) if isinstance(x, tuple) else x
@@ -150,7 +150,8 @@ def config_diff(recorded: dict, want: dict, skip=()) -> dict:
         return norm(v)
 
     frozen = recorded.get("method") == "fixed" and want.get("method") == "fixed"
-    skip = set(skip) | ({"lr_design", "clip_design"} if frozen else set())
+    skip = set(skip) | ({"lr_design", "clip_design", "design_skip_nonfinite"} if frozen
+                        else set())
     diff = {}
     for k in sorted((set(recorded) | set(want)) - skip):
         if value(recorded, k) != value(want, k):

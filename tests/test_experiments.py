@@ -302,8 +302,9 @@ def test_fixed_cells_ignore_only_the_design_step():
         old = dict(want, lr_schedule="constant")
         assert common.same_config(old, dict(want, lr_schedule="design_linear")) is cached
         assert not common.same_config(old, dict(want, lr_schedule="linear"))
-        for field in ("lr_design", "clip_design"):
-            assert common.same_config(dict(want, **{field: 0.5}), want) is cached
+        for field, value in (("lr_design", 0.5), ("clip_design", 0.5),
+                             ("design_skip_nonfinite", 3)):
+            assert common.same_config(dict(want, **{field: value}), want) is cached
         assert not common.same_config(dict(want, lr_actor=0.5), want)
 
 

@@ -549,3 +549,31 @@ def test_window_equals_stepping_one_step_at_a_time(window):
     np.testing.assert_allclose(np.asarray(rec["reward"]), np.stack(rewards), rtol=1e-6)
     for got, want in zip(jax.tree.leaves(final), jax.tree.leaves(c)):
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6)
+
+
+def test_design_skip_nonfinite_skips_only_the_design_and_only_n_times():
+    """``design_skip_nonfinite=2``: an overflowed design gradient leaves the design where it
+    is (the actor still steps) twice in a row, and the third is applied (the run then stops
+    on it); a finite gradient steps exactly as without the option."""
+    import optax
+
+    guarded = Trainer(TrainConfig(env="fast", design_skip_nonfinite=2, total_steps=10_000))
+    plain = Trainer(TrainConfig(env="fast", total_steps=10_000))
+    ts = guarded.init(jax.random.PRNGKey(0))
+    ones = jax.tree.map(jnp.ones_like, ts.params)
+    u_g, _ = guarded.tx.update(ones, guarded.tx.init(ts.params), ts.params)
+    u_p, _ = plain.tx.update(ones, plain.tx.init(ts.params), ts.params)
+    for a, b in zip(jax.tree.leaves(u_g), jax.tree.leaves(u_p)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    params, state = ts.params, guarded.tx.init(ts.params)
+    bad = dict(ones, design=ones["design"] * jnp.inf)
+    for step in range(3):
+        updates, state = guarded.tx.update(bad, state, params)
+        new = optax.apply_updates(params, updates)
+        assert not np.array_equal(np.asarray(new["actor"]["log_std"]),
+                                  np.asarray(params["actor"]["log_std"]))
+        assert np.all(np.isfinite(np.asarray(new["design"]))) == (step < 2), step
+        if step < 2:
+            np.testing.assert_array_equal(np.asarray(new["design"]),
+                                          np.asarray(params["design"]))
+        params = new

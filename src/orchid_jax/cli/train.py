@@ -86,6 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="legged systems: differentiate through contacts C times softer "
                         "(contact time constant) than the forward pass's (1: exact "
                         "gradients; default: the system's)")
+    p.add_argument("--design-skip-nonfinite", type=nonnegative_int, default=None, metavar="N",
+                   help="skip the design's update when its gradient is not finite, up to N "
+                        "updates in a row (0: off, a non-finite design stops the run; "
+                        "default: the system's)")
     p.add_argument("--design-init", default=None,
                    help="initial design as comma-separated SI values in the order of the "
                         "design space (default: the MJCF's default design)")
@@ -171,7 +175,8 @@ def config_from_args(args):
                         ("eval_episodes", "eval_episodes"), ("snapshots", "snapshots"),
                         ("snapshot_episodes", "snapshot_episodes"),
                         ("score_through_states", "score_through_states"),
-                        ("backward_softening", "backward_softening")):
+                        ("backward_softening", "backward_softening"),
+                        ("design_skip_nonfinite", "design_skip_nonfinite")):
         val = getattr(args, flag)
         if val is not None:
             overrides[field] = val

@@ -78,6 +78,12 @@ class TrainConfig:
         differentiated through the states its earlier actions led to; False: the states
         are constants there, the textbook A2C policy gradient, for "hybrid" or a frozen
         design (:mod:`orchid_jax.learn.objective`).
+      design_skip_nonfinite: 0, or skip the design's update (``optax.apply_if_finite``) when
+        its gradient is not finite, up to this many updates in a row (the next one is
+        applied, and the run stops on the non-finite design it makes). Through stiff
+        contacts one window's design gradient can overflow float32 while the rollout, the
+        loss and the controller's gradient stay finite; a skipped update is a row of
+        metrics.csv whose ``grad_norm_design`` is empty.
       backward_softening: contacts this many times softer (contact time constant) in the
         backward pass only; 1: exact gradients (legged systems,
         :meth:`orchid_jax.envs.legged.Legged.with_backward_softening`).
@@ -115,6 +121,7 @@ class TrainConfig:
     critic_conditioning: bool = True
     normalize_advantages: bool = True
     score_through_states: bool = True
+    design_skip_nonfinite: int = 0
     backward_softening: float = 1.0
     eval_episodes: int = 16
     snapshots: int = 0
@@ -141,6 +148,9 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
+        if self.design_skip_nonfinite < 0:
+            raise ValueError(f"design_skip_nonfinite must be >= 0 (0: off), "
+                             f"got {self.design_skip_nonfinite}")
         if self.snapshots < 0:
             raise ValueError(f"snapshots must be >= 0 (0: return the last parameters), "
                              f"got {self.snapshots}")
@@ -329,6 +339,8 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
                              _scale_by(width))
     else:
         design = group(cfg.clip_design, cfg.lr_design, design_annealed)
+    if cfg.method != "fixed" and cfg.design_skip_nonfinite:
+        design = optax.apply_if_finite(design, cfg.design_skip_nonfinite)
     return optax.partition(
         {"actor": group(cfg.clip_actor, cfg.lr_actor),
          "critic": group(cfg.clip_critic, cfg.lr_critic),

@@ -13,7 +13,8 @@ from orchid_jax.learn.tuned.settings import Settings, Tuned
 TUNED = Tuned(
     system="half_cheetah",
     common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="hybrid",
-                    lr_schedule="design_linear", score_through_states=False),
+                    lr_schedule="design_linear", score_through_states=False,
+                    design_skip_nonfinite=20),
     mlp=Settings(lr_actor=1e-3),
     evidence=("benchmarks/RESULTS.md", "results/legged.md"),
 )

@@ -31,6 +31,7 @@ class Settings:
     critic_conditioning: Optional[bool] = None
     normalize_advantages: Optional[bool] = None
     score_through_states: Optional[bool] = None
+    design_skip_nonfinite: Optional[int] = None
     backward_softening: Optional[float] = None
     eval_episodes: Optional[int] = None
     snapshots: Optional[int] = None
