@@ -159,6 +159,20 @@ def _row(run: pathlib.Path, s: dict, label: str, gaits: bool) -> str:
             f"{', '.join(f'{n}={v:.3g}' for n, v in fig3.median_design(s).items())} |")
 
 
+def skipped_design_updates(run: pathlib.Path) -> tuple[int, int]:
+    """(updates whose design gradient was not finite, all updates) over the seeds of a run's
+    metrics.csv: an empty ``grad_norm_design`` (``TrainConfig.design_skip_nonfinite``
+    skipped the design's step there)."""
+    import csv
+
+    try:
+        with open(run / "metrics.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return 0, 0
+    return sum(r.get("grad_norm_design") == "" for r in rows), len(rows)
+
+
 def _other_runs(results: pathlib.Path, shown: set) -> list:
     """(run dir, summary, how its TrainConfig differs from today's defaults) of every finished
     run under ``raw/legged/`` that is not one of today's cells."""
@@ -231,17 +245,25 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                   "settings |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for run, s, diff in others:
             lines.append(_row(run, s, run.name, gaits) + f" {diff} |")
-    stopped = []
-    for c in cells:
+    stopped, skipped = [], []
+    root = results / "raw" / MODE
+    for run in sorted(root.iterdir()) if root.is_dir() else ():
         try:
-            raw = json.loads((common.cell_dir(results, MODE, c) / "summary.json").read_text())
+            raw = json.loads((run / "summary.json").read_text())
         except (OSError, ValueError):
             continue
         if raw.get("status") not in (None, "ok"):
-            stopped.append(f"- {c.name}: stopped ({raw['status']}): {raw.get('error', '')}")
+            stopped.append(f"- {run.name}: stopped ({raw['status']}): {raw.get('error', '')}")
+        if raw.get("method") == "orchid":
+            bad, total = skipped_design_updates(run)
+            if bad:
+                skipped.append(f"- {run.name}: {bad} of {total} updates (all seeds) had a "
+                               f"non-finite design gradient and left the design where it was")
     if stopped:
-        lines += ["", "Cells that stopped (their files up to the stop are in "
-                  "`raw/legged/<cell>/`):", ""] + stopped
+        lines += ["", "Runs that stopped (their files up to the stop are in "
+                  "`raw/legged/<run>/`):", ""] + stopped
+    if skipped:
+        lines += ["", "Design updates skipped (`design_skip_nonfinite`):", ""] + skipped
     lines.append("")
     for env in SYSTEMS:
         fixed, rec = medians.get((env, "fixed")), medians.get((env, "recommended"))

@@ -474,3 +474,14 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
                                                        error="update 30 (seed 3): non-finite loss")))
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "- half_cheetah-mlp-fixed: stopped (nonfinite): update 30 (seed 3): non-finite loss" in text
+    # so is a lever run that stopped, and a co-design run's skipped design updates are counted
+    lever = tmp_path / "raw" / legged.MODE / "half_cheetah-mlp-recommended-lever"
+    lever.mkdir()
+    (lever / "summary.json").write_text(json.dumps(dict(status="nonfinite", method="orchid",
+                                                        error="update 9: non-finite design")))
+    (lever / "metrics.csv").write_text("seed,update,grad_norm_design\n0,1,0.5\n0,2,\n1,1,\n"
+                                       "1,2,2.0\n")
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "- half_cheetah-mlp-recommended-lever: stopped (nonfinite): update 9" in text
+    assert ("- half_cheetah-mlp-recommended-lever: 2 of 4 updates (all seeds) had a non-finite "
+            "design gradient") in text
