@@ -188,13 +188,23 @@ def _other_runs(results: pathlib.Path, shown: set) -> list:
             continue
         if s.get("status") != "ok":
             continue
-        method = "fixed" if cfg.get("method") == "fixed" else "recommended"
-        want = common.train_config(MODE, Cell(cfg["env"], "mlp", method))
-        if method == "fixed":
-            want.update(estimator=cfg.get("estimator"))
-        diff = common.config_diff(common.train_fields(cfg), want, skip=("method",))
-        out.append((run, s, ", ".join(f"{k}={v}" for k, v in diff.items()) or "today's"))
+        out.append((run, s, _settings_diff(run, cfg) or "today's"))
     return out
+
+
+def _settings_diff(run: pathlib.Path, cfg=None) -> str:
+    """How a run's TrainConfig differs from its system's defaults today ("" when it does
+    not, or when the run has no readable config.json)."""
+    try:
+        cfg = cfg or json.loads((run / "config.json").read_text())
+    except (OSError, ValueError):
+        return ""
+    method = "fixed" if cfg.get("method") == "fixed" else "recommended"
+    want = common.train_config(MODE, Cell(cfg["env"], "mlp", method))
+    if method == "fixed":
+        want.update(estimator=cfg.get("estimator"))
+    diff = common.config_diff(common.train_fields(cfg), want, skip=("method",))
+    return ", ".join(f"{k}={v}" for k, v in diff.items())
 
 
 def _load(results: pathlib.Path, c: Cell):
@@ -253,7 +263,9 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         except (OSError, ValueError):
             continue
         if raw.get("status") not in (None, "ok"):
-            stopped.append(f"- {run.name}: stopped ({raw['status']}): {raw.get('error', '')}")
+            diff = _settings_diff(run)
+            stopped.append(f"- {run.name}: stopped ({raw['status']}): {raw.get('error', '')}"
+                           + (f" (settings: {diff})" if diff else ""))
         if raw.get("method") == "orchid":
             bad, total = skipped_design_updates(run)
             if bad:
