@@ -448,7 +448,11 @@ def report(results: pathlib.Path, checks: dict, argv, wall: float, levers=None) 
     lever_checks = [((env, kind), by[name]) for (env, kind), by in levers.items()
                     for name in LEVERS if name in by]
     for (env, kind), res in list(checks.items()) + lever_checks:
-        lines.append(gradcheck.format_markdown(res, title=f"{env}: {_title(kind, env)}"))
+        title = f"{env}: {_title(kind, env)}"
+        if "solver_iterations" in res.get("settings", {}):
+            n = res["settings"]["solver_iterations"]
+            title += f" ({n} solver iteration{'s' if n != 1 else ''})"
+        lines.append(gradcheck.format_markdown(res, title=title))
         how = f"Computed in {res['seconds']:.0f} s"
         if res.get("copied_from"):
             how += (f", first by `python -m orchid_jax.gradcheck {' '.join(res['argv'])}` "
