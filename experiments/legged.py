@@ -92,6 +92,46 @@ def gait(run: pathlib.Path) -> dict:
     return out
 
 
+BODY_EPISODES = 16
+
+
+def body_check(run: pathlib.Path) -> dict:
+    """Does the co-designed body matter to the controller trained with it? Each seed's final
+    deterministic policy on its own final design and on the default design, the same
+    ``BODY_EPISODES`` episodes (initial states) on both. Cached in ``run/body.json`` beside
+    the checkpoint it was measured from."""
+    from orchid_jax.runs import rundir
+
+    path = run / "body.json"
+    stamp = hashlib.sha256((run / "checkpoint.msgpack").read_bytes()).hexdigest()
+    try:
+        cached = json.loads(path.read_text())
+        if cached.get("checkpoint_sha256") == stamp:
+            return cached
+    except (OSError, ValueError):
+        pass
+    import jax
+    import jax.numpy as jnp
+
+    from orchid_jax.runs.checkpoint import load_run
+    from orchid_jax.train import Trainer
+
+    cfg, _, raw = load_run(run, 0)
+    trainer = Trainer(cfg)
+    default = trainer.space.unbound(jnp.asarray(trainer.space.default, jnp.float32))
+    evaluate = jax.jit(lambda p, k: jnp.mean(trainer.evaluate(p, k, BODY_EPISODES)))
+    key = jax.random.PRNGKey(1)
+    own, at_default = [], []
+    for seed in range(int(raw.get("seeds", 1))):
+        params = load_run(run, seed)[1]
+        own.append(float(evaluate(params, key)))
+        at_default.append(float(evaluate(dict(params, design=default), key)))
+    out = dict(checkpoint_sha256=stamp, episodes=BODY_EPISODES, own_design=own,
+               default_design=at_default)
+    rundir.atomic_write_json(path, out)
+    return out
+
+
 def run_ppo(results: pathlib.Path, env: str) -> dict:
     """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design with
     ``benchmarks/bench_brax.py``'s settings, one call per seed, at the system's per-seed budget; its final deterministic evaluation (mean
@@ -276,6 +316,31 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                   "`raw/legged/<run>/`):", ""] + stopped
     if skipped:
         lines += ["", "Design updates skipped (`design_skip_nonfinite`):", ""] + skipped
+    def body(env, method):
+        c = Cell(env, "mlp", method)
+        run = common.cell_dir(results, MODE, c)
+        if loaded.get(c) is None or not gaits or not (run / "checkpoint.msgpack").exists():
+            return None
+        return body_check(run)
+
+    bodies = [(env, body(env, "fixed"), body(env, "recommended")) for env in SYSTEMS]
+    bodies = [b for b in bodies if b[1] is not None and b[2] is not None]
+    if bodies:
+        lines += ["", "A second evaluation, and does the co-designed body matter to its "
+                  "controller? Each seed's final policy on other episodes than the cell's "
+                  f"evaluation ({BODY_EPISODES} deterministic episodes, the same initial states "
+                  "for every policy and design): the fixed cell's, and the recommended cell's "
+                  "on its own final design and on the default design. Medians over seeds.", "",
+                  "| system | fixed | co-design, own design | co-design policy, default design "
+                  "| ratio own / fixed | seeds better on their own design | per seed (own / "
+                  "default) |", "|---|---|---|---|---|---|---|"]
+        for env, fx, b in bodies:
+            own, dflt, ref = b["own_design"], b["default_design"], np.median(fx["own_design"])
+            pairs = ", ".join(f"{x:.1f} / {y:.1f}" for x, y in zip(own, dflt))
+            ratio = f"{np.median(own) / ref:.2f}x" if ref > 0 else "undefined"
+            lines.append(f"| {env} | {ref:.1f} | {np.median(own):.1f} | {np.median(dflt):.1f} | "
+                         f"{ratio} | {sum(x > y for x, y in zip(own, dflt))} of {len(own)} | "
+                         f"{pairs} |")
     lines.append("")
     for env in SYSTEMS:
         fixed, rec = medians.get((env, "fixed")), medians.get((env, "recommended"))

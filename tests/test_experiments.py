@@ -482,6 +482,22 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     (lever / "metrics.csv").write_text("seed,update,grad_norm_design\n0,1,0.5\n0,2,\n1,1,\n"
                                        "1,2,2.0\n")
     text = legged.build(tmp_path, [], 0.0, gaits=False)
+    # the second evaluation (cached beside each checkpoint): fixed against co-design on
+    # their own and on the default design
+    import hashlib
+
+    for method, own, dflt in (("fixed", [10.0, 30.0, 20.0], [10.0, 30.0, 20.0]),
+                              ("recommended", [50.0, 40.0, 60.0], [45.0, 41.0, 30.0])):
+        run = common.cell_dir(tmp_path, legged.MODE, common.Cell("hopper", "mlp", method))
+        (run / "checkpoint.msgpack").write_bytes(method.encode())
+        stamp = hashlib.sha256(method.encode()).hexdigest()
+        (run / "gait.json").write_text(json.dumps(dict(checkpoint_sha256=stamp, steps=[[5]],
+                                                       speed=[[1.0]])))
+        (run / "body.json").write_text(json.dumps(dict(checkpoint_sha256=stamp, own_design=own,
+                                                       default_design=dflt)))
+    text = legged.build(tmp_path, [], 0.0, gaits=True)
+    assert ("| hopper | 20.0 | 50.0 | 41.0 | 2.50x | 2 of 3 | 50.0 / 45.0, 40.0 / 41.0, "
+            "60.0 / 30.0 |") in text
     assert "- half_cheetah-mlp-recommended-lever: stopped (nonfinite): update 9" in text
     assert ("- half_cheetah-mlp-recommended-lever: 2 of 4 updates (all seeds) had a non-finite "
             "design gradient") in text
