@@ -554,7 +554,7 @@ def test_window_equals_stepping_one_step_at_a_time(window):
 def test_design_skip_nonfinite_skips_only_the_design_and_only_n_times():
     """``design_skip_nonfinite=2``: an overflowed design gradient leaves the design where it
     is (the actor still steps) twice in a row, and the third is applied (the run then stops
-    on it); a finite gradient steps exactly as without the option."""
+    on it); a finite gradient steps as without the option."""
     import optax
 
     guarded = Trainer(TrainConfig(env="fast", design_skip_nonfinite=2, total_steps=10_000))
@@ -563,8 +563,8 @@ def test_design_skip_nonfinite_skips_only_the_design_and_only_n_times():
     ones = jax.tree.map(jnp.ones_like, ts.params)
     u_g, _ = guarded.tx.update(ones, guarded.tx.init(ts.params), ts.params)
     u_p, _ = plain.tx.update(ones, plain.tx.init(ts.params), ts.params)
-    for a, b in zip(jax.tree.leaves(u_g), jax.tree.leaves(u_p)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for a, b in zip(jax.tree.leaves(u_g), jax.tree.leaves(u_p)):  # to rounding under x64
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0)
     params, state = ts.params, guarded.tx.init(ts.params)
     bad = dict(ones, design=ones["design"] * jnp.inf)
     for step in range(3):
