@@ -45,13 +45,12 @@ def cells_for(envs, methods):
 GAIT_EPISODES = 4
 
 
-def gait(run: pathlib.Path) -> dict:
-    """Each seed's deterministic final policy on its final design, ``GAIT_EPISODES`` episodes:
-    the steps it stays healthy and its forward speed (m/s, root x travelled over the time
-    it ran). Cached in ``run/gait.json`` beside the checkpoint it was measured from."""
+def cached_by_checkpoint(run: pathlib.Path, name: str, measure) -> dict:
+    """``measure(run)`` (a dict), cached in ``run/<name>`` beside the checkpoint it was
+    measured from (its sha256 says which)."""
     from orchid_jax.runs import rundir
 
-    path = run / "gait.json"
+    path = run / name
     stamp = hashlib.sha256((run / "checkpoint.msgpack").read_bytes()).hexdigest()
     try:
         cached = json.loads(path.read_text())
@@ -59,6 +58,19 @@ def gait(run: pathlib.Path) -> dict:
             return cached
     except (OSError, ValueError):
         pass
+    out = dict(checkpoint_sha256=stamp, **measure(run))
+    rundir.atomic_write_json(path, out)
+    return out
+
+
+def gait(run: pathlib.Path) -> dict:
+    """Each seed's deterministic final policy on its final design, ``GAIT_EPISODES`` episodes:
+    the steps it stays healthy and its forward speed (m/s, root x travelled over the time
+    it ran). Cached in ``run/gait.json``."""
+    return cached_by_checkpoint(run, "gait.json", _gait)
+
+
+def _gait(run: pathlib.Path) -> dict:
     import jax
     import jax.numpy as jnp
 
@@ -87,9 +99,7 @@ def gait(run: pathlib.Path) -> dict:
         n, v = run_all(load_run(run, seed)[1], keys)
         steps.append([int(x) for x in n])
         speed.append([float(x) for x in v])
-    out = dict(checkpoint_sha256=stamp, episodes=GAIT_EPISODES, steps=steps, speed=speed)
-    rundir.atomic_write_json(path, out)
-    return out
+    return dict(episodes=GAIT_EPISODES, steps=steps, speed=speed)
 
 
 BODY_EPISODES = 16
@@ -98,18 +108,11 @@ BODY_EPISODES = 16
 def body_check(run: pathlib.Path) -> dict:
     """Does the co-designed body matter to the controller trained with it? Each seed's final
     deterministic policy on its own final design and on the default design, the same
-    ``BODY_EPISODES`` episodes (initial states) on both. Cached in ``run/body.json`` beside
-    the checkpoint it was measured from."""
-    from orchid_jax.runs import rundir
+    ``BODY_EPISODES`` episodes (initial states) on both. Cached in ``run/body.json``."""
+    return cached_by_checkpoint(run, "body.json", _body)
 
-    path = run / "body.json"
-    stamp = hashlib.sha256((run / "checkpoint.msgpack").read_bytes()).hexdigest()
-    try:
-        cached = json.loads(path.read_text())
-        if cached.get("checkpoint_sha256") == stamp:
-            return cached
-    except (OSError, ValueError):
-        pass
+
+def _body(run: pathlib.Path) -> dict:
     import jax
     import jax.numpy as jnp
 
@@ -126,10 +129,7 @@ def body_check(run: pathlib.Path) -> dict:
         params = load_run(run, seed)[1]
         own.append(float(evaluate(params, key)))
         at_default.append(float(evaluate(dict(params, design=default), key)))
-    out = dict(checkpoint_sha256=stamp, episodes=BODY_EPISODES, own_design=own,
-               default_design=at_default)
-    rundir.atomic_write_json(path, out)
-    return out
+    return dict(episodes=BODY_EPISODES, own_design=own, default_design=at_default)
 
 
 def run_ppo(results: pathlib.Path, env: str) -> dict:
