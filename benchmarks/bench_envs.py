@@ -196,13 +196,22 @@ def main(argv=None):
                 forward, backward = mjx_programs(env)
                 args = inputs(env, n, a.steps)
                 c_f, t_f = measure(forward, args, a.repeats)
-                grads = []
-                c_b, t_b = measure(backward, args, a.repeats, out=grads)
-                if not all(bool(jnp.isfinite(g).all()) for g in grads[0]):
-                    meta.setdefault("nonfinite", []).append(f"{name} {physics} N={n}")
+                if physics == "mjx" and env.model.mj_model.opt.iterations > 1:
+                    # MJX's solver is a while_loop beyond one iteration: no reverse mode
+                    note = (f"{name} mjx forward + backward: the model sets "
+                            f"{env.model.mj_model.opt.iterations} solver iterations, a "
+                            f"while_loop reverse mode cannot differentiate (mujoco #2259)")
+                    if note not in meta.get("skipped", []):
+                        meta.setdefault("skipped", []).append(note)
+                    c_b = t_b = None
+                else:
+                    grads = []
+                    c_b, t_b = measure(backward, args, a.repeats, out=grads)
+                    if not all(bool(jnp.isfinite(g).all()) for g in grads[0]):
+                        meta.setdefault("nonfinite", []).append(f"{name} {physics} N={n}")
                 row = dict(system=name, impl=physics, n=n, fwd_sps=n * a.steps / t_f,
-                           bwd_sps=n * a.steps / t_b, fwd_compile=c_f, bwd_compile=c_b,
-                           fwd_run=t_f, bwd_run=t_b)
+                           bwd_sps=t_b and n * a.steps / t_b, fwd_compile=c_f,
+                           bwd_compile=c_b, fwd_run=t_f, bwd_run=t_b)
                 if name == "cartpole":
                     if n not in hand:
                         v, keys, actions = args
@@ -232,6 +241,8 @@ def main(argv=None):
 
 
 def _sps(x):
+    if x is None:
+        return "–"
     return f"{x:.3g}" if x < 1e3 else f"{x:.3g}".replace("e+0", "e").replace("e+", "e")
 
 
@@ -261,7 +272,8 @@ def markdown(rows, meta):
         ratio_f = f"{r['fwd_ratio']:.1f}x" if "fwd_ratio" in r else ""
         ratio_b = f"{r['bwd_ratio']:.1f}x" if "bwd_ratio" in r else ""
         lines.append(f"| {r['system']} | {r['impl']} | {r['n']} | {_sps(r['fwd_sps'])} | "
-                     f"{_sps(r['bwd_sps'])} | {r['fwd_compile']:.1f} | {r['bwd_compile']:.1f} "
+                     f"{_sps(r['bwd_sps'])} | {r['fwd_compile']:.1f} | "
+                     f"{'–' if r['bwd_compile'] is None else format(r['bwd_compile'], '.1f')} "
                      f"| {ratio_f} | {ratio_b} |")
     return "\n".join(lines) + "\n"
 
