@@ -30,8 +30,8 @@ MuJoCo C itself (float64, random actions in [-1, 1], 1000 control steps from Gym
 reset) blew up (|qvel| > 1e3, then NaN) in 2 of 64 episodes, where with two iterations none
 of 256 did and with MuJoCo's default 100 none of 64 did, the 90th percentile of the
 episodes' largest |qvel| being 85.6, 26.4 and 24.3 rad/s or m/s for 1, 2 and 100 iterations.
-The first 5-seed training cell with one iteration stopped on non-finite states twice
-(results/legged.md). The oracle test runs Gymnasium's own
+With one iteration two 5-seed training cells stopped on a non-finite loss, at updates 30
+and 14 (the first is kept in results/legged.md). The oracle test runs Gymnasium's own
 ``HalfCheetah-v5`` with the same options set on its MjModel (tests/test_legged_oracle.py).
 
 Design (SI units): the six leg segments' lengths, each a connected :class:`Length` whose

@@ -47,7 +47,7 @@ measures what that buys. :meth:`Legged.with_backward_softening` gives the env wi
 (``TrainConfig.backward_softening`` from the command line).
 
 Known limits: reverse-mode gradients through contact can be NaN when a geom leaves the
-ground (mujoco #1517), and they are exact only within the one-iteration solver above.
+ground (mujoco #1517), and they are exact only within the fixed-iteration solver above.
 """
 
 from __future__ import annotations

@@ -309,7 +309,6 @@ class Objective:
         grads = dict(actor=g_actor, critic=g_critic, design=g_design)
         return (total + design_term, aux), grads
 
-
     def _hybrid_constant_states(self, params, carries, key, design_bound):
         """"hybrid" with ``score_through_states=False``: the window is linearised w.r.t. w
         alone (theta reaches the loss only through :meth:`_constant_state_scores`, which
