@@ -159,14 +159,17 @@ NOTES = {
         "trained policy's undetermined; it is not kept."),
     "half_cheetah": (
         "An untrained policy on 256 episodes truncated at 200 steps (the half-cheetah never "
-        "falls; mean return -45 to -55). The truth is undetermined (its standard errors are "
-        "as large as its entries and the step sizes disagree by 89-728 %). Every estimator's "
-        "design gradient explodes through the contacts: its norm is 1e3-1e4 times the "
-        "truth's at K=16 and 1e17-1e19 times at K=64, with cosines whose intervals straddle "
-        "zero. Through this chaotic contact system (docs/design.md: runs 1e-14 apart part by "
-        "O(1) within 60 control steps) a window's pathwise gradient is not usable as it is; "
-        "the half-cheetah's first training cell stopped on a non-finite loss "
-        "(results/legged.md). A trained-policy check waits for a finished fixed cell."),
+        "falls; mean return about -49), with the model's two solver iterations (with one the "
+        "model itself diverges now and then; envs/half_cheetah.py). The truth is undetermined "
+        "(entries of 5-350 per m with standard errors of 150-200, and the step sizes disagree "
+        "by 102-517 %). Every estimator's design gradient explodes through the contacts: "
+        "\"analytic\"'s norm is 5.8e3 times the truth's at K=16 and 4e12 times at K=64 "
+        "(\"orchid\" 30 and 5e10 times), with cosines whose intervals straddle zero; with one "
+        "solver iteration (this file's earlier version) it was 2.6e4 and 3e19. A window's "
+        "pathwise gradient through this chaotic contact system (docs/design.md: runs 1e-14 "
+        "apart part by O(1) within 60 control steps) is not usable as it is; the co-design "
+        "cell's exact design gradient overflowed float32 in 4 of 1460 updates, which its "
+        "default skips (results/legged.md). A trained-policy check is not run yet."),
 }
 
 RECOMMENDATION = (
