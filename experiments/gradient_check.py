@@ -156,7 +156,10 @@ NOTES = {
         "(the table above): softening the contacts in the backward pass 4x or 16x shortens "
         "and turns the untrained policy's \"analytic\" gradient away from the exact "
         "truth (cosine +0.56 to +0.25 and +0.09, norm ratio 0.10 to 0.04) and leaves the "
-        "trained policy's undetermined; it is not kept."),
+        "trained policy's undetermined; it is not kept. Without its critic (V = 0 at "
+        "window ends) the trained policy's \"analytic\" gradient is the same to two digits "
+        "(cosine -0.52, norm ratio 0.21): at K=16 the critic's bootstrap adds almost nothing "
+        "to the design's gradient."),
     "half_cheetah": (
         "An untrained policy on 256 episodes truncated at 200 steps (the half-cheetah never "
         "falls; mean return about -49), with the model's two solver iterations (with one the "
