@@ -174,8 +174,9 @@ NOTES = {
         "cell's exact design gradient overflowed float32 in 4 of 1460 updates, which its "
         "default skips (results/legged.md). Softening the contacts 4x in the backward pass "
         "(the levers' table) damps the explosion 150-fold (norm ratio 39 instead of 5.8e3 at "
-        "K=16) but leaves the direction undetermined (cosine +0.17 [-0.53, +0.82]); the 16x "
-        "lever and a trained-policy check are not run yet."),
+        "K=16) but leaves the direction undetermined (cosine +0.17 [-0.53, +0.82]); 16x "
+        "damps it less (154) and is as undetermined (-0.10). A trained-policy check is not "
+        "run yet."),
 }
 
 RECOMMENDATION = (
