@@ -66,8 +66,7 @@ TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_crit
 #: window ends and on truncation)
 LEVERS = {"soft4": dict(backward_softening=4.0), "soft16": dict(backward_softening=16.0),
           "critic-zero": dict(critic="zero")}
-LEVER_LABEL = {None: "exact, the run's critic (the check's own row)",
-               "soft4": "contacts 4x softer in the backward pass",
+LEVER_LABEL = {"soft4": "contacts 4x softer in the backward pass",
                "soft16": "contacts 16x softer in the backward pass",
                "critic-zero": "no critic (V = 0)"}
 
@@ -319,13 +318,12 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
             dataclasses.replace(cfg, backward_softening=softening), params, design="default",
             critic=want["critic"], horizon=want["horizon"], source=f"{common._rel(run)}, seed 0")
     elif run is None:  # a legged system: an untrained policy of its default configuration
-        from orchid_jax.envs import make
-        from orchid_jax.train import TrainConfig
+        from orchid_jax.train import TrainConfig, make_env
 
-        system = make(env) if softening == 1.0 else make(env).with_backward_softening(softening)
+        cfg = TrainConfig.for_env(env, "mlp", backward_softening=softening)
         check = gradcheck.DesignGradientCheck.fresh(
-            system, jax.random.PRNGKey(SEED), config=TrainConfig.for_env(env, "mlp"),
-            critic="fresh", horizon=want["horizon"])
+            make_env(cfg), jax.random.PRNGKey(SEED), config=cfg, critic="fresh",
+            horizon=want["horizon"])
     else:
         cfg, params, _ = gradcheck.load_run(common._rel(run), 0)
         trained = gradcheck.DesignGradientCheck.from_trained(
@@ -402,9 +400,8 @@ def lever_lines(checks: dict, levers: dict) -> list[str]:
         for name, r in rows:
             lo, hi = r["cosine_interval"]
             nlo, nhi = r["norm_ratio_interval"]
-            label = LEVER_LABEL[name]
-            if name is None and kind[0] == "untrained":
-                label = "exact, fresh critic (the check's own row)"
+            critic = "the run's" if kind[0] == "trained" else "fresh"
+            label = LEVER_LABEL.get(name, f"exact, {critic} critic (the check's own row)")
             lines.append(f"| {env} | {_policy_label(kind, env)} | {r['window']} | {label} | "
                          f"{common.fmt(r['cosine'], 2)} | [{common.fmt(lo, 2)}, "
                          f"{common.fmt(hi, 2)}] | {r['uphill_fraction']:.2f} | "

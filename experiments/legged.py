@@ -134,8 +134,9 @@ def _body(run: pathlib.Path) -> dict:
 
 def run_ppo(results: pathlib.Path, env: str) -> dict:
     """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design with
-    ``benchmarks/bench_brax.py``'s settings, one call per seed, at the system's per-seed budget; its final deterministic evaluation (mean
-    over ``num_eval_envs`` episodes) is the seed's return. Cached in
+    ``benchmarks/bench_brax.py``'s settings, one call per seed, at the system's per-seed
+    budget; its final deterministic evaluation (mean over ``num_eval_envs`` episodes) is the
+    seed's return. Cached in
     ``raw/legged/<env>-mlp-ppo/summary.json`` when the settings and budget are the same."""
     from orchid_jax.brax import BraxEnv
     from orchid_jax.compile.xla_cache import setup_compilation_cache
@@ -213,31 +214,28 @@ def skipped_design_updates(run: pathlib.Path) -> tuple[int, int]:
     return sum(r.get("grad_norm_design") == "" for r in rows), len(rows)
 
 
-def _other_runs(results: pathlib.Path, shown: set) -> list:
-    """(run dir, summary, how its TrainConfig differs from today's defaults) of every finished
-    run under ``raw/legged/`` that is not one of today's cells."""
+def _runs(results: pathlib.Path) -> list:
+    """(run dir, summary, config or None) of every run under ``raw/legged/`` with a readable
+    summary.json, by name."""
     out = []
     root = results / "raw" / MODE
     for run in sorted(root.iterdir()) if root.is_dir() else ():
-        if run.name in shown:
-            continue
         try:
             s = json.loads((run / "summary.json").read_text())
-            cfg = json.loads((run / "config.json").read_text())
         except (OSError, ValueError):
             continue
-        if s.get("status") != "ok":
-            continue
-        out.append((run, s, _settings_diff(run, cfg) or "today's"))
+        try:
+            cfg = json.loads((run / "config.json").read_text())
+        except (OSError, ValueError):
+            cfg = None
+        out.append((run, s, cfg))
     return out
 
 
-def _settings_diff(run: pathlib.Path, cfg=None) -> str:
-    """How a run's TrainConfig differs from its system's defaults today ("" when it does
-    not, or when the run has no readable config.json)."""
-    try:
-        cfg = cfg or json.loads((run / "config.json").read_text())
-    except (OSError, ValueError):
+def _settings_diff(cfg) -> str:
+    """How a run's TrainConfig (its config.json) differs from its system's defaults today
+    ("" when it does not, or when there is no config)."""
+    if cfg is None:
         return ""
     method = "fixed" if cfg.get("method") == "fixed" else "recommended"
     want = common.train_config(MODE, Cell(cfg["env"], "mlp", method))
@@ -272,8 +270,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
               "orchid_jax.train --env <system>` with the system's defaults. env steps: per "
               "seed. healthy steps and forward speed: the final policy's %d deterministic "
               "episodes per seed (root x travelled over the time it ran), medians over all "
-              "of them. wall s: the cell's own run, taken while other experiments often shared the "
-              "2 cores, so compare them only roughly. Cells not yet trained are left out."
+              "of them. wall s: the cell's own run, taken while other experiments often "
+              "shared the 2 cores, so compare them only roughly. Cells not yet trained are left out."
               % GAIT_EPISODES, "",
               "| system | method | estimator | seeds | median | min | max | healthy steps | "
               "forward m/s | env steps | wall s (compile s) | median final design |",
@@ -285,8 +283,11 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             continue
         medians[c.env, c.method] = fig3.stats(s["eval_return"])["median"]
         lines.append(_row(common.cell_dir(results, MODE, c), s, c.method, gaits))
-    others = _other_runs(results, {common.cell_dir(results, MODE, c).name for c in cells
-                                   if loaded[c] is not None})
+    runs = _runs(results)
+    shown = {common.cell_dir(results, MODE, c).name for c in cells if loaded[c] is not None}
+    # every finished run that is not one of today's cells, with how it differs from them
+    others = [(run, s, _settings_diff(cfg) or "today's") for run, s, cfg in runs
+              if run.name not in shown and s.get("status") == "ok" and cfg is not None]
     if others:
         lines += ["", "Runs at other settings (levers and earlier defaults): the settings "
                   "column gives how each differs from its system's defaults today.", "",
@@ -296,14 +297,9 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         for run, s, diff in others:
             lines.append(_row(run, s, run.name, gaits) + f" {diff} |")
     stopped, skipped = [], []
-    root = results / "raw" / MODE
-    for run in sorted(root.iterdir()) if root.is_dir() else ():
-        try:
-            raw = json.loads((run / "summary.json").read_text())
-        except (OSError, ValueError):
-            continue
+    for run, raw, cfg in runs:
         if raw.get("status") not in (None, "ok"):
-            diff = _settings_diff(run)
+            diff = _settings_diff(cfg)
             stopped.append(f"- {run.name}: stopped ({raw['status']}): {raw.get('error', '')}"
                            + (f" (settings: {diff})" if diff else ""))
         if raw.get("method") == "orchid":
@@ -316,6 +312,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                   "`raw/legged/<run>/`):", ""] + stopped
     if skipped:
         lines += ["", "Design updates skipped (`design_skip_nonfinite`):", ""] + skipped
+
     def body(env, method):
         c = Cell(env, "mlp", method)
         run = common.cell_dir(results, MODE, c)

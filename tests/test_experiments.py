@@ -435,7 +435,8 @@ def test_gradient_check_levers_are_own_cache_entries_and_rows():
                                  "soft4": dict(rows=[row(0.55)])}}
     lines = [x for x in gradient_check.lever_lines(checks, levers) if x.startswith("| hopper")]
     assert [x.split(" | ")[3] for x in lines] == [
-        gradient_check.LEVER_LABEL[k] for k in (None, "soft4", "critic-zero")]
+        "exact, the run's critic (the check's own row)",
+        *(gradient_check.LEVER_LABEL[k] for k in ("soft4", "critic-zero"))]
     assert [x.split(" | ")[4] for x in lines] == ["0.11", "0.55", "0.44"]
 
 

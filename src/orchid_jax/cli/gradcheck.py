@@ -17,9 +17,9 @@ from orchid_jax.cli._common import (Parser, csv_of, nonnegative_int, positive_fl
                                     positive_int, run_main)
 from orchid_jax.compile import compiler
 from orchid_jax.compile.xla_cache import setup_compilation_cache
-from orchid_jax.envs import env_class, make
+from orchid_jax.envs import env_class
 from orchid_jax.learn.objective import ESTIMATORS
-from orchid_jax.learn.trainer import TrainConfig
+from orchid_jax.learn.trainer import TrainConfig, make_env
 from orchid_jax.runs import checkpoint, rundir
 
 
@@ -132,12 +132,8 @@ def _run(args, argv) -> int:
         windows = args.windows or [check.run_config.window]
         out = pathlib.Path(args.out or args.run)
     else:
-        env = make(env_name)
-        if args.backward_softening != 1.0:
-            if not hasattr(env, "with_backward_softening"):
-                raise ValueError(f"--backward-softening applies to the legged systems' "
-                                 f"contacts; {env_name} has none")
-            env = env.with_backward_softening(args.backward_softening)
+        env = make_env(TrainConfig.for_env(env_name, args.controller,
+                                           backward_softening=args.backward_softening))
         check = DesignGradientCheck.fresh(env, jax.random.PRNGKey(args.seed),
                                           controller=args.controller,
                                           design=None if design == "default" else design,

@@ -315,7 +315,7 @@ class Objective:
         needs no pass back through the physics), so one backward pass serves the design."""
         actor, phi = params["actor"], params["critic"]
         diff, vjp_design, rest = jax.vjp(
-            lambda w: self._window(sg(actor), w, carries, key, design_bound),
+            lambda w: self._window(actor, w, carries, key, design_bound),
             params["design"], has_aux=True)
         scored, vjp_actor = jax.vjp(lambda a: self._constant_state_scores(a, diff, rest), actor)
         (total, aux), (ct_scored, g_critic) = jax.value_and_grad(

@@ -27,7 +27,7 @@ from orchid_jax.learn.tuned import tuned_for
 
 __all__ = ["CONTROLLERS", "RECOMMENDED_ESTIMATOR", "METHODS", "LR_SCHEDULES", "DESIGN_UNITS",
            "TRACED_HYPERPARAMETERS", "TrainConfig", "Snapshot", "snapshot_due", "TrainState",
-           "TrainResult", "make_optimizer", "make_policy", "make_objective", "Trainer",
+           "TrainResult", "make_optimizer", "make_policy", "make_env", "make_objective", "Trainer",
            "make_train"]
 
 CONTROLLERS = ("mlp", "pid")
@@ -356,10 +356,17 @@ def make_policy(cfg: TrainConfig, env: Env):
                      init_log_std=cfg.init_log_std)
 
 
-def make_objective(cfg: TrainConfig) -> Objective:
+def make_env(cfg: TrainConfig) -> Env:
+    """The environment a run of ``cfg`` steps: ``make(cfg.env)``, with its contacts softened
+    in the backward pass when ``cfg.backward_softening`` says so."""
     env = make(cfg.env)
     if cfg.backward_softening != 1.0:
         env = env.with_backward_softening(cfg.backward_softening)
+    return env
+
+
+def make_objective(cfg: TrainConfig) -> Objective:
+    env = make_env(cfg)
     ds = env.design_space
     critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
                     tuple(map(float, ds.lower)), tuple(map(float, ds.upper)),
