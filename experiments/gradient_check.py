@@ -63,12 +63,14 @@ TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_crit
 #: "analytic" (the design update of every tuned default) at the training window with
 #: contacts 4x and 16x softer in the backward pass only (envs/legged.py; the forward pass,
 #: and so the truth, is unchanged) and, for a trained policy, without its critic (V = 0 at
-#: window ends and on truncation)
+#: window ends and on truncation), and with each episode's window gradient clipped to the
+#: median norm of its batch (the batch-mean clip of the trainer cannot turn the gradient)
 LEVERS = {"soft4": dict(backward_softening=4.0), "soft16": dict(backward_softening=16.0),
-          "critic-zero": dict(critic="zero")}
+          "critic-zero": dict(critic="zero"), "clip50": dict(clip_quantile=0.5)}
 LEVER_LABEL = {"soft4": "contacts 4x softer in the backward pass",
                "soft16": "contacts 16x softer in the backward pass",
-               "critic-zero": "no critic (V = 0)"}
+               "critic-zero": "no critic (V = 0)",
+               "clip50": "each episode's window gradient clipped to the batch median norm"}
 
 
 def levers_for(kind) -> list[str]:
@@ -336,6 +338,7 @@ def ensure_check(results: pathlib.Path, env: str, kind, run: pathlib.Path,
           flush=True)
     result = check.run(want["estimators"], want["windows"], episodes=want["episodes"],
                        batch_size=want["batch"], seed=SEED,
+                       clip_quantile=want.get("clip_quantile"),
                        progress=lambda s: print("  " + s, flush=True))
     result["settings"] = want
     result = json.loads(json.dumps(result, default=_jsonable))
@@ -385,7 +388,10 @@ def lever_lines(checks: dict, levers: dict) -> list[str]:
              "model's contact time constant (`backward_softening`, envs/legged.py; `python -m "
              "orchid_jax.gradcheck --backward-softening C`; the forward pass, and so the returns "
              "and the finite-difference truth, stay the exact model's), and for a trained "
-             "policy without its critic at window ends (`--critic zero`). The window lengths "
+             "policy without its critic at window ends (`--critic zero`); and with each "
+             "episode's window gradient clipped to the median norm over its batch of 64 "
+             "episodes before the mean (`--clip-quantile 0.5`; the trainer's clip of the "
+             "batch mean's norm cannot change its direction). The window lengths "
              "are the tables above (K and 4K).", "",
              "| system | policy | K | lever | cosine | 95% interval | P(uphill) | norm ratio | "
              "95% interval |", "|---|---|---:|---|---:|---|---:|---:|---|"]

@@ -278,6 +278,43 @@ def test_single_episode_wrapper_matches_env_and_then_stays_dead():
     np.testing.assert_array_equal(np.asarray(nxt.obs), np.asarray(dead_obs))
 
 
+def test_clip_per_episode_scales_each_window_to_its_quantile():
+    """Clipping by hand: window 0 has norms 3, 4, 5, 0 (finished: left out of the median),
+    window 1 a NaN episode that stays NaN and does not count either."""
+    g = np.zeros((4, 2, 2))
+    g[0, 0], g[1, 0], g[2, 0] = (3.0, 0.0), (0.0, 4.0), (3.0, 4.0)
+    g[0, 1], g[1, 1], g[2, 1], g[3, 1] = (1.0, 0.0), (0.0, 9.0), (np.nan, 1.0), (0.0, 2.0)
+    c = gradcheck.clip_per_episode(g, 0.5)
+    np.testing.assert_allclose(c[:, 0], [[3, 0], [0, 4], [2.4, 3.2], [0, 0]])  # median 4
+    np.testing.assert_allclose(c[[0, 1, 3], 1], [[1, 0], [0, 2], [0, 2]])      # median 2
+    assert np.isnan(c[2, 1, 0]) and c[2, 1, 1] == 1.0
+    np.testing.assert_array_equal(gradcheck.clip_per_episode(g[:, :1], 1.0), g[:, :1])
+
+
+def test_clipped_check_sums_the_clipped_windows():
+    """The per-window program sums to the plain one's estimate; q = 1 changes nothing, q = 0.5
+    shortens the estimate and is the clip of those windows."""
+    check, _ = _check()
+    keys = gradcheck.episode_keys(0, 0, 256)
+    plain, ret = check.estimator_gradients("analytic", 4, keys)
+    windows, ret_w = check._grad_fn("analytic", 4, per_window=True)(check.params, keys)
+    windows = np.asarray(windows, np.float64)
+    assert windows.shape == (256, H // 4, 1)
+    np.testing.assert_allclose(windows.sum(axis=1), plain, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(np.asarray(ret_w), ret)
+    same, _ = check.estimator_gradients("analytic", 4, keys, clip_quantile=1.0)
+    np.testing.assert_allclose(same, plain, rtol=1e-5, atol=1e-7)
+    clipped, _ = check.estimator_gradients("analytic", 4, keys, clip_quantile=0.5)
+    np.testing.assert_allclose(clipped, gradcheck.clip_per_episode(windows, 0.5).sum(axis=1))
+    assert np.abs(clipped).sum() < 0.9 * np.abs(plain).sum()
+    res = check.run(("analytic",), (4,), episodes=256, batch_size=256, bootstrap=100,
+                    fd_fractions=(0.01, 0.03), clip_quantile=0.5, progress=None)
+    assert res["clip_quantile"] == 0.5
+    np.testing.assert_allclose(res["rows"][0]["gradient"], clipped.mean(axis=0), rtol=1e-12)
+    with pytest.raises(ValueError, match="clip_quantile"):
+        check.run(("analytic",), (4,), episodes=4, clip_quantile=0.0, progress=None)
+
+
 def _assert_same(results):
     ra, rb = (r["rows"] for r in results)
     assert len(ra) == len(rb) >= 1
@@ -320,6 +357,7 @@ def test_cartpole_check_is_deterministic():
     (["--env", "cartpole", "--windows", "0"], "K must be"),
     (["--env", "cartpole", "--windows", "4,x"], "comma-separated integers"),
     (["--env", "cartpole", "--critic", "run"], "needs --run"),
+    (["--env", "cartpole", "--clip-quantile", "1.5"], "must be a number in (0, 1]"),
 ])
 def test_cli_bad_input(argv, needle, capsys):
     with pytest.raises(SystemExit) as e:

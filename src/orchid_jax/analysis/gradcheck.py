@@ -35,6 +35,14 @@ Each estimator then sees the critic where the trainer does: as a baseline, at wi
 truncation (the last step of the horizon). ``critic="zero"`` (``V = 0``) removes critic error:
 with one window over the whole episode, "analytic" and "complete" are then unbiased.
 
+**Clipping each episode's gradient** (``clip_quantile=q``). The trainer's global-norm clip
+scales the batch mean and cannot turn it; clipping each episode's contribution can. With ``q``
+set, each episode's estimate of each window is scaled down to at most the ``q``-quantile of
+that window's per-episode norms over the compiled batch (the episodes of one batch share an
+update's role: the trainer's batch of environments), episodes already finished (zero
+contribution) left out of the quantile; the episode's estimate is then the sum of its clipped
+windows. The truth is unchanged.
+
 **One episode per slot.** The trainer's rollout resets a finished episode and runs on. Here the
 env is wrapped so that the reset state is inert: after the episode ends (terminated, or
 truncated at the horizon) the slot holds a constant state that is independent of the design
@@ -65,6 +73,7 @@ Command line: ``python -m orchid_jax.gradcheck --help``, e.g.
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Callable, Optional, Sequence
 
 import jax
@@ -82,7 +91,7 @@ from orchid_jax.learn.trainer import TrainConfig, make_objective
 DEFAULT_ESTIMATORS = ("orchid", "analytic", "complete")
 
 __all__ = ["DesignGradientCheck", "ZeroCritic", "SingleEpisode", "format_table",
-           "format_markdown", "DEFAULT_FD_STEPS", "DEFAULT_ESTIMATORS", "CRITIC_MODES",
+           "format_markdown", "clip_per_episode", "DEFAULT_FD_STEPS", "DEFAULT_ESTIMATORS", "CRITIC_MODES",
            "validate"]
 
 #: Finite-difference step sizes, as fractions of each design parameter's range.
@@ -224,9 +233,9 @@ class DesignGradientCheck:
         """The trainer's loss for one estimator and window, on the single-episode env."""
         return _objective(self.wrapped, self.policy, self.critic, self.gamma, estimator, window)
 
-    def _grad_fn(self, estimator: str, window: int):
-        key = ("grad", self.env, self.horizon, self.policy, self.critic, self.gamma,
-               estimator, int(window))
+    def _grad_fn(self, estimator: str, window: int, per_window: bool = False):
+        key = ("grad_windows" if per_window else "grad", self.env, self.horizon, self.policy,
+               self.critic, self.gamma, estimator, int(window))
         return self._programs(key, lambda: _build(*key))
 
     def _return_fn(self, window: int):
@@ -241,19 +250,26 @@ class DesignGradientCheck:
         rng = np.asarray(self.space.upper - self.space.lower, np.float64)
         return np.asarray(fractions, np.float64)[:, None] * rng[None, :]
 
-    def estimator_gradients(self, estimator: str, window: int, keys) -> tuple:
+    def estimator_gradients(self, estimator: str, window: int, keys,
+                            clip_quantile: Optional[float] = None) -> tuple:
         """Per-episode estimates of dJ/dw and the episodes' returns at w.
 
         Args:
           estimator: "orchid", "analytic", "complete" or "hybrid".
           window: K.
           keys: episode keys, shape (n, 2).
+          clip_quantile: clip each window's per-episode estimate to this quantile of the
+            window's norms over these n episodes (module docstring); None: no clipping.
 
         Returns:
           (grads (n, d), returns (n,)) as numpy arrays.
         """
-        g, r = self._grad_fn(estimator, window)(self.params, keys)
-        return np.asarray(g, np.float64), np.asarray(r, np.float64)
+        if clip_quantile is None:
+            g, r = self._grad_fn(estimator, window)(self.params, keys)
+            return np.asarray(g, np.float64), np.asarray(r, np.float64)
+        g, r = self._grad_fn(estimator, window, per_window=True)(self.params, keys)
+        return clip_per_episode(np.asarray(g, np.float64), clip_quantile).sum(axis=1), \
+            np.asarray(r, np.float64)
 
     def finite_differences(self, window: int, keys, steps: np.ndarray) -> np.ndarray:
         """Per-episode central differences of the return, shape (n, len(steps), d).
@@ -284,6 +300,7 @@ class DesignGradientCheck:
             windows: Sequence[int] = (16,), *, episodes: int = 1024, batch_size: int = 256,
             fd_fractions: Sequence[float] = DEFAULT_FD_STEPS, seed: int = 0,
             bootstrap: int = 2000, confidence: float = 0.95,
+            clip_quantile: Optional[float] = None,
             progress: Optional[Callable[[str], None]] = print) -> dict:
         """The whole check: truth and estimates for every estimator and K, with statistics.
 
@@ -297,6 +314,8 @@ class DesignGradientCheck:
           seed: episode keys are ``fold_in(PRNGKey(seed), i)``; also seeds the bootstrap.
           bootstrap: bootstrap resamples.
           confidence: level of the intervals.
+          clip_quantile: in (0, 1]: clip each episode's per-window estimate to this quantile
+            of its batch's norms (module docstring); None: no clipping.
           progress: called with one line per batch (None: silent).
 
         Returns:
@@ -307,6 +326,8 @@ class DesignGradientCheck:
             raise ValueError(f"episodes must be >= 2, got {episodes}")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if clip_quantile is not None and not 0.0 < clip_quantile <= 1.0:
+            raise ValueError(f"clip_quantile must be in (0, 1], got {clip_quantile}")
         fd_fractions = tuple(float(f) for f in fd_fractions)
         if not fd_fractions or any(not 0 < f < 0.5 for f in fd_fractions):
             raise ValueError(f"fd steps must be fractions in (0, 0.5) of the design range, got "
@@ -332,7 +353,7 @@ class DesignGradientCheck:
                 keys = episode_keys(seed, b * batch_size, batch_size)
                 fd_parts.append(self.finite_differences(K, keys, steps))
                 for e in estimators:
-                    g, r = self.estimator_gradients(e, K, keys)
+                    g, r = self.estimator_gradients(e, K, keys, clip_quantile)
                     g_parts[e].append(g)
                 ret_parts.append(r)
                 done = min((b + 1) * batch_size, episodes)
@@ -355,6 +376,7 @@ class DesignGradientCheck:
             episode_length=self.env.episode_length, gamma=self.gamma, episodes=episodes,
             seed=seed, confidence=confidence, bootstrap=bootstrap,
             backward_softening=float(getattr(self.env, "backward_softening", 1.0)),
+            clip_quantile=clip_quantile,
             fd_fractions=list(fd_fractions), estimators=list(estimators),
             windows=list(windows), per_window=per_k, rows=rows,
             seconds=time.perf_counter() - t0)
@@ -399,7 +421,7 @@ def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
                          episode_return=jnp.zeros((), state.obs.dtype))
         return jax.tree.map(lambda x: x[None], carry)  # a batch of one environment
 
-    if kind == "grad":
+    if kind in ("grad", "grad_windows"):
         def episode(params, key):
             """(dJ/dw estimate, return) of one episode: window after window."""
             k_init, k_win = jax.random.split(key)
@@ -414,6 +436,8 @@ def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
 
             _, (g, ret) = jax.lax.scan(body, carry0, jnp.arange(n_win))
             # loss = (1/K) sum over the window, minimised: dJ/dw ~ -K sum_windows dloss/dw.
+            if kind == "grad_windows":
+                return -float(window) * g, jnp.sum(ret)
             return -float(window) * jnp.sum(g, axis=0), jnp.sum(ret)
 
         return jax.jit(jax.vmap(episode, in_axes=(None, 0)))
@@ -433,6 +457,29 @@ def _build(kind, env, horizon, policy, critic, gamma, estimator, window):
 
     per_design = jax.vmap(episode_return, in_axes=(None, 0, None))     # over designs
     return jax.jit(jax.vmap(per_design, in_axes=(None, None, 0)))      # over episodes
+
+
+def clip_per_episode(g: np.ndarray, quantile: float) -> np.ndarray:
+    """Each episode's window estimate scaled to at most the window's ``quantile`` norm.
+
+    Args:
+      g: per-episode, per-window estimates, shape (n, windows, d).
+      quantile: in (0, 1]; the threshold of window j is this quantile of the norms of
+        ``g[:, j]`` that are finite and non-zero (an episode finished before window j adds
+        zero and is left out).
+
+    Returns:
+      the clipped estimates, same shape (non-finite ones left as they are).
+    """
+    norms = np.linalg.norm(g, axis=-1)                                   # (n, windows)
+    live = np.isfinite(norms) & (norms > 0)
+    masked = np.where(live, norms, np.nan)
+    with warnings.catch_warnings():  # a window no episode reached: all-NaN, no clipping
+        warnings.simplefilter("ignore", RuntimeWarning)
+        limit = np.nanquantile(masked, quantile, axis=0)                 # (windows,)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(live & (norms > limit[None]), limit[None] / norms, 1.0)
+    return g * scale[..., None]
 
 
 # ----------------------------------------------------------------------------- statistics

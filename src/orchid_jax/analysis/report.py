@@ -29,7 +29,10 @@ def _header_lines(result) -> list[str]:
             f"steps; gamma {result['gamma']:g}; {result['episodes']} episodes per K; "
             f"seed {result['seed']}"
             + (f"; contacts {result['backward_softening']:g}x softer in the backward pass"
-               if result.get("backward_softening", 1.0) != 1.0 else "")]
+               if result.get("backward_softening", 1.0) != 1.0 else "")
+            + (f"; each episode's window gradient clipped to the batch's "
+               f"{100 * result['clip_quantile']:g}th-percentile norm"
+               if result.get("clip_quantile") is not None else "")]
 
 
 def _truth_line(pk, names) -> str:

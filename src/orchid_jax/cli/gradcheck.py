@@ -23,6 +23,16 @@ from orchid_jax.learn.trainer import TrainConfig, make_env
 from orchid_jax.runs import checkpoint, rundir
 
 
+def _quantile(text: str) -> float:
+    try:
+        q = float(text)
+    except ValueError:
+        q = float("nan")
+    if not 0.0 < q <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1], got {text!r}")
+    return q
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``python -m orchid_jax.gradcheck``."""
     p = Parser(prog="python -m orchid_jax.gradcheck",
@@ -78,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="legged systems: the estimators differentiate through contacts C "
                         "times softer (contact time constant) than the forward pass's, which "
                         "the returns and the finite-difference truth use (default: 1, exact)")
+    p.add_argument("--clip-quantile", type=_quantile, default=None, metavar="Q",
+                   help="clip each episode's per-window design gradient to the Q-quantile "
+                        "(0 < Q <= 1) of its batch's norms before averaging (default: no "
+                        "clipping)")
     p.add_argument("--untrained", action="store_true",
                    help="with --run: also check a freshly initialised controller and critic of "
                         "the run's configuration at the same design (it reuses the compiled "
@@ -150,7 +164,8 @@ def _run(args, argv) -> int:
     for suffix, c in checks:
         result = c.run(args.estimators, windows, episodes=args.episodes,
                        batch_size=args.batch, fd_fractions=args.fd_steps, seed=args.seed,
-                       bootstrap=args.bootstrap, progress=None if args.quiet else
+                       bootstrap=args.bootstrap, clip_quantile=args.clip_quantile,
+                       progress=None if args.quiet else
                        (lambda s: print(s, flush=True)))
         result["argv"] = argv
         stem = f"{args.name}{suffix}"
