@@ -10,6 +10,7 @@ fixed design's at equal env steps.
     python experiments/legged.py                          # hopper: fixed and recommended
     python experiments/legged.py --env half_cheetah       # the half-cheetah's cells as well
     python experiments/legged.py --method random          # a search baseline (4x the budget)
+    python experiments/legged.py --env half_cheetah --method ppo-3x   # Brax PPO, 3x the budget
     python experiments/legged.py --report-only            # rewrite the table from the cells
 """
 
@@ -33,8 +34,10 @@ SCRIPT = "experiments/legged.py"
 MODE = "legged"
 SYSTEMS = ("hopper", "half_cheetah")
 #: fixed and the recommended co-design first; the search baselines cost 4 budgets a seed;
-#: "ppo" is Brax's PPO at the default design (the ecosystem's reference, no co-design)
-METHODS = ("fixed", "recommended", "orchid", "cmaes", "random", "ppo")
+#: "ppo" is Brax's PPO at the default design (the ecosystem's reference, no co-design) at the
+#: system's budget, "ppo-3x" at 3 budgets a seed (issue 20's "at <= 1/3 of their env steps")
+METHODS = ("fixed", "recommended", "orchid", "cmaes", "random", "ppo", "ppo-3x")
+PPO_SCALE = {"ppo": 1, "ppo-3x": 3}
 DEFAULT_METHODS = ("fixed", "recommended")
 
 
@@ -132,12 +135,12 @@ def _body(run: pathlib.Path) -> dict:
     return dict(episodes=BODY_EPISODES, own_design=own, default_design=at_default)
 
 
-def run_ppo(results: pathlib.Path, env: str) -> dict:
+def run_ppo(results: pathlib.Path, env: str, method: str = "ppo") -> dict:
     """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design with
-    ``benchmarks/bench_brax.py``'s settings, one call per seed, at the system's per-seed
-    budget; its final deterministic evaluation (mean over ``num_eval_envs`` episodes) is the
-    seed's return. Cached in
-    ``raw/legged/<env>-mlp-ppo/summary.json`` when the settings and budget are the same."""
+    ``benchmarks/bench_brax.py``'s settings, one call per seed, at ``PPO_SCALE[method]`` times
+    the system's per-seed budget; its final deterministic evaluation (mean over
+    ``num_eval_envs`` episodes) is the seed's return. Cached in
+    ``raw/legged/<env>-mlp-<method>/summary.json`` when the settings and budget are the same."""
     from orchid_jax.brax import BraxEnv
     from orchid_jax.compile.xla_cache import setup_compilation_cache
     from orchid_jax.runs import rundir
@@ -147,9 +150,9 @@ def run_ppo(results: pathlib.Path, env: str) -> dict:
     sys.path.insert(0, str(common.REPO / "benchmarks"))
     from bench_brax import PPO
 
-    cell = Cell(env, "mlp", "ppo")
+    cell = Cell(env, "mlp", method)
     out = common.cell_dir(results, MODE, cell)
-    steps = common.base_budget(env, "mlp")
+    steps = PPO_SCALE[method] * common.base_budget(env, "mlp")
     seeds = common.SEEDS[MODE]
     want = dict(ppo=PPO, steps=steps, seeds=seeds, design_space=common.design_space(env),
                 physics=common.physics(env))
@@ -177,7 +180,7 @@ def run_ppo(results: pathlib.Path, env: str) -> dict:
         print(f"[{MODE}] {env} Brax PPO seed {seed}: return {returns[-1]:.1f} after "
               f"{env_steps[-1]:,} env steps ({walls[-1]:.0f} s)", flush=True)
     design = dict(zip(benv.env.design_space.names, (float(x) for x in benv.design)))
-    s = dict(status="ok", env=env, method="ppo", estimator="Brax PPO", eval_return=returns,
+    s = dict(status="ok", env=env, method=method, estimator="Brax PPO", eval_return=returns,
              design=[design] * seeds, env_steps=max(env_steps), wall_time_s=sum(walls),
              compile_time_s=None, seconds_per_seed=walls,
              command=f"brax.training.agents.ppo.train(orchid_jax.brax.BraxEnv({env!r}), "
@@ -246,7 +249,7 @@ def _settings_diff(cfg) -> str:
 
 
 def _load(results: pathlib.Path, c: Cell):
-    if c.method != "ppo":
+    if c.method not in PPO_SCALE:
         return common.load_cell(results, MODE, c)
     try:
         return json.loads((common.cell_dir(results, MODE, c) / "summary.json").read_text())
@@ -350,7 +353,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                      f"at equal env steps: {ratio} (issue 20's goal: >= 1.25x). Default "
                      f"design: {default}.")
         rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
-        for m in ("cmaes", "random", "ppo"):
+        for m in ("cmaes", "random") + tuple(PPO_SCALE):
             b = loaded.get(Cell(env, "mlp", m))
             if b is None:
                 continue
@@ -383,8 +386,8 @@ def main():
     if not args.report_only:
         for c in cells_for(args.env or ("hopper",), args.method or DEFAULT_METHODS):
             try:
-                if c.method == "ppo":
-                    run_ppo(results, c.env)
+                if c.method in PPO_SCALE:
+                    run_ppo(results, c.env, c.method)
                 else:
                     common.run_cell(results, MODE, c, quiet=args.quiet)
             except RuntimeError as e:  # a stopped run: its files and message stay, go on
