@@ -357,7 +357,7 @@ def test_cartpole_check_is_deterministic():
     (["--env", "cartpole", "--windows", "0"], "K must be"),
     (["--env", "cartpole", "--windows", "4,x"], "comma-separated integers"),
     (["--env", "cartpole", "--critic", "run"], "needs --run"),
-    (["--env", "cartpole", "--clip-quantile", "1.5"], "must be a number in (0, 1]"),
+    (["--env", "cartpole", "--clip-quantile", "1.5"], "expected a number in (0, 1]"),
 ])
 def test_cli_bad_input(argv, needle, capsys):
     with pytest.raises(SystemExit) as e:

@@ -13,7 +13,7 @@ import jax
 from orchid_jax.analysis.gradcheck import (CRITIC_MODES, DEFAULT_ESTIMATORS, DEFAULT_FD_STEPS,
                                            DesignGradientCheck, format_markdown, format_table,
                                            validate)
-from orchid_jax.cli._common import (Parser, csv_of, nonnegative_int, positive_float,
+from orchid_jax.cli._common import (Parser, csv_of, nonnegative_int, number, positive_float,
                                     positive_int, run_main)
 from orchid_jax.compile import compiler
 from orchid_jax.compile.xla_cache import setup_compilation_cache
@@ -23,14 +23,7 @@ from orchid_jax.learn.trainer import TrainConfig, make_env
 from orchid_jax.runs import checkpoint, rundir
 
 
-def _quantile(text: str) -> float:
-    try:
-        q = float(text)
-    except ValueError:
-        q = float("nan")
-    if not 0.0 < q <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number in (0, 1], got {text!r}")
-    return q
+_QUANTILE = number(float, lambda q: 0.0 < q <= 1.0, "a number in (0, 1]")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="legged systems: the estimators differentiate through contacts C "
                         "times softer (contact time constant) than the forward pass's, which "
                         "the returns and the finite-difference truth use (default: 1, exact)")
-    p.add_argument("--clip-quantile", type=_quantile, default=None, metavar="Q",
+    p.add_argument("--clip-quantile", type=_QUANTILE, default=None, metavar="Q",
                    help="clip each episode's per-window design gradient to the Q-quantile "
                         "(0 < Q <= 1) of its batch's norms before averaging (default: no "
                         "clipping)")
