@@ -160,7 +160,10 @@ NOTES = {
         "trained policy's undetermined; it is not kept. Without its critic (V = 0 at "
         "window ends) the trained policy's \"analytic\" gradient is the same to two digits "
         "(cosine -0.52, norm ratio 0.21): at K=16 the critic's bootstrap adds almost nothing "
-        "to the design's gradient."),
+        "to the design's gradient. Clipping each episode's window gradient to its batch's "
+        "median norm halves the norm and leaves the direction where it was (untrained "
+        "+0.60 [-0.05, +0.91], trained -0.49 [-0.95, +0.52]): no few episodes dominate the "
+        "hopper's mean, so clipping has nothing to remove there."),
     "half_cheetah": (
         "An untrained policy on 256 episodes truncated at 200 steps (the half-cheetah never "
         "falls; mean return about -49), with the model's two solver iterations (with one the "
