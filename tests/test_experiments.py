@@ -409,10 +409,13 @@ def test_gradient_check_levers_are_own_cache_entries_and_rows():
     base = gradient_check.settings("hopper", kind, 16)
     soft = gradient_check.settings("hopper", kind, 16, lever="soft4")
     zero = gradient_check.settings("hopper", kind, 16, lever="critic-zero")
+    clip = gradient_check.settings("hopper", kind, 16, lever="clip50")
     assert soft["backward_softening"] == 4.0 and soft["windows"] == [16]
     assert zero["critic"] == "zero" and "backward_softening" not in zero
+    assert clip["clip_quantile"] == 0.5 and clip["critic"] == "run"
     assert not gradient_check.same_settings(soft, base)
     assert not gradient_check.same_settings(zero, soft)
+    assert not gradient_check.same_settings(clip, {**clip, "clip_quantile": 0.9})
     import mujoco
 
     for env in ("hopper", "half_cheetah"):  # the count MuJoCo compiles from the MJCF
@@ -420,9 +423,9 @@ def test_gradient_check_levers_are_own_cache_entries_and_rows():
         assert gradient_check.settings(env, kind, 16)["solver_iterations"] == \
             model.opt.iterations
     paths = {gradient_check.check_path(pathlib.Path("r"), "hopper", kind, lever)
-             for lever in (None, "soft4", "soft16", "critic-zero")}
-    assert len(paths) == 4
-    assert gradient_check.levers_for(("untrained", "default")) == ["soft4", "soft16"]
+             for lever in (None, "soft4", "soft16", "critic-zero", "clip50")}
+    assert len(paths) == 5
+    assert gradient_check.levers_for(("untrained", "default")) == ["soft4", "soft16", "clip50"]
 
     def row(cos, window=16, estimator="analytic"):
         return dict(estimator=estimator, window=window, cosine=cos,
@@ -454,9 +457,19 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
                                  design_space=common.design_space("hopper"),
                                  physics=common.physics("hopper")))
         (out / "summary.json").write_text(json.dumps(s))
+    # Brax PPO at 3 budgets a seed, compared at a third of its env steps
+    ppo = common.cell_dir(tmp_path, legged.MODE, common.Cell("hopper", "mlp", "ppo-3x"))
+    ppo.mkdir(parents=True)
+    (ppo / "summary.json").write_text(json.dumps(dict(
+        status="ok", env="hopper", method="ppo-3x", estimator="Brax PPO",
+        eval_return=[350.0, 450.0, 550.0], design=[design] * 3, env_steps=3 * 299008,
+        wall_time_s=30.0, compile_time_s=None)))
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "| hopper | fixed | hybrid | 3 | 200.0 | 100.0 | 300.0 | – | – |" in text
     assert "recommended median 400.0 against fixed 200.0 at equal env steps: 2.00x" in text
+    assert "| hopper | ppo-3x | Brax PPO | 3 | 450.0 |" in text
+    assert ("recommended median 400.0 against ppo-3x's 450.0, with 0.33 of its env steps per "
+            "seed") in text
     assert common.budget(legged.MODE, common.Cell("hopper", "mlp", "fixed"))["seeds"] == 5
     assert "Runs at other settings" not in text
     # a run at another budget is listed apart, with how it differs from the defaults
