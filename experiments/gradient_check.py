@@ -179,8 +179,14 @@ NOTES = {
         "default skips (results/legged.md). Softening the contacts 4x in the backward pass "
         "(the levers' table) damps the explosion 150-fold (norm ratio 39 instead of 5.8e3 at "
         "K=16) but leaves the direction undetermined (cosine +0.17 [-0.53, +0.82]); 16x "
-        "damps it less (154) and is as undetermined (-0.10). A trained-policy check is not "
-        "run yet."),
+        "damps it less (154) and is as undetermined (-0.10). With a trained policy (seed 0 of "
+        "the fixed-design cell of results/legged.md, mean return 12-23 on these 200-step "
+        "episodes) the truth is undetermined as well (entries of 7-1190 per m, standard "
+        "errors of 620-710) and the estimators explode further: \"analytic\" is 1.5e7 "
+        "times the truth's norm at K=16 and 1.7e17 at K=64, with 1 and 10 of the 256 "
+        "episodes non-finite; every cosine interval spans zero. The half-cheetah's gain "
+        "from co-design (results/legged.md) does not come from a design gradient this "
+        "check can confirm."),
 }
 
 RECOMMENDATION = (
