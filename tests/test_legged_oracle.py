@@ -536,9 +536,9 @@ def test_backward_softening_differentiates_the_softer_model_at_the_exact_state()
     v0 = np.asarray(env.design_space.default, np.float64)
     m = env.model.mj_model
     d = mujoco.MjData(m)
-    start = jax.jit(lambda v: env.reset(env.system(v), jax.random.PRNGKey(1)).data)(
-        jnp.asarray(v0))
-    d.qpos[:], d.qvel[:] = np.asarray(start.qpos), np.asarray(start.qvel)
+    rng = np.random.default_rng(1)  # a start as Gymnasium's reset draws one (noise 5e-3)
+    d.qpos[:] = m.qpos0 + rng.uniform(-5e-3, 5e-3, m.nq)
+    d.qvel[:] = rng.uniform(-5e-3, 5e-3, m.nv)
     while d.ncon == 0:  # fall onto the floor: the first step with a contact
         mujoco.mj_step(m, d)
     q0, u0 = d.qpos.copy(), d.qvel.copy()
