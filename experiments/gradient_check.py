@@ -184,8 +184,12 @@ NOTES = {
         "episodes) the truth is undetermined as well (entries of 7-1190 per m, standard "
         "errors of 620-710) and the estimators explode further: \"analytic\" is 1.5e7 "
         "times the truth's norm at K=16 and 1.7e17 at K=64, with 1 and 10 of the 256 "
-        "episodes non-finite; every cosine interval spans zero. The half-cheetah's gain "
-        "from co-design (results/legged.md) does not come from a design gradient this "
+        "episodes non-finite; every cosine interval spans zero. Clipping each episode's "
+        "window gradient to its batch's median norm removes the explosion (norm ratio 0.41 "
+        "instead of 5.8e3 untrained, 0.48 instead of 1.5e7 trained, at K=16): a few "
+        "episodes carry it. Whether the clipped gradient points uphill this truth cannot "
+        "say (cosines -0.23 [-0.70, +0.70] and -0.49 [-0.80, +0.53]). The half-cheetah's "
+        "gain from co-design (results/legged.md) does not come from a design gradient this "
         "check can confirm."),
 }
 
