@@ -91,8 +91,8 @@ from orchid_jax.learn.trainer import TrainConfig, make_objective
 DEFAULT_ESTIMATORS = ("orchid", "analytic", "complete")
 
 __all__ = ["DesignGradientCheck", "ZeroCritic", "SingleEpisode", "format_table",
-           "format_markdown", "clip_per_episode", "DEFAULT_FD_STEPS", "DEFAULT_ESTIMATORS", "CRITIC_MODES",
-           "validate"]
+           "format_markdown", "clip_per_episode", "DEFAULT_FD_STEPS", "DEFAULT_ESTIMATORS",
+           "CRITIC_MODES", "validate"]
 
 #: Finite-difference step sizes, as fractions of each design parameter's range.
 DEFAULT_FD_STEPS = (0.003, 0.01, 0.03)
