@@ -188,7 +188,10 @@ NOTES = {
         "window gradient to its batch's median norm removes the explosion (norm ratio 0.41 "
         "instead of 5.8e3 untrained, 0.48 instead of 1.5e7 trained, at K=16): a few "
         "episodes carry it. Whether the clipped gradient points uphill this truth cannot "
-        "say (cosines -0.23 [-0.70, +0.70] and -0.49 [-0.80, +0.53]). The half-cheetah's "
+        "say (cosines -0.23 [-0.70, +0.70] and -0.49 [-0.80, +0.53]). Softening the "
+        "contacts in the backward pass damps the trained policy's explosion less (norm "
+        "ratio 1.0e5 at 4x, 4.7e4 at 16x) and is as undetermined (+0.59 [-0.25, +0.87], "
+        "+0.62 [-0.64, +0.86]). The half-cheetah's "
         "gain from co-design (results/legged.md) does not come from a design gradient this "
         "check can confirm."),
 }
