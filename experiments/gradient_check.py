@@ -191,7 +191,8 @@ NOTES = {
         "say (cosines -0.23 [-0.70, +0.70] and -0.49 [-0.80, +0.53]). Softening the "
         "contacts in the backward pass damps the trained policy's explosion less (norm "
         "ratio 1.0e5 at 4x, 4.7e4 at 16x) and is as undetermined (+0.59 [-0.25, +0.87], "
-        "+0.62 [-0.64, +0.86]). The half-cheetah's "
+        "+0.62 [-0.64, +0.86]); without its critic it is the same as with it (+0.67, norm "
+        "ratio 2.3e7). The half-cheetah's "
         "gain from co-design (results/legged.md) does not come from a design gradient this "
         "check can confirm."),
 }
