@@ -274,7 +274,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
               "seed. healthy steps and forward speed: the final policy's %d deterministic "
               "episodes per seed (root x travelled over the time it ran), medians over all "
               "of them. wall s: the cell's own run, taken while other experiments often "
-              "shared the 2 cores, so compare them only roughly. Cells not yet trained are left out."
+              "shared the 2 cores, so compare them only roughly. Cells not yet trained are "
+              "left out."
               % GAIT_EPISODES, "",
               "| system | method | estimator | seeds | median | min | max | healthy steps | "
               "forward m/s | env steps | wall s (compile s) | median final design |",
