@@ -181,7 +181,9 @@ def design_space(env: str) -> dict:
                 lower=[float(x) for x in sp.lower], upper=[float(x) for x in sp.upper])
 
 
-def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool) -> list[str]:
+def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool,
+             design_init: Optional[list] = None) -> list[str]:
+    """The command-line arguments of a cell (``design_init``: SI values to start from)."""
     b = budget(mode, cell)
     argv = ["--env", cell.env, "--controller", cell.controller]
     if cell.method != RECOMMENDED:
@@ -191,6 +193,8 @@ def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool) -> list[str]
             argv.append("--no-critic-design")
     for k, v in b.items():
         argv += [f"--{k}", str(v)]
+    if design_init is not None:
+        argv += ["--design-init", ",".join(repr(float(x)) for x in design_init)]
     argv += ["--out", _rel(out), "--progress-every", "10"]
     if quiet:
         argv.append("--quiet")
@@ -218,11 +222,13 @@ def physics(env: str) -> str:
     return "lean" if make(env).lean_tree is not None else "mjx.step"
 
 
-def load_cell(results: pathlib.Path, mode: str, cell: Cell,
-              any_physics: bool = False) -> Optional[dict]:
+def load_cell(results: pathlib.Path, mode: str, cell: Cell, any_physics: bool = False,
+              design_init: Optional[list] = None,
+              out: Optional[pathlib.Path] = None) -> Optional[dict]:
     """The cell's summary.json if it finished with this mode's budget, else None
-    (``any_physics``: whichever physics step it was trained with)."""
-    path = cell_dir(results, mode, cell) / "summary.json"
+    (``any_physics``: whichever physics step it was trained with; ``design_init`` and ``out``:
+    as :func:`run_cell`'s)."""
+    path = pathlib.Path(out or cell_dir(results, mode, cell)) / "summary.json"
     try:
         s = json.loads(path.read_text())
     except (OSError, ValueError):
@@ -231,21 +237,29 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell,
     if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
             or not same_config(exp.get("train_config"), train_config(mode, cell))
             or exp.get("design_space") != design_space(cell.env)
+            or exp.get("design_init") != design_init
             or (not any_physics and exp.get("physics") != physics(cell.env))):
         return None
     return s
 
 
-def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = False) -> dict:
-    """Run a cell through the library's command line unless it is cached; its summary."""
-    cached = load_cell(results, mode, cell)
+def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = False,
+             design_init: Optional[list] = None, out: Optional[pathlib.Path] = None) -> dict:
+    """Run a cell through the library's command line unless it is cached; its summary.
+
+    Args:
+      design_init: SI values the run starts from (``--design-init``; default: the system's
+        default design), recorded with the cell and compared by the cache.
+      out: the run's folder (default: ``results/raw/<mode>/<cell>``).
+    """
+    cached = load_cell(results, mode, cell, design_init=design_init, out=out)
     if cached is not None:
         return cached
     from orchid_jax.search import baselines
     from orchid_jax.cli import train as train_cli
     from orchid_jax.runs import rundir
 
-    out = cell_dir(results, mode, cell)
+    out = pathlib.Path(out or cell_dir(results, mode, cell))
     resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell)
     if resumable:
         argv = ["--resume", _rel(out)] + (["--quiet"] if quiet else [])
@@ -254,7 +268,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
             shutil.rmtree(out)
         out.mkdir(parents=True)
         rundir.atomic_write_json(out / "design_space.json", design_space(cell.env))
-        argv = argv_for(mode, cell, out, quiet)
+        argv = argv_for(mode, cell, out, quiet, design_init)
     cmd = "python -m orchid_jax.train " + " ".join(shlex.quote(a) for a in argv)
     print(f"[{mode}] {cell.name}: {cmd}", flush=True)
     t = time.perf_counter()
@@ -277,8 +291,11 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
                            design_space=design_space(cell.env),
                            physics=physics(cell.env),
                            command="python -m orchid_jax.train " + " ".join(
-                               shlex.quote(a) for a in argv_for(mode, cell, out, quiet)),
+                               shlex.quote(a) for a in argv_for(mode, cell, out, quiet,
+                                                                design_init)),
                            script_wall_s=time.perf_counter() - t)
+    if design_init is not None:
+        s["experiment"]["design_init"] = design_init
     rundir.atomic_write_json(out / "summary.json", s)
     return s
 

@@ -1,0 +1,173 @@
+"""Is there a better body to find? The fixed-design trainer across the design space (issue 20).
+
+Co-design can beat the fixed design only if some body in the design space does better under
+training. This script asks the question directly: it trains the legged systems' fixed-design
+cell (the same command as ``experiments/legged.py``'s ``fixed``: A2C with the ORCHID estimator,
+the design frozen, 5 seeds vmapped at the system's budget) from other designs with
+``--design-init``: each parameter alone at its lower and at its upper bound (the rest at the
+default), and, with ``--points corners``, every corner of the design box. Each run goes to
+``results/raw/landscape/<system>-<point>/``; the cache is :mod:`common`'s (the same budget,
+configuration, design space, physics step and design are not trained again). Writes
+``results/landscape.md``: per design, the median return over seeds and its ratio to the
+default design's median in the same table.
+
+    python experiments/landscape.py                         # hopper: axes and corners
+    python experiments/landscape.py --env half_cheetah --points axes
+    python experiments/landscape.py --report-only           # rewrite the table
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import common  # noqa: E402
+import fig3  # noqa: E402
+from common import Cell  # noqa: E402
+
+SCRIPT = "experiments/landscape.py"
+MODE = "legged"  # the legged cells' budget and seeds
+FOLDER = "landscape"
+SYSTEMS = ("hopper", "half_cheetah")
+POINTS = ("axes", "corners")
+#: issue 20's goal for co-design over the fixed design at equal env steps
+GOAL = 1.25
+
+
+def designs(space, points=POINTS) -> list[tuple[str, list]]:
+    """(label, design in SI units) of the default and the chosen points of the design box.
+
+    Args:
+      space: the system's design space (``names``, ``default``, ``lower``, ``upper``).
+      points: "axes" (each parameter alone at its lower and upper bound) and/or "corners"
+        (every corner of the box: 2^n designs, labelled by L (lower) and U (upper) per
+        parameter in the space's order).
+    """
+    names = list(space.names)
+    default = [float(x) for x in space.default]
+    lower = [float(x) for x in space.lower]
+    upper = [float(x) for x in space.upper]
+    out = [("default", default)]
+    if "axes" in points:
+        for i, name in enumerate(names):
+            for side, bound in (("lower", lower), ("upper", upper)):
+                v = list(default)
+                v[i] = bound[i]
+                out.append((f"{name}-{side}", v))
+    if "corners" in points:
+        for signs in itertools.product((0, 1), repeat=len(names)):
+            v = [upper[i] if s else lower[i] for i, s in enumerate(signs)]
+            out.append(("corner-" + "".join("U" if s else "L" for s in signs), v))
+    return out
+
+
+def run_dir(results: pathlib.Path, env: str, label: str) -> pathlib.Path:
+    return pathlib.Path(results) / "raw" / FOLDER / f"{env}-{label}"
+
+
+def _cell(env: str) -> Cell:
+    return Cell(env, "mlp", "fixed")
+
+
+def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
+          points=POINTS) -> str:
+    """The report of the runs present under ``results`` for ``envs`` at ``points``."""
+    from orchid_jax.envs import make
+
+    rows, loaded = [], []
+    for env in envs:
+        space = make(env).design_space
+        for label, v in designs(space, points):
+            s = common.load_cell(results, MODE, _cell(env), design_init=v,
+                                 out=run_dir(results, env, label))
+            rows.append((env, label, v, s))
+            loaded.append(s)
+    lines = [common.header("The fixed-design trainer across the design space", FOLDER, argv,
+                           wall_s, loaded, SCRIPT, results)]
+    lines += ["Final evaluation return (as in legged.md: each seed's final deterministic policy, "
+              "mean over its evaluation episodes), over 5 seeds, of the legged systems' `fixed` "
+              "cell trained from other designs than the default (`--design-init`; the design "
+              "stays where it starts). ratio: the design's median over the default design's "
+              f"median in this table; issue 20 asks co-design for >= {GOAL}x the default's. "
+              "Designs not yet trained are left out.", "",
+              "| system | design | values (m) | median | min | max | ratio to default | "
+              "env steps | wall s (compile s) |", "|---|---|---|---|---|---|---|---|---|"]
+    ref = {}
+    for env, label, v, s in rows:
+        if s is not None and label == "default":
+            ref[env] = fig3.stats(s["eval_return"])["median"]
+    best = {}
+    for env, label, v, s in rows:
+        if s is None:
+            continue
+        st = fig3.stats(s["eval_return"])
+        r = ref.get(env)
+        ratio = st["median"] / r if r and r > 0 else None
+        if ratio is not None and label != "default":
+            best[env] = max(best.get(env, (-np.inf, "")), (ratio, label))
+        values = ", ".join(f"{x:.3g}" for x in v)
+        lines.append(f"| {env} | {label} | {values} | {st['median']:.1f} | {st['min']:.1f} | "
+                     f"{st['max']:.1f} | {common.fmt(ratio, 2)}{'x' if ratio else ''} | "
+                     f"{s['env_steps']:,} | {s['wall_time_s']:.0f} "
+                     f"({common.fmt(s.get('compile_time_s'), 0)}) |")
+    lines.append("")
+    for env, (ratio, label) in best.items():
+        n = sum(1 for e, _, _, s in rows if e == env and s is not None) - 1
+        verdict = "reaches" if ratio >= GOAL else "does not reach"
+        lines.append(f"- {env}: the best of {n} other designs, {label}, {ratio:.2f}x the "
+                     f"default's median; it {verdict} {GOAL}x.")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--env", action="append", choices=SYSTEMS, default=None,
+                   help="system(s) to train (repeatable; default: hopper)")
+    p.add_argument("--points", action="append", choices=POINTS, default=None,
+                   help="which designs (repeatable; default: axes and corners)")
+    p.add_argument("--results-dir", default=str(common.RESULTS),
+                   help="where landscape.md and raw/landscape/ go (default: results/)")
+    p.add_argument("--quiet", action="store_true", help="no training progress lines")
+    p.add_argument("--report-only", action="store_true",
+                   help="do not train: write the table from the runs already present")
+    args = p.parse_args()
+    results = pathlib.Path(args.results_dir)
+    results.mkdir(parents=True, exist_ok=True)
+    envs = tuple(args.env or ("hopper",))
+    points = tuple(args.points or POINTS)
+    t0 = time.perf_counter()
+    argv = sys.argv[1:]
+    from orchid_jax.envs import make
+
+    def report():
+        common.write_text(results / "landscape.md",
+                          build(results, argv, time.perf_counter() - t0, SYSTEMS, POINTS))
+
+    failed = []
+    if not args.report_only:
+        for env in envs:
+            for label, v in designs(make(env).design_space, points):
+                try:
+                    common.run_cell(results, MODE, _cell(env), quiet=args.quiet, design_init=v,
+                                    out=run_dir(results, env, label))
+                except RuntimeError as e:  # a stopped run: its files and message stay, go on
+                    print(f"landscape.py: {e}", file=sys.stderr, flush=True)
+                    failed.append(f"{env}-{label}")
+                report()
+    report()
+    print(f"wrote {results / 'landscape.md'}")
+    if failed:
+        print(f"landscape.py: {len(failed)} run(s) stopped: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
