@@ -24,6 +24,7 @@ import common  # noqa: E402
 import fig3  # noqa: E402
 import fig4  # noqa: E402
 import gradient_check  # noqa: E402
+import landscape  # noqa: E402
 import legged  # noqa: E402
 import table1  # noqa: E402
 import table2  # noqa: E402
@@ -441,6 +442,77 @@ def test_gradient_check_levers_are_own_cache_entries_and_rows():
         "exact, the run's critic (the check's own row)",
         *(gradient_check.LEVER_LABEL[k] for k in ("soft4", "critic-zero"))]
     assert [x.split(" | ")[4] for x in lines] == ["0.11", "0.55", "0.44"]
+
+
+class _Called(BaseException):
+    """Raised by a stand-in for ``DesignGradientCheck.run`` once it has seen its arguments
+    (a BaseException, so no handler between the caller and the test turns it into a message)."""
+
+
+def test_clip_quantile_reaches_the_check_from_the_cli_and_the_lever(tmp_path, monkeypatch):
+    """``--clip-quantile`` and the experiments' ``clip50`` lever hand their quantile to
+    ``DesignGradientCheck.run`` (without either, it gets None): the check itself is tested in
+    test_gradcheck.py, this is the wire to it."""
+    from orchid_jax.analysis import gradcheck
+    from orchid_jax.cli.gradcheck import main as gradcheck_main
+
+    seen = []
+
+    def run(self, *args, **kwargs):
+        seen.append(kwargs.get("clip_quantile", "missing"))
+        raise _Called
+
+    monkeypatch.setattr(gradcheck.DesignGradientCheck, "run", run)
+    for argv in (["--clip-quantile", "0.25"], []):
+        with pytest.raises(_Called):
+            gradcheck_main(["--env", "cartpole", "--quiet", "--out", str(tmp_path)] + argv)
+    for lever in ("clip50", None):
+        with pytest.raises(_Called):
+            gradient_check.ensure_check(tmp_path, "hopper", ("untrained", "default"), None,
+                                        lever)
+    assert seen == [0.25, None, 0.5, None]
+
+
+def test_landscape_designs_and_report(tmp_path):
+    """The landscape's designs: the default, each parameter alone at each bound, the box's
+    corners; its report divides each design's median by the default's and names the best."""
+    space = make("hopper").design_space
+    pts = landscape.designs(space)
+    assert len(pts) == 1 + 2 * 3 + 8 and len({tuple(v) for _, v in pts}) == len(pts)
+    labels = dict(pts)
+    np.testing.assert_allclose(labels["default"], space.default)
+    np.testing.assert_allclose(labels["leg_length-upper"],
+                               [space.default[0], space.upper[1], space.default[2]])
+    np.testing.assert_allclose(labels["corner-LUL"],
+                               [space.lower[0], space.upper[1], space.lower[2]])
+    assert [lbl for lbl, _ in landscape.designs(space, ("axes",))] == [
+        lbl for lbl, _ in pts[:7]]
+    cell = landscape._cell("hopper")
+    for label, returns in (("default", [100.0, 200.0, 300.0]),
+                           ("leg_length-upper", [300.0, 260.0, 500.0]),
+                           ("foot_length-lower", [10.0, 20.0, 30.0])):
+        out = landscape.run_dir(tmp_path, "hopper", label)
+        out.mkdir(parents=True)
+        s = dict(status="ok", env="hopper", eval_return=returns, env_steps=299008,
+                 wall_time_s=10.0, compile_time_s=4.0,
+                 experiment=dict(budget=common.budget(landscape.MODE, cell),
+                                 train_config=common.train_config(landscape.MODE, cell),
+                                 design_space=common.design_space("hopper"),
+                                 physics=common.physics("hopper"), design_init=labels[label]))
+        (out / "summary.json").write_text(json.dumps(s))
+    # a run from another design than its folder's name says is not shown
+    stale = landscape.run_dir(tmp_path, "hopper", "thigh_length-lower")
+    stale.mkdir(parents=True)
+    (stale / "summary.json").write_text(json.dumps(
+        {**s, "experiment": {**s["experiment"], "design_init": labels["default"]}}))
+    doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
+    rows = {r.split(" | ")[1]: r.split(" | ") for r in doc.splitlines()
+            if r.startswith("| hopper")}
+    assert set(rows) == {"default", "leg_length-upper", "foot_length-lower"}
+    assert rows["leg_length-upper"][3] == "300.0" and rows["leg_length-upper"][6] == "1.50x"
+    assert rows["foot_length-lower"][6] == "0.10x"
+    assert "the best of 2 other designs, leg_length-upper, 1.50x" in doc
+    assert "it reaches 1.25x" in doc
 
 
 def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
