@@ -75,6 +75,7 @@ def test_tiny_run_writes_every_file(tiny_run):
     (["--steps", "-5"], "positive integer"),
     (["--controller", "pid", "--env", "mountain_car"], "mountain_car has no PID"),
     (["--design-init", "100,1"], "cart_mass"),
+    (["--design-init", "1,2"], "pole_length = 2 m is at its upper bound, where co-design"),
     (["--bogus-flag"], "unrecognized arguments"),
 ])
 def test_bad_input_is_one_line(args, needle, tmp_path):

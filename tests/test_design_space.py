@@ -165,6 +165,25 @@ def test_unbound_inverts_bound(name):
     np.testing.assert_allclose(again, v, rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("name", ENVS + ("hopper", "half_cheetah"))
+def test_unbound_at_the_bounds_is_finite(name, dtype):
+    """A design at a bound (a fixed-design run there, ``--design-init``) unbounds to a finite
+    w that bounds back onto it, with a finite, vanishing slope: the exact inverse is
+    infinite there, and an infinite w made the trainer's first update non-finite."""
+    ds = _space(name)
+    v = jnp.asarray(np.stack([ds.lower, ds.upper]), dtype)
+    w = ds.unbound(v)
+    slope = jax.vmap(jax.grad(lambda x: jnp.sum(ds.bound(x))))(w)
+    assert np.isfinite(np.asarray(w)).all() and np.isfinite(np.asarray(slope)).all()
+    assert np.all(np.asarray(slope) < 1000 * _eps(dtype))  # a few ulps of v over the margin
+    np.testing.assert_allclose(np.asarray(ds.bound(w)), np.asarray(v), rtol=4 * _eps(dtype),
+                               atol=0)
+    # one rounding step past a bound (float32 of a float64 bound) is a bound too, not NaN
+    past = jnp.asarray(np.nextafter(np.asarray(v), np.asarray(v) * np.array([[-1], [1]]) * 2),
+                       dtype)
+    assert np.isfinite(np.asarray(ds.unbound(past))).all()
+
+
 # ----------------------------------------------------------------------------- check
 
 

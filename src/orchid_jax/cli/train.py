@@ -198,6 +198,18 @@ def parse_design(text, space):
     return space.check(vals)
 
 
+def _refuse_start_at_a_bound(v, space):
+    """Co-design cannot move a parameter that starts at its bound (the soft bound's slope
+    there is below float resolution: ``DesignSpace.unbound``); say so instead of training a
+    design that silently stays put."""
+    for name, x, lo, hi, unit in zip(space.names, v, space.lower, space.upper, space.units):
+        if x <= lo or x >= hi:
+            side = "lower" if x <= lo else "upper"
+            raise ValueError(f"--design-init: {name} = {x:g} {unit} is at its {side} bound, "
+                             "where co-design cannot move it; start strictly inside "
+                             f"[{lo:g}, {hi:g}] {unit}, or train it there with --method fixed")
+
+
 def main(argv=None) -> int:
     """``python -m orchid_jax.train`` and the ``orchid-train`` script.
 
@@ -229,6 +241,8 @@ def _run(args, argv) -> int:
     cfg = config_from_args(args)
     env = make(cfg.env)
     design_init = parse_design(args.design_init, env.design_space) if args.design_init else None
+    if design_init is not None and cfg.method == "orchid":
+        _refuse_start_at_a_bound(design_init, env.design_space)
     program_store.check_settings()  # before check_run_dir makes the run directory
     out = rundir.check_run_dir(args.out or f"runs/{env.name or cfg.env.replace(':', '.')}-"
                                            f"{cfg.controller}-{args.method}")

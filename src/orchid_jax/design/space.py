@@ -33,7 +33,8 @@ def _celu(z, alpha):
 
 
 def _celu_inv(y, alpha):
-    return jnp.where(y >= 0, y, alpha * jnp.log1p(jnp.minimum(y, 0.0) / alpha))
+    # y below -alpha (out of celu's range by rounding, at a bound) maps to -inf, not NaN
+    return jnp.where(y >= 0, y, alpha * jnp.log1p(jnp.maximum(jnp.minimum(y, 0.0) / alpha, -1.0)))
 
 
 def soft_bound(w, lower, upper, margin):
@@ -122,10 +123,19 @@ class DesignSpace:
         return lo.astype(dtype), hi.astype(dtype)
 
     def unbound(self, v):
-        """Inverse of :meth:`bound` (v strictly inside the bounds)."""
+        """Inverse of :meth:`bound`, for v in [lower, upper].
+
+        At a bound the exact inverse is infinite (the soft zone reaches the bound only at
+        infinity). There, and within rounding of a bound, ``w`` is the finite value past
+        which :meth:`bound` no longer moves in v's dtype: ``lower + m log(eps)`` (``upper -
+        m log(eps)``), where the soft zone's slope is ``eps / e``. A design started at a
+        bound therefore stays there; everywhere else this is the exact inverse.
+        """
         v = jnp.asarray(v)
-        return soft_unbound(v, self._arr(self.lower, v), self._arr(self.upper, v),
-                            self._arr(self.margin, v))
+        lower, upper, m = (self._arr(x, v) for x in (self.lower, self.upper, self.margin))
+        w = soft_unbound(jnp.clip(v, lower, upper), lower, upper, m)
+        reach = -m * np.log(np.finfo(w.dtype).eps)
+        return jnp.clip(w, lower - reach, upper + reach)
 
     @staticmethod
     def _arr(x, like):
