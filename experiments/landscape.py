@@ -18,7 +18,6 @@ default design's median in the same table.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import pathlib
 import sys
@@ -29,12 +28,13 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import common  # noqa: E402
 import fig3  # noqa: E402
+import legged  # noqa: E402
 from common import Cell  # noqa: E402
 
 SCRIPT = "experiments/landscape.py"
 MODE = "legged"  # the legged cells' budget and seeds
 FOLDER = "landscape"
-SYSTEMS = ("hopper", "half_cheetah")
+SYSTEMS = legged.SYSTEMS
 POINTS = ("axes", "corners")
 #: issue 20's goal for co-design over the fixed design at equal env steps
 GOAL = 1.25
@@ -127,16 +127,9 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--env", action="append", choices=SYSTEMS, default=None,
-                   help="system(s) to train (repeatable; default: hopper)")
+    p = legged.parser(__doc__, "landscape.md", FOLDER)
     p.add_argument("--points", action="append", choices=POINTS, default=None,
                    help="which designs (repeatable; default: axes and corners)")
-    p.add_argument("--results-dir", default=str(common.RESULTS),
-                   help="where landscape.md and raw/landscape/ go (default: results/)")
-    p.add_argument("--quiet", action="store_true", help="no training progress lines")
-    p.add_argument("--report-only", action="store_true",
-                   help="do not train: write the table from the runs already present")
     args = p.parse_args()
     results = pathlib.Path(args.results_dir)
     results.mkdir(parents=True, exist_ok=True)

@@ -367,17 +367,24 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
     return "\n".join(lines)
 
 
-def main():
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def parser(doc: str, report: str, folder: str) -> argparse.ArgumentParser:
+    """The flags the legged scripts share (``report``: the markdown file they write,
+    ``folder``: the run folders' parent under raw/)."""
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
     p.add_argument("--env", action="append", choices=SYSTEMS, default=None,
                    help="system(s) to train (repeatable; default: hopper)")
-    p.add_argument("--method", action="append", choices=METHODS, default=None,
-                   help=f"methods to train (repeatable; default: {', '.join(DEFAULT_METHODS)})")
     p.add_argument("--results-dir", default=str(common.RESULTS),
-                   help="where legged.md and raw/legged/ go (default: results/)")
+                   help=f"where {report} and raw/{folder}/ go (default: results/)")
     p.add_argument("--quiet", action="store_true", help="no training progress lines")
     p.add_argument("--report-only", action="store_true",
-                   help="do not train: write the table from the cells already present")
+                   help="do not train: write the table from the runs already present")
+    return p
+
+
+def main():
+    p = parser(__doc__, "legged.md", MODE)
+    p.add_argument("--method", action="append", choices=METHODS, default=None,
+                   help=f"methods to train (repeatable; default: {', '.join(DEFAULT_METHODS)})")
     args = p.parse_args()
     results = pathlib.Path(args.results_dir)
     results.mkdir(parents=True, exist_ok=True)
