@@ -5,13 +5,15 @@ training. This script asks the question directly: it trains the legged systems' 
 cell (the same command as ``experiments/legged.py``'s ``fixed``: A2C with the ORCHID estimator,
 the design frozen, 5 seeds vmapped at the system's budget) from other designs with
 ``--design-init``: each parameter alone at its lower and at its upper bound (the rest at the
-default), and, with ``--points corners``, every corner of the design box. Each run goes to
-``results/raw/landscape/<system>-<point>/``; the cache is :mod:`common`'s (the same budget,
+default) and every corner of the design box (``--points axes``, ``corners``), and each
+parameter alone halfway from the default to each bound (``--points halfway``). Each run goes
+to ``results/raw/landscape/<system>-<point>/``; the cache is :mod:`common`'s (the same budget,
 configuration, design space, physics step and design are not trained again). Writes
 ``results/landscape.md``: per design, the median return over seeds and its ratio to the
 default design's median in the same table.
 
     python experiments/landscape.py                         # hopper: axes and corners
+    python experiments/landscape.py --points halfway        # hopper: halfway to each bound
     python experiments/landscape.py --env half_cheetah --points axes
     python experiments/landscape.py --report-only           # rewrite the table
 """
@@ -35,17 +37,19 @@ SCRIPT = "experiments/landscape.py"
 MODE = "legged"  # the legged cells' budget and seeds
 FOLDER = "landscape"
 SYSTEMS = legged.SYSTEMS
-POINTS = ("axes", "corners")
+POINTS = ("axes", "halfway", "corners")
+DEFAULT_POINTS = ("axes", "corners")
 #: issue 20's goal for co-design over the fixed design at equal env steps
 GOAL = 1.25
 
 
-def designs(space, points=POINTS) -> list[tuple[str, list]]:
+def designs(space, points=DEFAULT_POINTS) -> list[tuple[str, list]]:
     """(label, design in SI units) of the default and the chosen points of the design box.
 
     Args:
       space: the system's design space (``names``, ``default``, ``lower``, ``upper``).
-      points: "axes" (each parameter alone at its lower and upper bound) and/or "corners"
+      points: "axes" (each parameter alone at its lower and upper bound), "halfway" (each
+        alone halfway from the default to each bound) and/or "corners"
         (every corner of the box: 2^n designs, labelled by L (lower) and U (upper) per
         parameter in the space's order).
     """
@@ -60,6 +64,12 @@ def designs(space, points=POINTS) -> list[tuple[str, list]]:
                 v = list(default)
                 v[i] = bound[i]
                 out.append((f"{name}-{side}", v))
+    if "halfway" in points:
+        for i, name in enumerate(names):
+            for side, bound in (("lower", lower), ("upper", upper)):
+                v = list(default)
+                v[i] = (default[i] + bound[i]) / 2
+                out.append((f"{name}-half-{side}", v))
     if "corners" in points:
         for signs in itertools.product((0, 1), repeat=len(names)):
             v = [upper[i] if s else lower[i] for i, s in enumerate(signs)]
@@ -134,7 +144,7 @@ def main():
     results = pathlib.Path(args.results_dir)
     results.mkdir(parents=True, exist_ok=True)
     envs = tuple(args.env or ("hopper",))
-    points = tuple(args.points or POINTS)
+    points = tuple(args.points or DEFAULT_POINTS)
     t0 = time.perf_counter()
     argv = sys.argv[1:]
     from orchid_jax.envs import make

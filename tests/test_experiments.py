@@ -487,6 +487,10 @@ def test_landscape_designs_and_report(tmp_path):
                                [space.lower[0], space.upper[1], space.lower[2]])
     assert [lbl for lbl, _ in landscape.designs(space, ("axes",))] == [
         lbl for lbl, _ in pts[:7]]
+    half = dict(landscape.designs(space, ("halfway",)))
+    assert len(half) == 7
+    np.testing.assert_allclose(half["thigh_length-half-lower"],
+                               [(space.default[0] + space.lower[0]) / 2, *space.default[1:]])
     cell = landscape._cell("hopper")
     for label, returns in (("default", [100.0, 200.0, 300.0]),
                            ("leg_length-upper", [300.0, 260.0, 500.0]),
