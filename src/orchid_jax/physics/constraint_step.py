@@ -460,58 +460,19 @@ def _gradient(pb: _Problem, ma, force, active):
     return grad, tree_step._spd_solve(hess, grad)
 
 
-def _bracket(jaref, jv, coefficients):
-    """The two neighbouring breakpoints between which the cost's slope along the search
-    changes sign: ``lo``, the largest breakpoint where the slope is negative (``-inf`` when
-    none is), and ``hi``, the smallest where it is not (``inf`` when none is).
-
-    The slope is nondecreasing along the search (the cost is convex), so a binary search over
-    the sorted breakpoints finds them with ``ceil(log2(R + 1))`` slope evaluations of ``R``
-    rows each instead of one per breakpoint. Each evaluation is the same sum over the rows
-    at the same breakpoint as evaluating every breakpoint would be, so the two choose the
-    same pair wherever the computed slopes are monotone.
-
-    Args:
-      jaref: (R,) ``J qacc - aref`` per row at the search's start (outside differentiation).
-      jv: (R,) ``J search`` per row.
-      coefficients: alpha -> (3,) the cost's coefficients of 1, alpha and alpha^2 on the
-        piece holding alpha.
-    """
-    n = jaref.shape[0]
-    moving = jv != 0
-    brk = jnp.sort(jnp.where(moving, -jaref / jnp.where(moving, jv, 1.0), jnp.inf))
-    count = jnp.sum(moving)
-
-    def rising(i):  # the slope at the i-th breakpoint is >= 0 (past the last: yes)
-        a = brk[jnp.minimum(i, n - 1)]
-        c = coefficients(a)
-        return (i >= count) | (c[1] + 2 * a * c[2] >= 0)
-
-    first, last = jnp.zeros((), jnp.int32), jnp.full((), n, jnp.int32)
-    for _ in range(int(np.ceil(np.log2(n + 1)))):  # the first rising index in [first, last]
-        mid = (first + last) // 2
-        up = rising(mid)
-        open_ = first < last
-        last = jnp.where(open_ & up, mid, last)
-        first = jnp.where(open_ & ~up, mid + 1, first)
-    lo = jnp.where(first > 0, brk[jnp.maximum(first - 1, 0)], -jnp.inf)
-    hi = jnp.where(first < count, brk[jnp.minimum(first, n - 1)], jnp.inf)
-    return lo, hi
-
-
 def _line_search(pb: _Problem, it: _Iterate):
     """The step along ``it.search`` that minimises the cost (0 when nothing improves).
 
     Along the search the cost is a convex piecewise quadratic in the step: the Gauss term
     plus, per row, ``D (Jaref + alpha Jv)^2 / 2`` where the row is active
     (``Jaref + alpha Jv < 0``). Its minimiser is found in closed form: the derivative at
-    the rows' breakpoints ``-Jaref / Jv`` brackets the piece on which it changes sign
-    (:func:`_bracket`), and that piece's quadratic gives the step. MuJoCo's ``CGsearch``
-    reaches the same point by Newton steps along the pieces and stops once the slope is
-    within ``tolerance * ls_tolerance``, so the two differ by less than that, except where
-    C's search runs out of its ``ls_iterations`` evaluations first (docs/design.md, "The
-    lean step with limits and contacts"). The piece is chosen outside differentiation; the
-    step's derivative is that of the piece's minimiser.
+    every row's breakpoint ``-Jaref / Jv`` brackets the piece on which it changes sign, and
+    that piece's quadratic gives the step. MuJoCo's ``CGsearch`` reaches the same point by
+    Newton steps along the pieces and stops once the slope is within ``tolerance *
+    ls_tolerance``, so the two differ by less than that, except where C's search runs out
+    of its ``ls_iterations`` evaluations first (docs/design.md, "The lean step with limits
+    and contacts"). The piece is chosen outside
+    differentiation; the step's derivative is that of the piece's minimiser.
 
     Returns (alpha, Mv, Jv).
     """
@@ -530,7 +491,12 @@ def _line_search(pb: _Problem, it: _Iterate):
         active = (jaref_ + alpha * jv_) < 0
         return jnp.sum(jnp.where(active[None], rows, 0.0), axis=1)
 
-    lo, hi = _bracket(jaref_, jv_, lambda a: q_gauss_ + piece(q_rows_, a))
+    moving = jv_ != 0
+    brk = jnp.where(moving, -jaref_ / jnp.where(moving, jv_, 1.0), 0.0)
+    q_brk = q_gauss_[:, None] + jax.vmap(lambda a: piece(q_rows_, a), out_axes=1)(brk)
+    slope = q_brk[1] + 2 * brk * q_brk[2]
+    lo = jnp.max(jnp.where(moving & (slope < 0), brk, -jnp.inf))
+    hi = jnp.min(jnp.where(moving & (slope >= 0), brk, jnp.inf))
     inside = jnp.where(jnp.isfinite(lo) & jnp.isfinite(hi), 0.5 * (lo + hi),
                        jnp.where(jnp.isfinite(lo), lo + 1,
                                  jnp.where(jnp.isfinite(hi), hi - 1, 0.0)))
