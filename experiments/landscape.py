@@ -105,13 +105,17 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
               "cell trained from other designs than the default (`--design-init`; the design "
               "stays where it starts). ratio: the design's median over the default design's "
               f"median in this table; issue 20 asks co-design for >= {GOAL}x the default's. "
-              "Designs not yet trained are left out.", "",
+              f"interval: the ratio's {legged.CONFIDENCE:.0%} bootstrap interval over the seeds of "
+              "both designs (how far 5 seeds pin a median down). Designs not yet trained are "
+              "left out.", "",
               "| system | design | values (m) | median | min | max | ratio to default | "
-              "env steps | wall s (compile s) |", "|---|---|---|---|---|---|---|---|---|"]
-    ref = {}
+              "interval | env steps | wall s (compile s) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    ref, ref_returns = {}, {}
     for env, label, v, s in rows:
         if s is not None and label == "default":
             ref[env] = fig3.stats(s["eval_return"])["median"]
+            ref_returns[env] = s["eval_return"]
     best = {}
     for env, label, v, s in rows:
         if s is None:
@@ -122,16 +126,22 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         if ratio is not None and label != "default":
             best[env] = max(best.get(env, (-np.inf, "")), (ratio, label))
         values = ", ".join(f"{x:.3g}" for x in v)
+        interval = "–"
+        if ratio is not None and label != "default":
+            interval = "%.2f-%.2f" % legged.ratio_interval(s["eval_return"], ref_returns[env])
         lines.append(f"| {env} | {label} | {values} | {st['median']:.1f} | {st['min']:.1f} | "
                      f"{st['max']:.1f} | {common.fmt(ratio, 2)}{'x' if ratio else ''} | "
-                     f"{s['env_steps']:,} | {s['wall_time_s']:.0f} "
+                     f"{interval} | {s['env_steps']:,} | {s['wall_time_s']:.0f} "
                      f"({common.fmt(s.get('compile_time_s'), 0)}) |")
     lines.append("")
     for env, (ratio, label) in best.items():
         n = sum(1 for e, _, _, s in rows if e == env and s is not None) - 1
         verdict = "reaches" if ratio >= GOAL else "does not reach"
+        above = [lbl for e, lbl, _, s in rows if e == env and s is not None and lbl != "default"
+                 and legged.ratio_interval(s["eval_return"], ref_returns[env])[0] > 1]
         lines.append(f"- {env}: the best of {n} other designs, {label}, {ratio:.2f}x the "
-                     f"default's median; it {verdict} {GOAL}x.")
+                     f"default's median; it {verdict} {GOAL}x. Designs whose interval lies "
+                     f"above 1: {', '.join(above) if above else 'none'}.")
     lines.append("")
     return "\n".join(lines)
 

@@ -41,6 +41,23 @@ PPO_SCALE = {"ppo": 1, "ppo-3x": 3}
 DEFAULT_METHODS = ("fixed", "recommended")
 
 
+#: resamples of the ratio's bootstrap interval, and its two-sided confidence
+RESAMPLES, CONFIDENCE = 4000, 0.90
+
+
+def ratio_interval(returns, ref_returns, seed: int = 0) -> tuple[float, float]:
+    """The bootstrap interval of median(returns) / median(ref_returns), each resampled over
+    its seeds (the seeds' spread, not a property of the design, is what it measures)."""
+    rng = np.random.default_rng(seed)
+    a, b = np.asarray(returns, float), np.asarray(ref_returns, float)
+    num = np.median(a[rng.integers(0, a.size, (RESAMPLES, a.size))], axis=1)
+    den = np.median(b[rng.integers(0, b.size, (RESAMPLES, b.size))], axis=1)
+    ok = den > 0
+    q = 100 * (1 - CONFIDENCE) / 2
+    lo, hi = np.percentile(num[ok] / den[ok], [q, 100 - q])
+    return float(lo), float(hi)
+
+
 def cells_for(envs, methods):
     return [Cell(env, "mlp", m) for env in envs for m in METHODS if m in methods]
 
@@ -350,6 +367,10 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         default = ", ".join(f"{n}={v:.3g}" for n, v in
                             zip(make(env).design_space.names, make(env).design_space.default))
         ratio = f"{rec / fixed:.2f}x" if fixed > 0 else "undefined (fixed median <= 0)"
+        if fixed > 0:
+            ratio += " (%.0f%% bootstrap interval over the seeds: %.2f-%.2f)" % (
+                100 * CONFIDENCE, *ratio_interval(loaded[Cell(env, "mlp", "recommended")][
+                    "eval_return"], loaded[Cell(env, "mlp", "fixed")]["eval_return"]))
         lines.append(f"- {env}: recommended median {rec:.1f} against fixed {fixed:.1f} "
                      f"at equal env steps: {ratio} (issue 20's goal: >= 1.25x). Default "
                      f"design: {default}.")

@@ -515,8 +515,12 @@ def test_landscape_designs_and_report(tmp_path):
     assert set(rows) == {"default", "leg_length-upper", "foot_length-lower"}
     assert rows["leg_length-upper"][3] == "300.0" and rows["leg_length-upper"][6] == "1.50x"
     assert rows["foot_length-lower"][6] == "0.10x"
+    # every resampled median of [10, 20, 30] over one of [100, 200, 300]: 10/300 to 30/100
+    assert rows["foot_length-lower"][7] == "0.03-0.30"
+    lo, hi = (float(x) for x in rows["leg_length-upper"][7].split("-"))
+    assert 260 / 300 <= lo < 1.5 < hi <= 500 / 100
     assert "the best of 2 other designs, leg_length-upper, 1.50x" in doc
-    assert "it reaches 1.25x" in doc
+    assert "it reaches 1.25x" in doc and "interval lies above 1: none." in doc
 
 
 def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
@@ -543,6 +547,10 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "| hopper | fixed | hybrid | 3 | 200.0 | 100.0 | 300.0 | – | – |" in text
     assert "recommended median 400.0 against fixed 200.0 at equal env steps: 2.00x" in text
+    # the seeds' spread: resampled medians from 300/300 up to 500/100
+    lo, hi = (float(x) for x in text.split("bootstrap interval over the seeds: ")[1]
+              .split(")")[0].split("-"))
+    assert 1.0 <= lo < 2.0 < hi <= 5.0
     assert "| hopper | ppo-3x | Brax PPO | 3 | 450.0 |" in text
     assert ("recommended median 400.0 against ppo-3x's 450.0, with 0.33 of its env steps per "
             "seed") in text
