@@ -106,8 +106,10 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
               "stays where it starts). ratio: the design's median over the default design's "
               f"median in this table; issue 20 asks co-design for >= {GOAL}x the default's. "
               f"interval: the ratio's {legged.CONFIDENCE:.0%} bootstrap interval over the seeds of "
-              "both designs (how far 5 seeds pin a median down). Designs not yet trained are "
-              "left out.", "",
+              "both designs (how far 5 seeds pin a median down). The axes and corners are "
+              "trained by `python experiments/landscape.py`, the halfway points by `python "
+              "experiments/landscape.py --points halfway`. wall s: taken while other experiments "
+              "shared the 2 cores. Designs not yet trained are left out.", "",
               "| system | design | values (m) | median | min | max | ratio to default | "
               "interval | env steps | wall s (compile s) |",
               "|---|---|---|---|---|---|---|---|---|---|"]
