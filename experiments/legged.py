@@ -367,10 +367,14 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         default = ", ".join(f"{n}={v:.3g}" for n, v in
                             zip(make(env).design_space.names, make(env).design_space.default))
         ratio = f"{rec / fixed:.2f}x" if fixed > 0 else "undefined (fixed median <= 0)"
+        rec_r = loaded[Cell(env, "mlp", "recommended")]["eval_return"]
+        fix_r = loaded[Cell(env, "mlp", "fixed")]["eval_return"]
         if fixed > 0:
-            ratio += " (%.0f%% bootstrap interval over the seeds: %.2f-%.2f)" % (
-                100 * CONFIDENCE, *ratio_interval(loaded[Cell(env, "mlp", "recommended")][
-                    "eval_return"], loaded[Cell(env, "mlp", "fixed")]["eval_return"]))
+            ratio += " (%.0f%% bootstrap interval over the seeds: %.2f-%.2f" % (
+                100 * CONFIDENCE, *ratio_interval(rec_r, fix_r))
+            above = sum(a > b for a in rec_r for b in fix_r)
+            ratio += (f"; co-design's seeds above fixed's in {above} of "
+                      f"{len(rec_r) * len(fix_r)} pairs)")
         lines.append(f"- {env}: recommended median {rec:.1f} against fixed {fixed:.1f} "
                      f"at equal env steps: {ratio} (issue 20's goal: >= 1.25x). Default "
                      f"design: {default}.")

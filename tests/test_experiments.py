@@ -549,8 +549,10 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     assert "recommended median 400.0 against fixed 200.0 at equal env steps: 2.00x" in text
     # the seeds' spread: resampled medians from 300/300 up to 500/100
     lo, hi = (float(x) for x in text.split("bootstrap interval over the seeds: ")[1]
-              .split(")")[0].split("-"))
+              .split(";")[0].split("-"))
     assert 1.0 <= lo < 2.0 < hi <= 5.0
+    # 300 ties 300 (not above); 400 and 500 beat all three
+    assert "co-design's seeds above fixed's in 8 of 9 pairs)" in text
     assert "| hopper | ppo-3x | Brax PPO | 3 | 450.0 |" in text
     assert ("recommended median 400.0 against ppo-3x's 450.0, with 0.33 of its env steps per "
             "seed") in text
