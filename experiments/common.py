@@ -182,8 +182,9 @@ def design_space(env: str) -> dict:
 
 
 def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool,
-             design_init: Optional[list] = None) -> list[str]:
-    """The command-line arguments of a cell (``design_init``: SI values to start from)."""
+             design_init: Optional[list] = None, extra: tuple = ()) -> list[str]:
+    """The command-line arguments of a cell (``design_init``: SI values to start from;
+    ``extra``: flags after the budget's, which they override: ``("--seed", "5")``)."""
     b = budget(mode, cell)
     argv = ["--env", cell.env, "--controller", cell.controller]
     if cell.method != RECOMMENDED:
@@ -195,6 +196,7 @@ def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool,
         argv += [f"--{k}", str(v)]
     if design_init is not None:
         argv += ["--design-init", ",".join(repr(float(x)) for x in design_init)]
+    argv += list(extra)
     argv += ["--out", _rel(out), "--progress-every", "10"]
     if quiet:
         argv.append("--quiet")
@@ -223,8 +225,8 @@ def physics(env: str) -> str:
 
 
 def load_cell(results: pathlib.Path, mode: str, cell: Cell, any_physics: bool = False,
-              design_init: Optional[list] = None,
-              out: Optional[pathlib.Path] = None) -> Optional[dict]:
+              design_init: Optional[list] = None, out: Optional[pathlib.Path] = None,
+              extra: tuple = ()) -> Optional[dict]:
     """The cell's summary.json if it finished with this mode's budget, else None
     (``any_physics``: whichever physics step it was trained with; ``design_init`` and ``out``:
     as :func:`run_cell`'s)."""
@@ -238,21 +240,24 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell, any_physics: bool = 
             or not same_config(exp.get("train_config"), train_config(mode, cell))
             or exp.get("design_space") != design_space(cell.env)
             or exp.get("design_init") != design_init
+            or exp.get("extra_argv", []) != list(extra)
             or (not any_physics and exp.get("physics") != physics(cell.env))):
         return None
     return s
 
 
 def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = False,
-             design_init: Optional[list] = None, out: Optional[pathlib.Path] = None) -> dict:
+             design_init: Optional[list] = None, out: Optional[pathlib.Path] = None,
+             extra: tuple = ()) -> dict:
     """Run a cell through the library's command line unless it is cached; its summary.
 
     Args:
       design_init: SI values the run starts from (``--design-init``; default: the system's
         default design), recorded with the cell and compared by the cache.
       out: the run's folder (default: ``results/raw/<mode>/<cell>``).
+      extra: command-line flags after the budget's (:func:`argv_for`), recorded and compared.
     """
-    cached = load_cell(results, mode, cell, design_init=design_init, out=out)
+    cached = load_cell(results, mode, cell, design_init=design_init, out=out, extra=extra)
     if cached is not None:
         return cached
     from orchid_jax.search import baselines
@@ -268,7 +273,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
             shutil.rmtree(out)
         out.mkdir(parents=True)
         rundir.atomic_write_json(out / "design_space.json", design_space(cell.env))
-        argv = argv_for(mode, cell, out, quiet, design_init)
+        argv = argv_for(mode, cell, out, quiet, design_init, extra)
     cmd = "python -m orchid_jax.train " + " ".join(shlex.quote(a) for a in argv)
     print(f"[{mode}] {cell.name}: {cmd}", flush=True)
     t = time.perf_counter()
@@ -292,10 +297,12 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
                            physics=physics(cell.env),
                            command="python -m orchid_jax.train " + " ".join(
                                shlex.quote(a) for a in argv_for(mode, cell, out, quiet,
-                                                                design_init)),
+                                                                design_init, extra)),
                            script_wall_s=time.perf_counter() - t)
     if design_init is not None:
         s["experiment"]["design_init"] = design_init
+    if extra:
+        s["experiment"]["extra_argv"] = list(extra)
     rundir.atomic_write_json(out / "summary.json", s)
     return s
 

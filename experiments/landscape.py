@@ -15,12 +15,14 @@ default design's median in the same table.
     python experiments/landscape.py                         # hopper: axes and corners
     python experiments/landscape.py --points halfway        # hopper: halfway to each bound
     python experiments/landscape.py --env half_cheetah --points axes
+    python experiments/landscape.py --more-seeds 10 --design default   # seeds 5-14 of a design
     python experiments/landscape.py --report-only           # rewrite the table
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import pathlib
 import sys
 import time
@@ -85,6 +87,26 @@ def _cell(env: str) -> Cell:
     return Cell(env, "mlp", "fixed")
 
 
+#: the base seed of a design's further seeds (``--more-seeds``): its first run's are 0-4
+MORE_BASE_SEED = 5
+
+
+def more_extra(n: int) -> tuple:
+    """The flags of a design's ``n`` further seeds (after the budget's 5, which they replace)."""
+    return ("--seeds", str(n), "--seed", str(MORE_BASE_SEED))
+
+
+def _load_more(results, env, label, v):
+    """The summary of a design's further seeds (``<system>-<point>-more/``), or None."""
+    out = run_dir(results, env, f"{label}-more")
+    try:
+        extra = json.loads((out / "summary.json").read_text())["experiment"]["extra_argv"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return common.load_cell(results, MODE, _cell(env), design_init=v, out=out,
+                            extra=tuple(extra))
+
+
 def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
           points=POINTS) -> str:
     """The report of the runs present under ``results`` for ``envs`` at ``points``."""
@@ -96,23 +118,32 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         for label, v in designs(space, points):
             s = common.load_cell(results, MODE, _cell(env), design_init=v,
                                  out=run_dir(results, env, label))
+            more = _load_more(results, env, label, v) if s is not None else None
+            loaded += [s, more]
+            if more is not None:  # one row of all the design's seeds
+                s = dict(s, eval_return=s["eval_return"] + more["eval_return"],
+                         wall_time_s=s["wall_time_s"] + more["wall_time_s"],
+                         compile_time_s=(s.get("compile_time_s") or 0)
+                         + (more.get("compile_time_s") or 0))
             rows.append((env, label, v, s))
-            loaded.append(s)
     lines = [common.header("The fixed-design trainer across the design space", FOLDER, argv,
                            wall_s, loaded, SCRIPT, results)]
     lines += ["Final evaluation return (as in legged.md: each seed's final deterministic policy, "
-              "mean over its evaluation episodes), over 5 seeds, of the legged systems' `fixed` "
+              "mean over its evaluation episodes), over the seeds, of the legged systems' `fixed` "
               "cell trained from other designs than the default (`--design-init`; the design "
               "stays where it starts). ratio: the design's median over the default design's "
               f"median in this table; issue 20 asks co-design for >= {GOAL}x the default's. "
               f"interval: the ratio's {legged.CONFIDENCE:.0%} bootstrap interval over the seeds of "
-              "both designs (how far 5 seeds pin a median down). The axes and corners are "
-              "trained by `python experiments/landscape.py`, the halfway points by `python "
-              "experiments/landscape.py --points halfway`. wall s: taken while other experiments "
-              "shared the 2 cores. Designs not yet trained are left out.", "",
-              "| system | design | values (m) | median | min | max | ratio to default | "
+              "both designs (how far the seeds pin a median down). Every design has seeds 0-4; "
+              f"where the seeds column says more, seeds {MORE_BASE_SEED} on were added by "
+              "`--more-seeds N --design <design>` (a second run; its folder is the design's "
+              "with `-more`). The axes and corners are trained by `python "
+              "experiments/landscape.py`, the halfway points by `python "
+              "experiments/landscape.py --points halfway`. wall s: taken while other "
+              "experiments shared the 2 cores. Designs not yet trained are left out.", "",
+              "| system | design | values (m) | seeds | median | min | max | ratio to default | "
               "interval | env steps | wall s (compile s) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     ref, ref_returns = {}, {}
     for env, label, v, s in rows:
         if s is not None and label == "default":
@@ -131,7 +162,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         interval = "–"
         if ratio is not None and label != "default":
             interval = "%.2f-%.2f" % legged.ratio_interval(s["eval_return"], ref_returns[env])
-        lines.append(f"| {env} | {label} | {values} | {st['median']:.1f} | {st['min']:.1f} | "
+        lines.append(f"| {env} | {label} | {values} | {st['n']} | {st['median']:.1f} | "
+                     f"{st['min']:.1f} | "
                      f"{st['max']:.1f} | {common.fmt(ratio, 2)}{'x' if ratio else ''} | "
                      f"{interval} | {s['env_steps']:,} | {s['wall_time_s']:.0f} "
                      f"({common.fmt(s.get('compile_time_s'), 0)}) |")
@@ -152,7 +184,13 @@ def main():
     p = legged.parser(__doc__, "landscape.md", FOLDER)
     p.add_argument("--points", action="append", choices=POINTS, default=None,
                    help="which designs (repeatable; default: axes and corners)")
+    p.add_argument("--more-seeds", type=int, default=0, metavar="N",
+                   help=f"train N further seeds ({MORE_BASE_SEED} on) of each --design instead")
+    p.add_argument("--design", action="append", default=None, metavar="POINT",
+                   help="a design's label in landscape.md (repeatable; with --more-seeds)")
     args = p.parse_args()
+    if bool(args.more_seeds) != bool(args.design) or args.more_seeds < 0:
+        p.error("--more-seeds N (N > 0) and --design POINT go together")
     results = pathlib.Path(args.results_dir)
     results.mkdir(parents=True, exist_ok=True)
     envs = tuple(args.env or ("hopper",))
@@ -166,16 +204,28 @@ def main():
                           build(results, argv, time.perf_counter() - t0, SYSTEMS, POINTS))
 
     failed = []
-    if not args.report_only:
-        for env in envs:
+
+    def train(env, label, v, extra=()):
+        name = label + ("-more" if extra else "")
+        try:
+            common.run_cell(results, MODE, _cell(env), quiet=args.quiet, design_init=v,
+                            out=run_dir(results, env, name), extra=extra)
+        except RuntimeError as e:  # a stopped run: its files and message stay, go on
+            print(f"landscape.py: {e}", file=sys.stderr, flush=True)
+            failed.append(f"{env}-{name}")
+        report()
+
+    for env in () if args.report_only else envs:
+        if args.more_seeds:
+            labels = dict(designs(make(env).design_space, POINTS))
+            unknown = [x for x in args.design if x not in labels]
+            if unknown:
+                p.error(f"--design {unknown[0]}: not a design of {env} ({', '.join(labels)})")
+            for label in args.design:
+                train(env, label, labels[label], more_extra(args.more_seeds))
+        else:
             for label, v in designs(make(env).design_space, points):
-                try:
-                    common.run_cell(results, MODE, _cell(env), quiet=args.quiet, design_init=v,
-                                    out=run_dir(results, env, label))
-                except RuntimeError as e:  # a stopped run: its files and message stay, go on
-                    print(f"landscape.py: {e}", file=sys.stderr, flush=True)
-                    failed.append(f"{env}-{label}")
-                report()
+                train(env, label, v)
     report()
     print(f"wrote {results / 'landscape.md'}")
     if failed:
