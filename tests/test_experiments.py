@@ -513,14 +513,33 @@ def test_landscape_designs_and_report(tmp_path):
     rows = {r.split(" | ")[1]: r.split(" | ") for r in doc.splitlines()
             if r.startswith("| hopper")}
     assert set(rows) == {"default", "leg_length-upper", "foot_length-lower"}
-    assert rows["leg_length-upper"][3] == "300.0" and rows["leg_length-upper"][6] == "1.50x"
-    assert rows["foot_length-lower"][6] == "0.10x"
+    assert rows["leg_length-upper"][3:5] == ["3", "300.0"]
+    assert rows["leg_length-upper"][7] == "1.50x" and rows["foot_length-lower"][7] == "0.10x"
     # every resampled median of [10, 20, 30] over one of [100, 200, 300]: 10/300 to 30/100
-    assert rows["foot_length-lower"][7] == "0.03-0.30"
-    lo, hi = (float(x) for x in rows["leg_length-upper"][7].split("-"))
+    assert rows["foot_length-lower"][8] == "0.03-0.30"
+    lo, hi = (float(x) for x in rows["leg_length-upper"][8].split("-"))
     assert 260 / 300 <= lo < 1.5 < hi <= 500 / 100
     assert "the best of 2 other designs, leg_length-upper, 1.50x" in doc
     assert "it reaches 1.25x" in doc and "interval lies above 1: none." in doc
+    # further seeds of a design join its row; a further run with other flags does not
+    more = landscape.run_dir(tmp_path, "hopper", "default-more")
+    more.mkdir()
+    extra = list(landscape.more_extra(2))
+    (more / "summary.json").write_text(json.dumps(dict(
+        s, eval_return=[400.0, 500.0], experiment={
+            **s["experiment"], "design_init": labels["default"], "extra_argv": extra})))
+    rows = {r.split(" | ")[1]: r.split(" | ") for r in
+            landscape.build(tmp_path, [], 1.0, ("hopper",)).splitlines()
+            if r.startswith("| hopper")}
+    assert rows["default"][3:5] == ["5", "300.0"] and rows["leg_length-upper"][7] == "1.00x"
+    (more / "summary.json").write_text(json.dumps(dict(
+        s, eval_return=[400.0, 500.0], experiment={
+            **s["experiment"], "design_init": labels["leg_length-upper"],
+            "extra_argv": extra})))
+    rows = {r.split(" | ")[1]: r.split(" | ") for r in
+            landscape.build(tmp_path, [], 1.0, ("hopper",)).splitlines()
+            if r.startswith("| hopper")}
+    assert rows["default"][3:5] == ["3", "200.0"]
 
 
 def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
