@@ -112,7 +112,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
     """The report of the runs present under ``results`` for ``envs`` at ``points``."""
     from orchid_jax.envs import make
 
-    rows, loaded = [], []
+    rows, loaded, further = [], [], {}
     for env in envs:
         space = make(env).design_space
         for label, v in designs(space, points):
@@ -120,6 +120,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
                                  out=run_dir(results, env, label))
             more = _load_more(results, env, label, v) if s is not None else None
             loaded += [s, more]
+            if more is not None:
+                further[env, label] = more["eval_return"]
             if more is not None:  # one row of all the design's seeds
                 s = dict(s, eval_return=s["eval_return"] + more["eval_return"],
                          wall_time_s=s["wall_time_s"] + more["wall_time_s"],
@@ -176,6 +178,16 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         lines.append(f"- {env}: the best of {n} other designs, {label}, {ratio:.2f}x the "
                      f"default's median; it {verdict} {GOAL}x. Designs whose interval lies "
                      f"above 1: {', '.join(above) if above else 'none'}.")
+    for (env, label), more in further.items():
+        ref_more = further.get((env, "default"))
+        if label == "default" or ref_more is None or np.median(ref_more) <= 0:
+            continue
+        pairs = sum(a > b for a in more for b in ref_more)
+        lines.append(f"- {env}, {label}, on its further seeds alone (seeds {MORE_BASE_SEED} "
+                     f"on, trained after the first 5 had picked it) against the default's: "
+                     f"median {np.median(more):.1f} against {np.median(ref_more):.1f}, "
+                     f"{np.median(more) / np.median(ref_more):.2f}x, above in {pairs} of "
+                     f"{len(more) * len(ref_more)} pairs.")
     lines.append("")
     return "\n".join(lines)
 

@@ -532,6 +532,17 @@ def test_landscape_designs_and_report(tmp_path):
             landscape.build(tmp_path, [], 1.0, ("hopper",)).splitlines()
             if r.startswith("| hopper")}
     assert rows["default"][3:5] == ["5", "300.0"] and rows["leg_length-upper"][7] == "1.00x"
+    # the further seeds of a design against the default's: ([400, 500] against itself here)
+    more_up = landscape.run_dir(tmp_path, "hopper", "leg_length-upper-more")
+    more_up.mkdir()
+    (more_up / "summary.json").write_text(json.dumps(dict(
+        s, eval_return=[900.0, 1000.0], experiment={
+            **s["experiment"], "design_init": labels["leg_length-upper"], "extra_argv": extra})))
+    doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
+    assert ("leg_length-upper, on its further seeds alone (seeds 5 on, trained after the first 5 "
+            "had picked it) against the default's: median 950.0 against 450.0, 2.11x, above in "
+            "4 of 4 pairs.") in doc
+    more_up.joinpath("summary.json").unlink()
     (more / "summary.json").write_text(json.dumps(dict(
         s, eval_return=[400.0, 500.0], experiment={
             **s["experiment"], "design_init": labels["leg_length-upper"],
