@@ -60,18 +60,15 @@ def designs(space, points=DEFAULT_POINTS) -> list[tuple[str, list]]:
     lower = [float(x) for x in space.lower]
     upper = [float(x) for x in space.upper]
     out = [("default", default)]
-    if "axes" in points:
+    for kind, infix, at in (("axes", "", lambda d, b: b),
+                            ("halfway", "-half", lambda d, b: (d + b) / 2)):
+        if kind not in points:
+            continue
         for i, name in enumerate(names):
             for side, bound in (("lower", lower), ("upper", upper)):
                 v = list(default)
-                v[i] = bound[i]
-                out.append((f"{name}-{side}", v))
-    if "halfway" in points:
-        for i, name in enumerate(names):
-            for side, bound in (("lower", lower), ("upper", upper)):
-                v = list(default)
-                v[i] = (default[i] + bound[i]) / 2
-                out.append((f"{name}-half-{side}", v))
+                v[i] = at(default[i], bound[i])
+                out.append((f"{name}{infix}-{side}", v))
     if "corners" in points:
         for signs in itertools.product((0, 1), repeat=len(names)):
             v = [upper[i] if s else lower[i] for i, s in enumerate(signs)]
@@ -120,9 +117,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
                                  out=run_dir(results, env, label))
             more = _load_more(results, env, label, v) if s is not None else None
             loaded += [s, more]
-            if more is not None:
-                further[env, label] = more["eval_return"]
             if more is not None:  # one row of all the design's seeds
+                further[env, label] = more["eval_return"]
                 s = dict(s, eval_return=s["eval_return"] + more["eval_return"],
                          wall_time_s=s["wall_time_s"] + more["wall_time_s"],
                          compile_time_s=(s.get("compile_time_s") or 0)
@@ -146,24 +142,21 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
               "| system | design | values (m) | seeds | median | min | max | ratio to default | "
               "interval | env steps | wall s (compile s) |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
-    ref, ref_returns = {}, {}
-    for env, label, v, s in rows:
-        if s is not None and label == "default":
-            ref[env] = fig3.stats(s["eval_return"])["median"]
-            ref_returns[env] = s["eval_return"]
-    best = {}
+    ref_returns = {env: s["eval_return"] for env, label, _, s in rows
+                   if s is not None and label == "default"}
+    best, intervals = {}, {}
     for env, label, v, s in rows:
         if s is None:
             continue
         st = fig3.stats(s["eval_return"])
-        r = ref.get(env)
+        r = fig3.stats(ref_returns[env])["median"] if env in ref_returns else None
         ratio = st["median"] / r if r and r > 0 else None
-        if ratio is not None and label != "default":
-            best[env] = max(best.get(env, (-np.inf, "")), (ratio, label))
-        values = ", ".join(f"{x:.3g}" for x in v)
         interval = "–"
         if ratio is not None and label != "default":
-            interval = "%.2f-%.2f" % legged.ratio_interval(s["eval_return"], ref_returns[env])
+            best[env] = max(best.get(env, (-np.inf, "")), (ratio, label))
+            intervals[env, label] = legged.ratio_interval(s["eval_return"], ref_returns[env])
+            interval = "%.2f-%.2f" % intervals[env, label]
+        values = ", ".join(f"{x:.3g}" for x in v)
         lines.append(f"| {env} | {label} | {values} | {st['n']} | {st['median']:.1f} | "
                      f"{st['min']:.1f} | "
                      f"{st['max']:.1f} | {common.fmt(ratio, 2)}{'x' if ratio else ''} | "
@@ -173,8 +166,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
     for env, (ratio, label) in best.items():
         n = sum(1 for e, _, _, s in rows if e == env and s is not None) - 1
         verdict = "reaches" if ratio >= GOAL else "does not reach"
-        above = [lbl for e, lbl, _, s in rows if e == env and s is not None and lbl != "default"
-                 and legged.ratio_interval(s["eval_return"], ref_returns[env])[0] > 1]
+        above = [lbl for (e, lbl), (lo, _) in intervals.items() if e == env and lo > 1]
         lines.append(f"- {env}: the best of {n} other designs, {label}, {ratio:.2f}x the "
                      f"default's median; it {verdict} {GOAL}x. Designs whose interval lies "
                      f"above 1: {', '.join(above) if above else 'none'}.")
@@ -182,7 +174,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         ref_more = further.get((env, "default"))
         if label == "default" or ref_more is None or np.median(ref_more) <= 0:
             continue
-        pairs = sum(a > b for a in more for b in ref_more)
+        pairs = legged.pairs_above(more, ref_more)
         lines.append(f"- {env}, {label}, on its further seeds alone (seeds {MORE_BASE_SEED} "
                      f"on, trained after the first 5 had picked it) against the default's: "
                      f"median {np.median(more):.1f} against {np.median(ref_more):.1f}, "

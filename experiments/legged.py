@@ -58,6 +58,11 @@ def ratio_interval(returns, ref_returns, seed: int = 0) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+def pairs_above(returns, ref_returns) -> int:
+    """How many (seed, reference seed) pairs have the seed's return above the reference's."""
+    return sum(a > b for a in returns for b in ref_returns)
+
+
 def cells_for(envs, methods):
     return [Cell(env, "mlp", m) for env in envs for m in METHODS if m in methods]
 
@@ -372,7 +377,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         if fixed > 0:
             ratio += " (%.0f%% bootstrap interval over the seeds: %.2f-%.2f" % (
                 100 * CONFIDENCE, *ratio_interval(rec_r, fix_r))
-            above = sum(a > b for a in rec_r for b in fix_r)
+            above = pairs_above(rec_r, fix_r)
             ratio += (f"; co-design's seeds above fixed's in {above} of "
                       f"{len(rec_r) * len(fix_r)} pairs)")
         lines.append(f"- {env}: recommended median {rec:.1f} against fixed {fixed:.1f} "
