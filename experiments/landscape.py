@@ -84,24 +84,13 @@ def _cell(env: str) -> Cell:
     return Cell(env, "mlp", "fixed")
 
 
-#: the base seed of a design's further seeds (``--more-seeds``): its first run's are 0-4
-MORE_BASE_SEED = 5
-
-
-def more_extra(n: int) -> tuple:
-    """The flags of a design's ``n`` further seeds (after the budget's 5, which they replace)."""
-    return ("--seeds", str(n), "--seed", str(MORE_BASE_SEED))
+MORE_BASE_SEED, more_extra = legged.MORE_BASE_SEED, legged.more_extra
 
 
 def _load_more(results, env, label, v):
     """The summary of a design's further seeds (``<system>-<point>-more/``), or None."""
-    out = run_dir(results, env, f"{label}-more")
-    try:
-        extra = json.loads((out / "summary.json").read_text())["experiment"]["extra_argv"]
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    return common.load_cell(results, MODE, _cell(env), design_init=v, out=out,
-                            extra=tuple(extra))
+    return legged.load_more(results, _cell(env), run_dir(results, env, f"{label}-more"),
+                            design_init=v)
 
 
 def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
@@ -119,10 +108,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
             loaded += [s, more]
             if more is not None:  # one row of all the design's seeds
                 further[env, label] = more["eval_return"]
-                s = dict(s, eval_return=s["eval_return"] + more["eval_return"],
-                         wall_time_s=s["wall_time_s"] + more["wall_time_s"],
-                         compile_time_s=(s.get("compile_time_s") or 0)
-                         + (more.get("compile_time_s") or 0))
+                s = legged.pooled(s, more)
             rows.append((env, label, v, s))
     lines = [common.header("The fixed-design trainer across the design space", FOLDER, argv,
                            wall_s, loaded, SCRIPT, results)]

@@ -11,6 +11,7 @@ fixed design's at equal env steps.
     python experiments/legged.py --env half_cheetah       # the half-cheetah's cells as well
     python experiments/legged.py --method random          # a search baseline (4x the budget)
     python experiments/legged.py --env half_cheetah --method ppo-3x   # Brax PPO, 3x the budget
+    python experiments/legged.py --env half_cheetah --more-seeds 10   # seeds 5-14 of fixed and recommended
     python experiments/legged.py --report-only            # rewrite the table from the cells
 """
 
@@ -61,6 +62,44 @@ def ratio_interval(returns, ref_returns, seed: int = 0) -> tuple[float, float]:
 def pairs_above(returns, ref_returns) -> int:
     """How many (seed, reference seed) pairs have the seed's return above the reference's."""
     return sum(a > b for a in returns for b in ref_returns)
+
+
+#: the base seed of a cell's further seeds (``--more-seeds``): its first run's are 0-4
+MORE_BASE_SEED = 5
+#: the methods whose cells take further seeds
+MORE_METHODS = ("fixed", "recommended")
+
+
+def more_extra(n: int) -> tuple:
+    """The flags of a cell's ``n`` further seeds (after the budget's 5, which they replace)."""
+    return ("--seeds", str(n), "--seed", str(MORE_BASE_SEED))
+
+
+def more_dir(run: pathlib.Path) -> pathlib.Path:
+    """The folder of the further seeds of the run in ``run`` (``<run>-more/``)."""
+    return run.with_name(run.name + "-more")
+
+
+def load_more(results: pathlib.Path, c: Cell, out: pathlib.Path, **kw):
+    """The summary of the further seeds in ``out`` of cell ``c`` (trained with
+    :func:`more_extra`'s flags for however many seeds it recorded), or None. ``kw``: as
+    :func:`common.load_cell`'s."""
+    try:
+        extra = json.loads((out / "summary.json").read_text())["experiment"]["extra_argv"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if len(extra) != 4 or tuple(extra) != more_extra(int(extra[1])):
+        return None
+    return common.load_cell(results, MODE, c, out=out, extra=tuple(extra), **kw)
+
+
+def pooled(s: dict, more) -> dict:
+    """A cell's summary with its further seeds' returns, wall and compile time added."""
+    if more is None:
+        return s
+    return dict(s, eval_return=s["eval_return"] + more["eval_return"],
+                wall_time_s=s["wall_time_s"] + more["wall_time_s"],
+                compile_time_s=(s.get("compile_time_s") or 0) + (more.get("compile_time_s") or 0))
 
 
 def cells_for(envs, methods):
@@ -286,8 +325,13 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
 
     cells = cells_for(SYSTEMS, METHODS)
     loaded = {c: _load(results, c) for c in cells}
+    more = {c: load_more(results, c, more_dir(common.cell_dir(results, MODE, c)))
+            for c in cells if c.method in MORE_METHODS and loaded[c] is not None}
+    more = {c: m for c, m in more.items() if m is not None}
     lines = [common.header("Legged co-design: hopper and half-cheetah", MODE, argv, wall_s,
-                           list(loaded.values()), SCRIPT, results)]
+                           list(loaded.values()) + list(more.values()), SCRIPT, results)]
+    first = dict(loaded)  # seeds 0-4 alone
+    loaded.update({c: pooled(loaded[c], m) for c, m in more.items()})
     lines += ["Final evaluation return (mean over the evaluation episodes of each seed's final "
               "deterministic policy on its final design; Gymnasium's v5 reward: healthy "
               "reward, forward velocity, control cost), over seeds. `fixed` trains the same "
@@ -297,8 +341,10 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
               "episodes per seed (root x travelled over the time it ran), medians over all "
               "of them. wall s: the cell's own run, taken while other experiments often "
               "shared the 2 cores, so compare them only roughly. Cells not yet trained are "
-              "left out."
-              % GAIT_EPISODES, "",
+              "left out. Where seeds says more than 5, seeds %d on were added by "
+              "`--more-seeds N` (a second run in the cell's folder with `-more`; healthy steps "
+              "and forward speed are its first run's, wall s both runs')."
+              % (GAIT_EPISODES, MORE_BASE_SEED), "",
               "| system | method | estimator | seeds | median | min | max | healthy steps | "
               "forward m/s | env steps | wall s (compile s) | median final design |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -311,6 +357,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         lines.append(_row(common.cell_dir(results, MODE, c), s, c.method, gaits))
     runs = _runs(results)
     shown = {common.cell_dir(results, MODE, c).name for c in cells if loaded[c] is not None}
+    shown |= {more_dir(common.cell_dir(results, MODE, c)).name for c in more}
     # every finished run that is not one of today's cells, with how it differs from them
     others = [(run, s, _settings_diff(cfg) or "today's") for run, s, cfg in runs
               if run.name not in shown and s.get("status") == "ok" and cfg is not None]
@@ -381,8 +428,19 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             ratio += (f"; co-design's seeds above fixed's in {above} of "
                       f"{len(rec_r) * len(fix_r)} pairs)")
         lines.append(f"- {env}: recommended median {rec:.1f} against fixed {fixed:.1f} "
-                     f"at equal env steps: {ratio} (issue 20's goal: >= 1.25x). Default "
-                     f"design: {default}.")
+                     f"at equal env steps, seeds {len(rec_r)} and {len(fix_r)}: {ratio} "
+                     f"(issue 20's goal: >= 1.25x). Default design: {default}.")
+        fm, rm = more.get(Cell(env, "mlp", "fixed")), more.get(Cell(env, "mlp", "recommended"))
+        if fm is not None and rm is not None:
+            a, b = rm["eval_return"], fm["eval_return"]
+            r0 = first[Cell(env, "mlp", "recommended")]["eval_return"]
+            f0 = first[Cell(env, "mlp", "fixed")]["eval_return"]
+            lines.append(f"- {env}, on the further seeds alone (seeds {MORE_BASE_SEED} on, "
+                         f"trained after the first 5): recommended median {np.median(a):.1f} "
+                         f"against fixed {np.median(b):.1f}"
+                         + (f", {np.median(a) / np.median(b):.2f}x" if np.median(b) > 0 else "")
+                         + f", above in {pairs_above(a, b)} of {len(a) * len(b)} pairs (the "
+                         f"first 5 seeds: {np.median(r0):.1f} against {np.median(f0):.1f}).")
         rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
         for m in ("cmaes", "random") + tuple(PPO_SCALE):
             b = loaded.get(Cell(env, "mlp", m))
@@ -415,17 +473,29 @@ def main():
     p = parser(__doc__, "legged.md", MODE)
     p.add_argument("--method", action="append", choices=METHODS, default=None,
                    help=f"methods to train (repeatable; default: {', '.join(DEFAULT_METHODS)})")
+    p.add_argument("--more-seeds", type=int, default=0, metavar="N",
+                   help=f"train N further seeds ({MORE_BASE_SEED} on) of each --method's cell "
+                        f"({', '.join(MORE_METHODS)}) into <cell>-more/ instead")
     args = p.parse_args()
+    if args.more_seeds < 0:
+        p.error("--more-seeds N takes N > 0")
+    methods = args.method or DEFAULT_METHODS
+    if args.more_seeds and set(methods) - set(MORE_METHODS):
+        p.error(f"--more-seeds: only {' and '.join(MORE_METHODS)} take further seeds")
     results = pathlib.Path(args.results_dir)
     results.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     argv = sys.argv[1:]
     failed = []
     if not args.report_only:
-        for c in cells_for(args.env or ("hopper",), args.method or DEFAULT_METHODS):
+        for c in cells_for(args.env or ("hopper",), methods):
             try:
                 if c.method in PPO_SCALE:
                     run_ppo(results, c.env, c.method)
+                elif args.more_seeds:
+                    common.run_cell(results, MODE, c, quiet=args.quiet,
+                                    out=more_dir(common.cell_dir(results, MODE, c)),
+                                    extra=more_extra(args.more_seeds))
                 else:
                     common.run_cell(results, MODE, c, quiet=args.quiet)
             except RuntimeError as e:  # a stopped run: its files and message stay, go on

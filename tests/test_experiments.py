@@ -576,7 +576,9 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
         wall_time_s=30.0, compile_time_s=None)))
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "| hopper | fixed | hybrid | 3 | 200.0 | 100.0 | 300.0 | – | – |" in text
-    assert "recommended median 400.0 against fixed 200.0 at equal env steps: 2.00x" in text
+    assert ("recommended median 400.0 against fixed 200.0 at equal env steps, seeds 3 and 3: "
+            "2.00x") in text
+    assert "on the further seeds alone" not in text
     # the seeds' spread: resampled medians from 300/300 up to 500/100
     lo, hi = (float(x) for x in text.split("bootstrap interval over the seeds: ")[1]
               .split(";")[0].split("-"))
@@ -588,6 +590,35 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
             "seed") in text
     assert common.budget(legged.MODE, common.Cell("hopper", "mlp", "fixed"))["seeds"] == 5
     assert "Runs at other settings" not in text
+    # further seeds (--more-seeds) pool into their cell's row and get a line of their own
+    further = {"fixed": [0.0, 600.0], "recommended": [100.0, 200.0]}
+    for method, returns in further.items():
+        cell = common.Cell("hopper", "mlp", method)
+        extra_dir = legged.more_dir(common.cell_dir(tmp_path, legged.MODE, cell))
+        extra_dir.mkdir()
+        s2 = json.loads((common.cell_dir(tmp_path, legged.MODE, cell) / "summary.json").read_text())
+        s2["eval_return"] = returns
+        s2["experiment"]["extra_argv"] = list(legged.more_extra(2))
+        (extra_dir / "summary.json").write_text(json.dumps(s2))
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "| hopper | fixed | hybrid | 5 | 200.0 | 0.0 | 600.0 | – | – |" in text
+    assert "| hopper | recommended | hybrid | 5 | 300.0 | 100.0 | 500.0 |" in text
+    assert "at equal env steps, seeds 5 and 5: 1.50x" in text
+    assert ("on the further seeds alone (seeds 5 on, trained after the first 5): recommended "
+            "median 150.0 against fixed 300.0, 0.50x, above in 2 of 4 pairs (the first 5 seeds: "
+            "400.0 against 200.0)") in text
+    assert "Runs at other settings" not in text  # the further seeds are not another setting
+    # further seeds whose flags are not --more-seeds' are not pooled
+    s2["experiment"]["extra_argv"] = ["--seeds", "2", "--seed", "0"]
+    (extra_dir / "summary.json").write_text(json.dumps(s2))
+    assert "| hopper | recommended | hybrid | 3 | 400.0 |" in legged.build(tmp_path, [], 0.0,
+                                                                          gaits=False)
+    for method in further:
+        cell = common.Cell("hopper", "mlp", method)
+        extra_dir = legged.more_dir(common.cell_dir(tmp_path, legged.MODE, cell))
+        for f in extra_dir.iterdir():
+            f.unlink()
+        extra_dir.rmdir()
     # a run at another budget is listed apart, with how it differs from the defaults
     old = tmp_path / "raw" / legged.MODE / "hopper-mlp-recommended-short"
     old.mkdir()
