@@ -400,7 +400,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                   "controller? Each seed's final policy on other episodes than the cell's "
                   f"evaluation ({BODY_EPISODES} deterministic episodes, the same initial states "
                   "for every policy and design): the fixed cell's, and the recommended cell's "
-                  "on its own final design and on the default design. Medians over seeds.", "",
+                  "on its own final design and on the default design. Medians over seeds (the "
+                  f"cells' first runs, seeds 0-{MORE_BASE_SEED - 1}).", "",
                   "| system | fixed | co-design, own design | co-design policy, default design "
                   "| ratio own / fixed | seeds better on their own design | per seed (own / "
                   "default) |", "|---|---|---|---|---|---|---|"]
