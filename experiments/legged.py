@@ -94,10 +94,12 @@ def load_more(results: pathlib.Path, c: Cell, out: pathlib.Path, **kw):
 
 
 def pooled(s: dict, more) -> dict:
-    """A cell's summary with its further seeds' returns, wall and compile time added."""
+    """A cell's summary with its further seeds' returns, final designs, wall and compile
+    time added."""
     if more is None:
         return s
     return dict(s, eval_return=s["eval_return"] + more["eval_return"],
+                design=list(s.get("design") or []) + list(more.get("design") or []),
                 wall_time_s=s["wall_time_s"] + more["wall_time_s"],
                 compile_time_s=(s.get("compile_time_s") or 0) + (more.get("compile_time_s") or 0))
 

@@ -608,6 +608,12 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
             "median 150.0 against fixed 300.0, 0.50x, above in 2 of 4 pairs (the first 5 seeds: "
             "400.0 against 200.0)") in text
     assert "Runs at other settings" not in text  # the further seeds are not another setting
+    both = legged.pooled(dict(eval_return=[1.0], design=[{"a": 1.0}], wall_time_s=2.0,
+                              compile_time_s=None),
+                         dict(eval_return=[3.0], design=[{"a": 5.0}], wall_time_s=4.0,
+                              compile_time_s=1.0))
+    assert both == dict(eval_return=[1.0, 3.0], design=[{"a": 1.0}, {"a": 5.0}],
+                        wall_time_s=6.0, compile_time_s=1.0)
     # further seeds whose flags are not --more-seeds' are not pooled
     s2["experiment"]["extra_argv"] = ["--seeds", "2", "--seed", "0"]
     (extra_dir / "summary.json").write_text(json.dumps(s2))
