@@ -88,7 +88,8 @@ def load_more(results: pathlib.Path, c: Cell, out: pathlib.Path, **kw):
         extra = json.loads((out / "summary.json").read_text())["experiment"]["extra_argv"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if len(extra) != 4 or tuple(extra) != more_extra(int(extra[1])):
+    if len(extra) != 4 or not str(extra[1]).isdigit() \
+            or tuple(extra) != more_extra(int(extra[1])):
         return None
     return common.load_cell(results, MODE, c, out=out, extra=tuple(extra), **kw)
 

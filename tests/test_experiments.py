@@ -615,10 +615,11 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     assert both == dict(eval_return=[1.0, 3.0], design=[{"a": 1.0}, {"a": 5.0}],
                         wall_time_s=6.0, compile_time_s=1.0)
     # further seeds whose flags are not --more-seeds' are not pooled
-    s2["experiment"]["extra_argv"] = ["--seeds", "2", "--seed", "0"]
-    (extra_dir / "summary.json").write_text(json.dumps(s2))
-    assert "| hopper | recommended | hybrid | 3 | 400.0 |" in legged.build(tmp_path, [], 0.0,
-                                                                          gaits=False)
+    for flags in (["--seeds", "2", "--seed", "0"], ["--seeds", "two", "--seed", "5"]):
+        s2["experiment"]["extra_argv"] = flags
+        (extra_dir / "summary.json").write_text(json.dumps(s2))
+        assert "| hopper | recommended | hybrid | 3 | 400.0 |" in legged.build(
+            tmp_path, [], 0.0, gaits=False)
     for method in further:
         cell = common.Cell("hopper", "mlp", method)
         extra_dir = legged.more_dir(common.cell_dir(tmp_path, legged.MODE, cell))
