@@ -160,12 +160,9 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         ref_more = further.get((env, "default"))
         if label == "default" or ref_more is None or np.median(ref_more) <= 0:
             continue
-        pairs = legged.pairs_above(more, ref_more)
         lines.append(f"- {env}, {label}, on its further seeds alone (seeds {MORE_BASE_SEED} "
                      f"on, trained after the first 5 had picked it) against the default's: "
-                     f"median {np.median(more):.1f} against {np.median(ref_more):.1f}, "
-                     f"{np.median(more) / np.median(ref_more):.2f}x, above in {pairs} of "
-                     f"{len(more) * len(ref_more)} pairs.")
+                     f"{legged.compare(more, ref_more)}.")
     lines.append("")
     return "\n".join(lines)
 

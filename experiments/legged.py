@@ -64,6 +64,15 @@ def pairs_above(returns, ref_returns) -> int:
     return sum(a > b for a in returns for b in ref_returns)
 
 
+def compare(returns, ref_returns, label: str = "", ref_label: str = "") -> str:
+    """"<label>median A against <ref_label>B, A/Bx, above in P of N pairs": two sets of
+    seeds' medians, their ratio (left out when B <= 0) and :func:`pairs_above`."""
+    a, b = np.median(returns), np.median(ref_returns)
+    ratio = f", {a / b:.2f}x" if b > 0 else ""
+    return (f"{label}median {a:.1f} against {ref_label}{b:.1f}{ratio}, above in "
+            f"{pairs_above(returns, ref_returns)} of {len(returns) * len(ref_returns)} pairs")
+
+
 #: the base seed of a cell's further seeds (``--more-seeds``): its first run's are 0-4
 MORE_BASE_SEED = 5
 #: the methods whose cells take further seeds
@@ -440,11 +449,8 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             r0 = first[Cell(env, "mlp", "recommended")]["eval_return"]
             f0 = first[Cell(env, "mlp", "fixed")]["eval_return"]
             lines.append(f"- {env}, on the further seeds alone (seeds {MORE_BASE_SEED} on, "
-                         f"trained after the first 5): recommended median {np.median(a):.1f} "
-                         f"against fixed {np.median(b):.1f}"
-                         + (f", {np.median(a) / np.median(b):.2f}x" if np.median(b) > 0 else "")
-                         + f", above in {pairs_above(a, b)} of {len(a) * len(b)} pairs (the "
-                         f"first 5 seeds: {np.median(r0):.1f} against {np.median(f0):.1f}).")
+                         f"trained after the first 5): {compare(a, b, 'recommended ', 'fixed ')} "
+                         f"(the first 5 seeds: {np.median(r0):.1f} against {np.median(f0):.1f}).")
         rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
         for m in ("cmaes", "random") + tuple(PPO_SCALE):
             b = loaded.get(Cell(env, "mlp", m))
