@@ -8,6 +8,7 @@ run on the trivial ``fast`` system (seconds to compile), and on MJX's cartpole t
 test_gradients.py).
 """
 
+import dataclasses
 import functools
 
 import chex
@@ -577,3 +578,87 @@ def test_design_skip_nonfinite_skips_only_the_design_and_only_n_times():
             np.testing.assert_array_equal(np.asarray(new["design"]),
                                           np.asarray(params["design"]))
         params = new
+
+
+def _perturbed_pair(name, noise, n):
+    """"perturbed" and "analytic" objectives on one system with a deterministic policy
+    (log std -30) and a critic blind to the design, and ``n`` copies of one start state:
+    the antithetic pairs then differ by their designs alone."""
+    env = orchid_jax.make(name)
+    ds = env.design_space
+    policy = MLPPolicy(env.observation_size, env.action_size, tuple(env.obs_scale),
+                       hidden=(16, 16, 16), init_log_std=-30.0)
+    critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
+                    tuple(ds.lower), tuple(ds.upper), conditioned=False)
+    make_obj = lambda est: Objective(env=env, policy=policy, critic=critic, estimator=est,
+                                     window=3, gamma=0.9, normalize_advantages=False,
+                                     design_noise=noise)
+    pert, ana = make_obj("perturbed"), make_obj("analytic")
+    params, carries, key = _setup(ana)
+    many = jax.tree.map(lambda x: jnp.repeat(x, n, axis=0), carries)
+    return pert, ana, params, carries, many, key
+
+
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_perturbed_design_gradient_is_the_window_return_gradient(x64, name):
+    """"perturbed"'s zeroth-order design gradient, from antithetic designs about 1e-2 of the
+    range apart around one start state, equals the pathwise gradient of the same window return
+    (what "analytic" differentiates) up to the sampling error of eps eps^T over 1024 pairs;
+    its controller and critic gradients are "orchid"'s on the perturbed window."""
+    pert, ana, params, one, many, key = _perturbed_pair(name, 1e-2, 2048)
+    bound = pert.env.design_space.bound
+    g_p, aux = jax.jit(lambda p, c, k: jax.grad(pert.loss, has_aux=True)(p, c, k, bound))(
+        params, many, key)
+    g_a, _ = _design_grad(ana, params, one, key)
+    gp, ga = np.asarray(g_p["design"]), np.asarray(g_a["design"])
+    assert np.linalg.norm(ga) > 1e-8
+    cos = gp @ ga / (np.linalg.norm(gp) * np.linalg.norm(ga))
+    assert cos > 0.97, (gp, ga)
+    assert 0.85 < np.linalg.norm(gp) / np.linalg.norm(ga) < 1.15, (gp, ga)
+    # the run's design is the mean design, not one environment's
+    np.testing.assert_allclose(np.asarray(aux["design"]), np.asarray(bound(params["design"])))
+
+
+def test_perturbed_environments_run_antithetic_designs():
+    """Each pair of environments runs w + d and w - d, d ~ N(0, (sigma * range)^2): the
+    window's returns differ between the two halves of the batch; a frozen design gets no
+    gradient and runs unperturbed, as "orchid" runs it."""
+    pert, _, params, _, many, key = _perturbed_pair("fast", 0.1, 512)
+    space = pert.env.design_space
+    d = np.asarray(pert.design_offsets(key, 512, jnp.float64))
+    np.testing.assert_array_equal(d[:256], -d[256:])
+    width = space.upper - space.lower
+    assert 0.08 < np.std(d[:, 0]) / width[0] < 0.12
+    bound = space.bound
+    _, aux = pert.loss(params, many, key, bound)
+    ret = np.asarray(aux["returns"])[:, 0]
+    # one start state, no action noise: the two halves differ by their designs alone
+    assert np.mean(ret[:256] != ret[256:]) > 0.9
+    frozen = dataclasses.replace(pert, design_trainable=False)
+    g, aux_f = jax.grad(frozen.loss, has_aux=True)(params, many, key, bound)
+    assert float(jnp.abs(g["design"]).max()) == 0.0
+    orchid = dataclasses.replace(frozen, estimator="orchid")
+    _, aux_o = jax.grad(orchid.loss, has_aux=True)(params, many, key, bound)
+    np.testing.assert_array_equal(np.asarray(aux_f["returns"]), np.asarray(aux_o["returns"]))
+    with pytest.raises(ValueError, match="even"):
+        pert.design_offsets(key, 511)
+
+
+def test_perturbed_config_is_checked_and_trains():
+    """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed"; a run
+    with it moves the design with finite metrics, and a frozen design stays put. (Whether
+    the design moves the right way is the gradient test's: on this system the design's
+    effect on one window's return is about 1e-6 of it, below what a run's batch resolves.)"""
+    with pytest.raises(ValueError, match="even"):
+        TrainConfig.for_env("fast", estimator="perturbed", num_envs=63)
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="design_noise"):
+            TrainConfig.for_env("fast", estimator="perturbed", design_noise=bad)
+    for method in ("orchid", "fixed"):
+        cfg = TrainConfig.for_env("fast", "mlp", method=method, estimator="perturbed",
+                                  total_steps=16 * 8 * 20)
+        result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
+        assert np.all(np.asarray(result.metrics["finite"]))
+        hist = np.asarray(result.design_history)[:, 0]
+        moved = np.abs(hist - hist[0]).max()
+        assert (moved > 1e-3) if method == "orchid" else (moved == 0.0), hist

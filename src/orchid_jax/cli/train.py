@@ -90,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the design's update when its gradient is not finite, up to N "
                         "updates in a row (0: off, a non-finite design stops the run; "
                         "default: the system's)")
+    p.add_argument("--design-noise", type=positive_float, default=None, metavar="SIGMA",
+                   help="--estimator perturbed: the standard deviation of each "
+                        "environment's design offset, as a fraction of each parameter's "
+                        "range (default: 0.1)")
     p.add_argument("--design-init", default=None,
                    help="initial design as comma-separated SI values in the order of the "
                         "design space (default: the MJCF's default design)")
@@ -176,7 +180,8 @@ def config_from_args(args):
                         ("snapshot_episodes", "snapshot_episodes"),
                         ("score_through_states", "score_through_states"),
                         ("backward_softening", "backward_softening"),
-                        ("design_skip_nonfinite", "design_skip_nonfinite")):
+                        ("design_skip_nonfinite", "design_skip_nonfinite"),
+                        ("design_noise", "design_noise")):
         val = getattr(args, flag)
         if val is not None:
             overrides[field] = val

@@ -25,12 +25,28 @@ the critic at the window end and on truncation, not on termination) and
   Both windows see the same key, so they are the same trajectory; :meth:`Objective.loss`
   writes it as two rollouts, :meth:`Objective.value_and_grad` computes the same gradients
   from one.
+- ``"perturbed"``: theta and phi get the ``"orchid"`` gradient as under ``"hybrid"``; the
+  design gets a zeroth-order estimate of the gradient of the window return ``R_0`` that
+  ``"analytic"`` differentiates, smoothed by Gaussian noise on the design. Each environment
+  of the window runs its own design ``v_i = bound(w + sigma * width * eps_i)`` (``width``:
+  each parameter's range, ``sigma``: ``design_noise``; the batch's second half runs the
+  negatives of its first half's ``eps``, antithetic pairs), and
+  ``J_v = -(1/K) mean_i stop_grad(R_0,i - V(s_0,i, v)) eps_i . (w - stop_grad(w)) /
+  (sigma * width)``, whose gradient ``-(1/K) mean_i (R_0,i - b_i) eps_i / (sigma * width)``
+  estimates that of ``E_eps[R_0(w + sigma * width * eps)]`` without bias (the baseline
+  ``b_i``, the critic at the mean design ``v``, does not depend on ``eps_i``). As under
+  "analytic", the critic's design input inside ``R_0`` is ``v``: the design follows its
+  window's physics, not the critic's slope in ``v``; the critic is trained on every
+  ``v_i``. Nothing is differentiated through the physics for the design: through stiff
+  contacts the pathwise derivative of single trajectories can be a biased estimate of the
+  expected return's (Suh et al., "Do differentiable simulators give better policy
+  gradients?", ICML 2022), the smoothed zeroth-order one is not, at the price of variance.
 
 With ``score_through_states=False`` the score term ``log N(a_t; mu(s_t), sigma)`` sees the
 states (and the controller's memory) as constants: theta gets the textbook A2C/PPO policy
 gradient, which never passes through the dynamics, and the rollout runs with theta held
-constant. Only "hybrid" (the design then gets exactly "analytic"'s gradient) and "orchid"
-with a frozen design (method "fixed") accept it: under "orchid" the design's only path is
+constant. Only "hybrid" (the design then gets exactly "analytic"'s gradient), "perturbed"
+and "orchid" with a frozen design (method "fixed") accept it: under "orchid" the design's only path is
 the one it cuts, and "analytic" and "complete" differentiate the dynamics for theta by
 definition.
 
@@ -50,7 +66,7 @@ from orchid_jax.envs.base import Env
 from orchid_jax.learn.networks import gaussian_entropy, gaussian_log_prob
 from orchid_jax.learn.rollout import EnvCarry, unroll
 
-ESTIMATORS = ("orchid", "analytic", "complete", "hybrid")
+ESTIMATORS = ("orchid", "analytic", "complete", "hybrid", "perturbed")
 
 sg = jax.lax.stop_gradient
 
@@ -106,10 +122,14 @@ class Objective:
     design_trainable: bool = True
     normalize_advantages: bool = True
     score_through_states: bool = True
+    design_noise: float = 0.1
 
     def __post_init__(self):
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.estimator == "perturbed" and not self.design_noise > 0:
+            raise ValueError(f"estimator 'perturbed' needs design_noise > 0 (a fraction of each "
+                             f"design parameter's range), got {self.design_noise}")
         check_score_states(self.estimator, self.design_trainable, self.score_through_states)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
@@ -163,8 +183,12 @@ class Objective:
                                reverse=True)
         return rets
 
-    def _window(self, actor, w, carries: EnvCarry, key, design_bound):
+    def _window(self, actor, w, carries: EnvCarry, key, design_bound, offsets=None):
         """The rollout of one window over a batch: the part every loss differentiates.
+
+        ``offsets``: None, or one raw design offset per environment (shape (n, size)): the
+        environments then run the designs ``design_bound(w + offset)``, and ``rest["v"]``
+        holds them, one row per environment.
 
         Returns:
           (diff, rest): ``diff`` holds the float records a loss differentiates (per-step
@@ -172,11 +196,15 @@ class Objective:
           observation after the window), ``rest`` the next carries, the design v and the
           records no gradient passes through.
         """
-        v = design_bound(w)
-        sys = self.env.step_system(v)
+        if offsets is None:
+            v = design_bound(w)
+            sys, sys_axis = self.env.step_system(v), None
+        else:
+            v = jax.vmap(design_bound)(w + offsets)
+            sys, sys_axis = jax.vmap(self.env.step_system)(v), 0
         n = jax.tree.leaves(carries)[0].shape[0]
         keys = jax.random.split(key, n)
-        final, rec = jax.vmap(self._rollout, in_axes=(None, None, 0, 0))(
+        final, rec = jax.vmap(self._rollout, in_axes=(None, sys_axis, 0, 0))(
             actor if self.score_through_states else sg(actor), sys, carries, keys)
         # rec leaves: (n_envs, K, ...)
         diff = dict(obs=rec["obs"], mean=rec["mean"], log_std=rec["log_std"],
@@ -200,9 +228,10 @@ class Objective:
         (module docstring); the records carry them on to theta and w.
         """
         critic, v_c = self.critic, sg(rest["v"])
+        v_axis = None if v_c.ndim == 1 else 0  # one design, or one per environment
         value = jax.vmap(jax.vmap(critic.apply, in_axes=(None, 0, None)),
-                         in_axes=(None, 0, None))
-        end_value = jax.vmap(critic.apply, in_axes=(None, 0, None))
+                         in_axes=(None, 0, v_axis))
+        end_value = jax.vmap(critic.apply, in_axes=(None, 0, v_axis))
         if estimator == "analytic":
             phi_b = sg(phi)
             v_final = value(phi_b, diff["final_obs"], v_c)
@@ -252,6 +281,8 @@ class Objective:
         """
         if self.estimator == "hybrid":
             return self._hybrid_loss(params, carries, key, design_bound)
+        if self.estimator == "perturbed":
+            return self._perturbed_loss(params, carries, key, design_bound)
         w = params["design"] if self.design_trainable else sg(params["design"])
         diff, rest = self._window(params["actor"], w, carries, key, design_bound)
         if not self.score_through_states:
@@ -272,6 +303,59 @@ class Objective:
         fixed = dict(actor=sg(params["actor"]), critic=sg(params["critic"]),
                      design=params["design"])
         design_term, _ = design.loss(fixed, carries, key, design_bound)
+        return total + design_term, aux
+
+    def design_offsets(self, key, n: int, dtype=jnp.float32):
+        """The raw design offsets of "perturbed"'s environments: ``sigma * width * eps`` with
+        ``eps`` standard normal for the first ``n / 2`` environments and its negative for
+        the rest (antithetic pairs), shape (n, size), in the design's SI units.
+
+        Args:
+          key: PRNG key.
+          n: environments (even).
+          dtype: the design's dtype.
+        """
+        if n % 2:
+            raise ValueError(f"estimator 'perturbed' pairs each environment's design offset with "
+                             f"its negative: num_envs must be even, got {n}")
+        space = self.env.design_space
+        width = jnp.asarray(space.upper - space.lower, dtype)
+        eps = jax.random.normal(key, (n // 2, space.size), dtype)
+        return self.design_noise * width * jnp.concatenate([eps, -eps])
+
+    def _perturbed_loss(self, params, carries, key, design_bound):
+        """"perturbed" (module docstring): the "orchid" loss for theta and phi on a window
+        whose environments run perturbed designs, plus the design's zeroth-order term; with
+        the design frozen, the "orchid" loss at the design itself."""
+        controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
+        if not self.design_trainable:  # a frozen design runs as it is, unperturbed
+            return controller.loss(params, carries, key, design_bound)
+        w = params["design"]
+        n = jax.tree.leaves(carries)[0].shape[0]
+        k_noise, key = jax.random.split(key)
+        offsets = self.design_offsets(k_noise, n, jnp.asarray(w).dtype)
+        diff, rest = controller._window(params["actor"], sg(w), carries, key, design_bound,
+                                        offsets)
+        if not self.score_through_states:
+            diff = controller._constant_state_scores(params["actor"], diff, rest)
+        total, aux = controller._terms("orchid", diff, rest, params["critic"])
+        v = design_bound(sg(w))
+        aux = dict(aux, design=v)
+        # R_0 as "analytic" has it: the critic's design input is the mean design, so the
+        # design follows the physics of its window, not the critic's slope in v
+        phi = sg(params["critic"])
+        value = jax.vmap(jax.vmap(self.critic.apply, in_axes=(None, 0, None)),
+                         in_axes=(None, 0, None))
+        end_value = jax.vmap(self.critic.apply, in_axes=(None, 0, None))
+        returns = jax.vmap(self._returns)(
+            sg(diff["reward"]), rest["terminated"], rest["truncated"],
+            value(phi, sg(diff["final_obs"]), v), end_value(phi, sg(diff["end_obs"]), v))
+        adv = sg(returns[:, 0] - end_value(phi, sg(carries.state.obs), v))
+        space = self.env.design_space
+        scale = (self.design_noise * jnp.asarray(space.upper - space.lower, offsets.dtype)) ** 2
+        # d/dw of offset . (w - sg(w)) / scale is eps / (sigma * width), eps = offset / (sigma * width)
+        probe = jnp.sum(offsets * (w - sg(w)) / scale, axis=-1)
+        design_term = -jnp.mean(adv * probe) / self.window
         return total + design_term, aux
 
     def value_and_grad(self, params, carries: EnvCarry, key, design_bound):

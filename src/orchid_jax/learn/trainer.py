@@ -48,8 +48,8 @@ class TrainConfig:
         :class:`orchid_jax.Env` subclass.
       controller: "mlp" or "pid".
       method: "orchid" (design trained) or "fixed" (design frozen at its initial value).
-      estimator: design-gradient estimator, "orchid", "analytic", "complete" or "hybrid"
-        (see :mod:`orchid_jax.learn.objective`).
+      estimator: design-gradient estimator, "orchid", "analytic", "complete", "hybrid" or
+        "perturbed" (see :mod:`orchid_jax.learn.objective`).
       num_envs: parallel environments per seed.
       window: K, steps per gradient window (and per update).
       total_steps: environment steps per seed (rounded down to whole updates).
@@ -84,6 +84,9 @@ class TrainConfig:
         contacts one window's design gradient can overflow float32 while the rollout, the
         loss and the controller's gradient stay finite; a skipped update is a row of
         metrics.csv whose ``grad_norm_design`` is empty.
+      design_noise: "perturbed" only: the standard deviation of each environment's design
+        offset, as a fraction of each parameter's range (dimensionless; antithetic pairs,
+        so ``num_envs`` must be even).
       backward_softening: contacts this many times softer (contact time constant) in the
         backward pass only; 1: exact gradients (legged systems,
         :meth:`orchid_jax.envs.legged.Legged.with_backward_softening`).
@@ -122,6 +125,7 @@ class TrainConfig:
     normalize_advantages: bool = True
     score_through_states: bool = True
     design_skip_nonfinite: int = 0
+    design_noise: float = 0.1
     backward_softening: float = 1.0
     eval_episodes: int = 16
     snapshots: int = 0
@@ -148,6 +152,13 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
+        if self.estimator == "perturbed":
+            if not 0 < self.design_noise <= 1:
+                raise ValueError(f"design_noise must be in (0, 1] (a fraction of each design "
+                                 f"parameter's range), got {self.design_noise}")
+            if self.num_envs % 2:
+                raise ValueError(f"estimator 'perturbed' runs antithetic pairs of designs: "
+                                 f"num_envs must be even, got {self.num_envs}")
         if self.design_skip_nonfinite < 0:
             raise ValueError(f"design_skip_nonfinite must be >= 0 (0: off), "
                              f"got {self.design_skip_nonfinite}")
@@ -376,7 +387,8 @@ def make_objective(cfg: TrainConfig) -> Objective:
                      entropy_coef=cfg.entropy_coef, value_coef=cfg.value_coef,
                      design_trainable=cfg.method != "fixed",
                      normalize_advantages=cfg.normalize_advantages,
-                     score_through_states=cfg.score_through_states)
+                     score_through_states=cfg.score_through_states,
+                     design_noise=cfg.design_noise)
 
 
 class Trainer:

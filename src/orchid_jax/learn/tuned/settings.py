@@ -32,6 +32,7 @@ class Settings:
     normalize_advantages: Optional[bool] = None
     score_through_states: Optional[bool] = None
     design_skip_nonfinite: Optional[int] = None
+    design_noise: Optional[float] = None
     backward_softening: Optional[float] = None
     eval_episodes: Optional[int] = None
     snapshots: Optional[int] = None
