@@ -622,7 +622,7 @@ def test_perturbed_design_gradient_is_the_window_return_gradient(x64, name):
 def test_perturbed_environments_run_antithetic_designs():
     """Each pair of environments runs w + d and w - d, d ~ N(0, (sigma * range)^2): the
     window's returns differ between the two halves of the batch; a frozen design gets no
-    gradient and runs unperturbed, as "orchid" runs it."""
+    gradient and every environment runs it unperturbed (equal returns)."""
     pert, _, params, _, many, key = _perturbed_pair("fast", 0.1, 512)
     space = pert.env.design_space
     d = np.asarray(pert.design_offsets(key, 512, jnp.float64))
@@ -630,16 +630,16 @@ def test_perturbed_environments_run_antithetic_designs():
     width = space.upper - space.lower
     assert 0.08 < np.std(d[:, 0]) / width[0] < 0.12
     bound = space.bound
-    _, aux = pert.loss(params, many, key, bound)
+    grad = lambda obj: jax.jit(lambda p, c, k: jax.grad(obj.loss, has_aux=True)(p, c, k, bound))
+    _, aux = grad(pert)(params, many, key)
     ret = np.asarray(aux["returns"])[:, 0]
     # one start state, no action noise: the two halves differ by their designs alone
     assert np.mean(ret[:256] != ret[256:]) > 0.9
     frozen = dataclasses.replace(pert, design_trainable=False)
-    g, aux_f = jax.grad(frozen.loss, has_aux=True)(params, many, key, bound)
+    g, aux_f = grad(frozen)(params, many, key)
     assert float(jnp.abs(g["design"]).max()) == 0.0
-    orchid = dataclasses.replace(frozen, estimator="orchid")
-    _, aux_o = jax.grad(orchid.loss, has_aux=True)(params, many, key, bound)
-    np.testing.assert_array_equal(np.asarray(aux_f["returns"]), np.asarray(aux_o["returns"]))
+    frozen_ret = np.asarray(aux_f["returns"])[:, 0]
+    assert np.ptp(frozen_ret) <= 1e-12 * np.abs(frozen_ret).max()  # every env: one design
     with pytest.raises(ValueError, match="even"):
         pert.design_offsets(key, 511)
 

@@ -493,6 +493,11 @@ def validate(estimators, windows):
     for e in estimators:
         if e not in ESTIMATORS:
             raise ValueError(f"unknown estimator {e!r}; choose from {', '.join(ESTIMATORS)}")
+        if e == "perturbed":
+            raise ValueError("'perturbed' estimates the design gradient from a batch of "
+                             "environments with antithetic design noise, not per episode as "
+                             "this check measures; choose from "
+                             f"{', '.join(x for x in ESTIMATORS if x != 'perturbed')}")
     windows = tuple(windows)
     if not windows:
         raise ValueError("give at least one window length K")

@@ -99,7 +99,7 @@ class Objective:
       env: the environment.
       policy: an ``MLPPolicy`` or ``PIDPolicy``.
       critic: a ``Critic``.
-      estimator: "orchid", "analytic", "complete" or "hybrid".
+      estimator: "orchid", "analytic", "complete", "hybrid" or "perturbed".
       window: K, steps per window (gradient horizon).
       gamma: discount.
       entropy_coef: beta, weight of the entropy bonus.
