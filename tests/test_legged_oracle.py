@@ -523,11 +523,73 @@ def test_bounds_follow_their_reasons(name):
         assert max(_holding_ratio(compile_(space.default), j) for j in joints) < 0.105
 
 
+BALL = """
+<mujoco>
+  <option timestep="0.01" integrator="Euler" iterations="2"/>
+  <worldbody>
+    <geom type="plane" size="2 2 0.1" friction="0.7" solref="0.02 1"/>
+    <body pos="0 0 0.1">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="z" type="slide" axis="0 0 1"/>
+      <geom type="sphere" size="0.1" mass="1" solref="0.02 1"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_soft_backward_differentiates_the_softer_model_at_the_exact_state():
+    """``soft_backward`` on the lean constraint step, a ball sliding on the floor (seconds to
+    compile): the value is MuJoCo C's step of the exact model, the derivative w.r.t. the
+    initial velocity that of MuJoCo C's step on the model with 4x the contact time constant
+    (central differences), not the exact model's. The hopper's design gradient through it is
+    the ``-m slow`` test below."""
+    from mujoco import mjx
+
+    from orchid_jax.envs.legged import soft_backward
+    from orchid_jax.physics import constraint_step
+
+    factor = 4.0
+    m = mujoco.MjModel.from_xml_string(BALL)
+    q0, u0 = np.array([0.0, -0.004]), np.array([0.8, -0.3])  # pressed into the floor, sliding
+    w = np.array([0.3, -1.1, 0.7, 2.0])
+    plan = constraint_step.Plan.of(m)
+    sys = mjx.put_model(m)
+    data = mjx.make_data(sys).replace(qpos=jnp.asarray(q0))
+    step = lambda s, d, a: constraint_step.step(plan, s, d)
+    ours = soft_backward(step, factor)
+
+    def f(qvel):
+        out = ours(sys, data.replace(qvel=qvel), jnp.zeros(0))
+        return jnp.dot(jnp.concatenate([out.qpos, out.qvel]), w)
+
+    def theirs(qvel, c):
+        mm = mujoco.MjModel.from_xml_string(BALL)
+        mm.geom_solref[:, 0] *= c
+        dd = mujoco.MjData(mm)
+        dd.qpos[:], dd.qvel[:] = q0, qvel
+        mujoco.mj_step(mm, dd)
+        assert dd.ncon > 0
+        return float(np.dot(np.concatenate([dd.qpos, dd.qvel]), w))
+
+    value, grad = jax.jit(jax.value_and_grad(f))(jnp.asarray(u0))
+    np.testing.assert_allclose(float(value), theirs(u0, 1.0), rtol=1e-10)
+    eps = 1e-6
+    fd = {c: np.array([(theirs(u0 + e, c) - theirs(u0 - e, c)) / (2 * eps)
+                       for e in np.eye(2) * eps]) for c in (1.0, factor)}
+    np.testing.assert_allclose(np.asarray(grad), fd[factor], rtol=1e-6,
+                               atol=1e-8 * np.abs(fd[factor]).max())
+    # the softer model's derivative is not the exact one's, so the test tells them apart
+    assert np.linalg.norm(fd[factor] - fd[1.0]) > 0.05 * np.linalg.norm(fd[1.0])
+
+
+@pytest.mark.slow
 def test_backward_softening_differentiates_the_softer_model_at_the_exact_state():
     """``soft_backward`` (how ``Legged`` softens contacts in the backward pass only): one
     physics step of the hopper from a state with the foot on the floor gives MuJoCo C's value
     of the exact model, and its design gradient equals central differences of MuJoCo C on the
-    model whose geoms have 4x the contact time constant, not those of the exact model."""
+    model whose geoms have 4x the contact time constant, not those of the exact model (about
+    a minute of compiling: the default suite has the ball's test above)."""
     from orchid_jax.envs.base import Env
     from orchid_jax.envs.legged import soft_backward
 

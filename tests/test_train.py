@@ -645,20 +645,22 @@ def test_perturbed_environments_run_antithetic_designs():
 
 
 def test_perturbed_config_is_checked_and_trains():
-    """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed"; a run
-    with it moves the design with finite metrics, and a frozen design stays put. (Whether
-    the design moves the right way is the gradient test's: on this system the design's
-    effect on one window's return is about 1e-6 of it, below what a run's batch resolves.)"""
+    """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed" and hands
+    its noise to the objective; a short run with it moves the design with finite metrics.
+    (Whether the design moves the right way is the gradient test's: on this system the
+    design's effect on one window's return is about 1e-6 of it, below what a run's batch
+    resolves. A frozen design runs unperturbed: the antithetic test.)"""
+    from orchid_jax.train import make_objective
+
     with pytest.raises(ValueError, match="even"):
         TrainConfig.for_env("fast", estimator="perturbed", num_envs=63)
     for bad in (0.0, 1.5):
         with pytest.raises(ValueError, match="design_noise"):
             TrainConfig.for_env("fast", estimator="perturbed", design_noise=bad)
-    for method in ("orchid", "fixed"):
-        cfg = TrainConfig.for_env("fast", "mlp", method=method, estimator="perturbed",
-                                  total_steps=16 * 8 * 20)
-        result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
-        assert np.all(np.asarray(result.metrics["finite"]))
-        hist = np.asarray(result.design_history)[:, 0]
-        moved = np.abs(hist - hist[0]).max()
-        assert (moved > 1e-3) if method == "orchid" else (moved == 0.0), hist
+    cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
+                              total_steps=16 * 8 * 10, eval_episodes=2)
+    assert make_objective(cfg).design_noise == 0.2
+    result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
+    assert np.all(np.asarray(result.metrics["finite"]))
+    hist = np.asarray(result.design_history)[:, 0]
+    assert np.abs(hist - hist[0]).max() > 1e-3, hist
