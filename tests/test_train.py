@@ -645,8 +645,8 @@ def test_perturbed_environments_run_antithetic_designs():
 
 
 def test_perturbed_config_is_checked_and_trains():
-    """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed" and hands
-    its noise to the objective; a short run with it moves the design with finite metrics.
+    """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed", a noise for
+    any other estimator, and hands the noise to the objective; a short run with it moves the design with finite metrics.
     (Whether the design moves the right way is the gradient test's: on this system the
     design's effect on one window's return is about 1e-6 of it, below what a run's batch
     resolves. A frozen design runs unperturbed: the antithetic test.)"""
@@ -657,6 +657,8 @@ def test_perturbed_config_is_checked_and_trains():
     for bad in (0.0, 1.5):
         with pytest.raises(ValueError, match="design_noise"):
             TrainConfig.for_env("fast", estimator="perturbed", design_noise=bad)
+    with pytest.raises(ValueError, match="applies to estimator 'perturbed'"):
+        TrainConfig.for_env("fast", estimator="hybrid", design_noise=0.2)
     cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
                               total_steps=16 * 8 * 10, eval_episodes=2)
     assert make_objective(cfg).design_noise == 0.2

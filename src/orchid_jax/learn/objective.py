@@ -46,9 +46,9 @@ With ``score_through_states=False`` the score term ``log N(a_t; mu(s_t), sigma)`
 states (and the controller's memory) as constants: theta gets the textbook A2C/PPO policy
 gradient, which never passes through the dynamics, and the rollout runs with theta held
 constant. Only "hybrid" (the design then gets exactly "analytic"'s gradient), "perturbed"
-and "orchid" with a frozen design (method "fixed") accept it: under "orchid" the design's only path is
-the one it cuts, and "analytic" and "complete" differentiate the dynamics for theta by
-definition.
+and "orchid" with a frozen design (method "fixed") accept it: under "orchid" the design's
+only path is the one it cuts, and "analytic" and "complete" differentiate the dynamics for
+theta by definition.
 
 All three add the entropy bonus ``-beta H`` and the critic loss (eq. 10 with the n-step
 target) ``c_v mean (stop_grad(R_t) - V_phi(stop_grad(s_t), stop_grad(v)))^2``, whose
@@ -353,7 +353,8 @@ class Objective:
         adv = sg(returns[:, 0] - end_value(phi, sg(carries.state.obs), v))
         space = self.env.design_space
         scale = (self.design_noise * jnp.asarray(space.upper - space.lower, offsets.dtype)) ** 2
-        # d/dw of offset . (w - sg(w)) / scale is eps / (sigma * width), eps = offset / (sigma * width)
+        # with eps = offset / (sigma * width), d/dw of offset . (w - sg(w)) / scale is
+        # eps / (sigma * width)
         probe = jnp.sum(offsets * (w - sg(w)) / scale, axis=-1)
         design_term = -jnp.mean(adv * probe) / self.window
         return total + design_term, aux

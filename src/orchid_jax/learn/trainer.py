@@ -37,6 +37,8 @@ RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
 LR_SCHEDULES = ("constant", "linear", "design_linear")
 DESIGN_UNITS = ("si", "range")
+#: "perturbed"'s default design noise, a fraction of each parameter's range
+DESIGN_NOISE = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,7 +127,7 @@ class TrainConfig:
     normalize_advantages: bool = True
     score_through_states: bool = True
     design_skip_nonfinite: int = 0
-    design_noise: float = 0.1
+    design_noise: float = DESIGN_NOISE
     backward_softening: float = 1.0
     eval_episodes: int = 16
     snapshots: int = 0
@@ -152,6 +154,9 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
+        if self.estimator != "perturbed" and self.design_noise != DESIGN_NOISE:
+            raise ValueError(f"design_noise applies to estimator 'perturbed', not "
+                             f"{self.estimator!r} (leave it at {DESIGN_NOISE})")
         if self.estimator == "perturbed":
             if not 0 < self.design_noise <= 1:
                 raise ValueError(f"design_noise must be in (0, 1] (a fraction of each design "
