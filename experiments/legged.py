@@ -375,7 +375,9 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
               if run.name not in shown and s.get("status") == "ok" and cfg is not None]
     if others:
         lines += ["", "Runs at other settings (levers and earlier defaults): the settings "
-                  "column gives how each differs from its system's defaults today.", "",
+                  "column gives how each differs from its system's defaults today; healthy "
+                  "steps and forward speed are left out (–) where the run's checkpoint is "
+                  "not kept.", "",
                   "| system | run | estimator | seeds | median | min | max | healthy steps | "
                   "forward m/s | env steps | wall s (compile s) | median final design | "
                   "settings |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
