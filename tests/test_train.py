@@ -646,7 +646,8 @@ def test_perturbed_environments_run_antithetic_designs():
 
 def test_perturbed_config_is_checked_and_trains():
     """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed", a noise for
-    any other estimator, and hands the noise to the objective; a short run with it moves the design with finite metrics.
+    any other estimator, and hands the noise to the objective; a short run with it moves the
+    design with finite metrics.
     (Whether the design moves the right way is the gradient test's: on this system the
     design's effect on one window's return is about 1e-6 of it, below what a run's batch
     resolves. A frozen design runs unperturbed: the antithetic test.)"""
