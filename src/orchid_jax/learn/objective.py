@@ -221,28 +221,38 @@ class Objective:
         mean, log_std = jax.vmap(jax.vmap(apply))(sg(diff["obs"]), sg(rest["pcarry"]))
         return dict(diff, mean=mean, log_std=log_std)
 
+    def _critic_maps(self, v):
+        """(V over a window's (envs, K) observations, V over (envs,) observations) for the
+        design ``v``: one design (shape (size,)) or one per environment (shape (n, size))."""
+        v_axis = None if v.ndim == 1 else 0
+        value = jax.vmap(jax.vmap(self.critic.apply, in_axes=(None, 0, None)),
+                         in_axes=(None, 0, v_axis))
+        return value, jax.vmap(self.critic.apply, in_axes=(None, 0, v_axis))
+
+    def _constant_returns(self, diff, rest, phi, v):
+        """The window's n-step returns with rewards and the critic's bootstraps at design
+        ``v`` held constant (no gradient passes through them)."""
+        value, end_value = self._critic_maps(v)
+        v_final = sg(value(phi, sg(diff["final_obs"]), v))
+        v_end = sg(end_value(phi, sg(diff["end_obs"]), v))
+        return jax.vmap(self._returns)(sg(diff["reward"]), rest["terminated"],
+                                       rest["truncated"], v_final, v_end)
+
     def _terms(self, estimator, diff, rest, phi):
         """The loss of one estimator from a window's records (``_window``'s outputs).
 
         Gradients reach the records and ``phi`` exactly as the estimator's semantics say
         (module docstring); the records carry them on to theta and w.
         """
-        critic, v_c = self.critic, sg(rest["v"])
-        v_axis = None if v_c.ndim == 1 else 0  # one design, or one per environment
-        value = jax.vmap(jax.vmap(critic.apply, in_axes=(None, 0, None)),
-                         in_axes=(None, 0, v_axis))
-        end_value = jax.vmap(critic.apply, in_axes=(None, 0, v_axis))
+        v_c = sg(rest["v"])
+        value, end_value = self._critic_maps(v_c)
         if estimator == "analytic":
             phi_b = sg(phi)
-            v_final = value(phi_b, diff["final_obs"], v_c)
-            v_end = end_value(phi_b, diff["end_obs"], v_c)
-            rewards = diff["reward"]
+            returns = jax.vmap(self._returns)(
+                diff["reward"], rest["terminated"], rest["truncated"],
+                value(phi_b, diff["final_obs"], v_c), end_value(phi_b, diff["end_obs"], v_c))
         else:
-            v_final = sg(value(phi, sg(diff["final_obs"]), v_c))
-            v_end = sg(end_value(phi, sg(diff["end_obs"]), v_c))
-            rewards = sg(diff["reward"])
-        returns = jax.vmap(self._returns)(rewards, rest["terminated"], rest["truncated"],
-                                          v_final, v_end)
+            returns = self._constant_returns(diff, rest, phi, v_c)
         values = value(phi, sg(diff["obs"]), v_c)
         target = sg(returns)
         critic_loss = jnp.mean((target - values) ** 2)
@@ -344,13 +354,9 @@ class Objective:
         # R_0 as "analytic" has it: the critic's design input is the mean design, so the
         # design follows the physics of its window, not the critic's slope in v
         phi = sg(params["critic"])
-        value = jax.vmap(jax.vmap(self.critic.apply, in_axes=(None, 0, None)),
-                         in_axes=(None, 0, None))
-        end_value = jax.vmap(self.critic.apply, in_axes=(None, 0, None))
-        returns = jax.vmap(self._returns)(
-            sg(diff["reward"]), rest["terminated"], rest["truncated"],
-            value(phi, sg(diff["final_obs"]), v), end_value(phi, sg(diff["end_obs"]), v))
-        adv = sg(returns[:, 0] - end_value(phi, sg(carries.state.obs), v))
+        returns = self._constant_returns(diff, rest, phi, v)
+        baseline = self._critic_maps(v)[1](phi, sg(carries.state.obs), v)
+        adv = sg(returns[:, 0] - baseline)
         space = self.env.design_space
         scale = (self.design_noise * jnp.asarray(space.upper - space.lower, offsets.dtype)) ** 2
         # with eps = offset / (sigma * width), d/dw of offset . (w - sg(w)) / scale is
