@@ -7,39 +7,28 @@ One ``Trainer.update`` (window, gradients, optax step) of the system's defaults 
 ``fixed`` (the design frozen: no design gradient), ``hybrid`` (the design's gradient is
 "analytic"'s, one pass back through the physics) and ``perturbed`` (the design's is a
 zeroth-order estimate from antithetic design noise: no pass back through the physics).
-Run time: best of ``--runs`` calls after a first one. The variants are compiled in the
-order given; each gets a fresh function, so no trace is reused.
+Run time: best of ``--runs`` calls after a first one, each from the same initial state. The
+variants are compiled in the order given; each gets a fresh function, so no trace is reused.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 
+from bench_contact import measure
 from orchid_jax.train import TrainConfig, Trainer
 
 VARIANTS = {"fixed": dict(method="fixed"), "hybrid": dict(estimator="hybrid"),
             "perturbed": dict(estimator="perturbed")}
 
 
-def measure(env: str, variant: str, runs: int) -> dict:
-    """Trace, XLA and best run time (s) of one update of ``env``'s defaults as ``variant``."""
+def measure_variant(env: str, variant: str, runs: int) -> dict:
+    """Trace, XLA (s) and best run time (ms) of one update of ``env``'s defaults as
+    ``variant`` (:func:`bench_contact.measure`)."""
     tr = Trainer(TrainConfig.for_env(env, "mlp", **VARIANTS[variant]))
-    ts = tr.init(jax.random.PRNGKey(0))
-    t0 = time.perf_counter()
-    lowered = jax.jit(lambda s: tr.update(s)).lower(ts)
-    t1 = time.perf_counter()
-    compiled = lowered.compile()
-    t2 = time.perf_counter()
-    ts, _ = jax.block_until_ready(compiled(ts))
-    best = float("inf")
-    for _ in range(runs):
-        t3 = time.perf_counter()
-        ts, _ = jax.block_until_ready(compiled(ts))
-        best = min(best, time.perf_counter() - t3)
-    return dict(trace_s=t1 - t0, xla_s=t2 - t1, run_s=best)
+    return measure(lambda s: tr.update(s), (tr.init(jax.random.PRNGKey(0)),), runs)
 
 
 def main(argv=None):
@@ -52,12 +41,13 @@ def main(argv=None):
     bad = [v for v in args.variants if v not in VARIANTS]
     if bad:
         p.error(f"unknown variant {bad[0]!r}; choose from {', '.join(VARIANTS)}")
-    rows = {v: measure(args.env, v, args.runs) for v in (args.variants or list(VARIANTS))}
+    rows = {v: measure_variant(args.env, v, args.runs)
+            for v in (args.variants or list(VARIANTS))}
     ref = rows.get("fixed")
     for v, r in rows.items():
-        rel = f"  run {r['run_s'] / ref['run_s']:.2f}x fixed's" if ref else ""
+        rel = f"  run {r['run_ms'] / ref['run_ms']:.2f}x fixed's" if ref else ""
         print(f"{args.env} {v:10s} trace {r['trace_s']:6.1f} s  XLA {r['xla_s']:6.1f} s  "
-              f"run {r['run_s'] * 1e3:7.1f} ms{rel}", flush=True)
+              f"run {r['run_ms']:7.1f} ms{rel}", flush=True)
 
 
 if __name__ == "__main__":
