@@ -208,6 +208,68 @@ def _body(run: pathlib.Path) -> dict:
     return dict(episodes=BODY_EPISODES, own_design=own, default_design=at_default)
 
 
+#: the nearby bodies of :func:`neighbours`: each parameter this fraction of its range away
+NEIGHBOUR_STEP = 0.1
+NEIGHBOUR_EPISODES = 32
+#: the systems whose fixed-design controllers are tried on nearby bodies (the hopper, whose
+#: co-design does not beat its fixed design; each half-cheetah episode is 1000 steps)
+NEIGHBOUR_SYSTEMS = ("hopper",)
+
+
+def neighbours(run: pathlib.Path) -> dict:
+    """Which way does a whole episode's return slope for a controller trained at one design?
+    Each seed's final deterministic policy on its own design and on the designs one step
+    (``NEIGHBOUR_STEP`` of the range) below and above it in each parameter alone, then on the
+    corner of the design box they point to (each parameter at the bound on the side where the
+    seeds' median of the paired difference, above minus below, says the return is higher),
+    ``NEIGHBOUR_EPISODES`` episodes, the same initial states everywhere. Cached in
+    ``run/neighbours.json``."""
+    return cached_by_checkpoint(run, "neighbours.json", _neighbours)
+
+
+def pointed_corner(returns: dict, names, lower, upper) -> np.ndarray:
+    """The corner of the design box that per-seed returns below and above each parameter
+    (``returns[name + "-"]``, ``returns[name + "+"]``, lists over the same seeds) point to:
+    each parameter at its upper bound where the seeds' median of the paired difference
+    (above minus below) is positive, else at its lower bound. Paired by seed, because the
+    seeds' own levels differ more than the designs do."""
+    higher = [np.median(np.subtract(returns[n + "+"], returns[n + "-"])) > 0 for n in names]
+    return np.where(higher, upper, lower).astype(float)
+
+
+def _neighbours(run: pathlib.Path) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from orchid_jax.runs.checkpoint import load_run
+    from orchid_jax.train import Trainer
+
+    cfg, _, raw = load_run(run, 0)
+    trainer = Trainer(cfg)
+    space = trainer.space
+    seeds = [load_run(run, seed)[1] for seed in range(int(raw.get("seeds", 1)))]
+    evaluate = jax.jit(lambda p, k: jnp.mean(trainer.evaluate(p, k, NEIGHBOUR_EPISODES)))
+    key = jax.random.PRNGKey(2)
+
+    def returns(params, v):
+        w = space.unbound(jnp.asarray(v, jnp.float32))
+        return float(evaluate(dict(params, design=w), key))
+
+    width = np.asarray(space.upper) - np.asarray(space.lower)
+    out = {"own": [returns(p, space.bound(p["design"])) for p in seeds]}
+    for i, name in enumerate(space.names):
+        for sign, tag in ((-1, "-"), (1, "+")):
+            out[name + tag] = []
+            for p in seeds:
+                v = np.asarray(space.bound(p["design"]), np.float64)
+                v[i] += sign * NEIGHBOUR_STEP * width[i]
+                out[name + tag].append(returns(p, v))
+    corner = pointed_corner(out, space.names, space.lower, space.upper)
+    out["corner"] = [returns(p, corner) for p in seeds]
+    return dict(episodes=NEIGHBOUR_EPISODES, step=NEIGHBOUR_STEP, names=list(space.names),
+                corner_design=corner.tolist(), returns=out)
+
+
 def run_ppo(results: pathlib.Path, env: str, method: str = "ppo") -> dict:
     """Brax's ``ppo.train`` on ``orchid_jax.brax.BraxEnv(env)`` at the default design with
     ``benchmarks/bench_brax.py``'s settings, one call per seed, at ``PPO_SCALE[method]`` times
@@ -407,6 +469,13 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             return None
         return body_check(run)
 
+    def body_neighbours(env):
+        c = Cell(env, "mlp", "fixed")
+        run = common.cell_dir(results, MODE, c)
+        if loaded.get(c) is None or not gaits or not (run / "checkpoint.msgpack").exists():
+            return None
+        return neighbours(run)
+
     bodies = [(env, body(env, "fixed"), body(env, "recommended")) for env in SYSTEMS]
     bodies = [b for b in bodies if b[1] is not None and b[2] is not None]
     if bodies:
@@ -426,6 +495,32 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             lines.append(f"| {env} | {ref:.1f} | {np.median(own):.1f} | {np.median(dflt):.1f} | "
                          f"{ratio} | {sum(x > y for x, y in zip(own, dflt))} of {len(own)} | "
                          f"{pairs} |")
+    near = [(env, body_neighbours(env)) for env in NEIGHBOUR_SYSTEMS]
+    near = [(env, n) for env, n in near if n is not None]
+    if near:
+        lines += ["", "Which way does a whole episode's return slope for the fixed cell's "
+                  "controllers? Each seed's final policy (the cell's first run) on its own "
+                  f"design and on the designs {NEIGHBOUR_STEP:g} of the range below (-) and "
+                  "above (+) it in one parameter, then on the corner of the design box they "
+                  "point to (per parameter, the side where the seeds' median of the paired "
+                  f"difference + minus - is higher); {NEIGHBOUR_EPISODES} deterministic "
+                  "episodes each, the "
+                  "same initial states everywhere. Median over seeds, the median over seeds of "
+                  "the change from the controller's own design (paired by seed), and in how "
+                  "many seeds the design beats its own.", "",
+                  "| system | design | median | median change from own | seeds above own "
+                  "| per seed |", "|---|---|---|---|---|---|"]
+        for env, n in near:
+            r = n["returns"]
+            corner = ", ".join(f"{a}={b:.3g}" for a, b in zip(n["names"], n["corner_design"]))
+            for label, vals in r.items():
+                shown = f"corner ({corner})" if label == "corner" else label
+                above = change = "–"
+                if label != "own":
+                    above = f"{sum(x > y for x, y in zip(vals, r['own']))} of {len(vals)}"
+                    change = f"{np.median(np.subtract(vals, r['own'])):+.1f}"
+                lines.append(f"| {env} | {shown} | {np.median(vals):.1f} | {change} | {above} | "
+                             f"{', '.join(f'{x:.1f}' for x in vals)} |")
     lines.append("")
     for env in SYSTEMS:
         fixed, rec = medians.get((env, "fixed")), medians.get((env, "recommended"))

@@ -78,7 +78,6 @@ def survival(controller: str, actor, designs, impulses, episodes: int, seed: int
     import jax
     import jax.numpy as jnp
 
-    from orchid_jax.learn.objective import EnvCarry
     from orchid_jax.train import TrainConfig, Trainer
 
     trainer = Trainer(TrainConfig.for_env(ENV, controller, method="fixed"))
@@ -106,7 +105,7 @@ def survival(controller: str, actor, designs, impulses, episodes: int, seed: int
             nxt = env.step(sys_, state, jnp.tanh(mean))
             ret = ret + jnp.where(alive, nxt.reward, 0.0)
             alive = jnp.logical_and(alive, jnp.logical_not(nxt.terminated))
-            return (EnvCarry(nxt, pc, carry.episode_return), ret, alive), None
+            return (carry.replace(state=nxt, policy_carry=pc), ret, alive), None
 
         init = (c0, jnp.zeros((), c0.state.obs.dtype), jnp.ones((), bool))
         (_, ret, alive), _ = jax.lax.scan(step, init, jnp.arange(T))

@@ -553,6 +553,15 @@ def test_landscape_designs_and_report(tmp_path):
     assert rows["default"][3:5] == ["3", "200.0"]
 
 
+def test_pointed_corner_pairs_the_returns_by_seed():
+    """Above beats below in two of three seeds by a little; one seed's big level makes the
+    unpaired medians say the opposite: the corner follows the pairs."""
+    returns = {"a-": [100.0, 10.0, 500.0], "a+": [101.0, 11.0, 5.0],
+               "b-": [3.0, 4.0, 5.0], "b+": [2.0, 3.0, 9.0]}
+    np.testing.assert_array_equal(legged.pointed_corner(returns, ("a", "b"), [0.0, 1.0],
+                                                        [2.0, 3.0]), [2.0, 1.0])
+
+
 def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     """results/legged.md from two cached cells: the medians, and their ratio."""
     for method, returns in (("fixed", [100.0, 200.0, 300.0]), ("recommended", [300.0, 400.0, 500.0])):
@@ -663,7 +672,19 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
                                                        speed=[[1.0]])))
         (run / "body.json").write_text(json.dumps(dict(checkpoint_sha256=stamp, own_design=own,
                                                        default_design=dflt)))
+    near = {"own": [10.0, 30.0, 20.0], "thigh_length-": [12.0, 29.0, 25.0],
+            "corner": [40.0, 10.0, 50.0]}
+    fixed_run = common.cell_dir(tmp_path, legged.MODE, common.Cell("hopper", "mlp", "fixed"))
+    (fixed_run / "neighbours.json").write_text(json.dumps(dict(
+        checkpoint_sha256=hashlib.sha256(b"fixed").hexdigest(), episodes=32, step=0.1,
+        names=["thigh_length", "leg_length", "foot_length"], corner_design=[0.62, 0.7, 0.12],
+        returns=near)))
     text = legged.build(tmp_path, [], 0.0, gaits=True)
+    # the fixed cell's controllers on nearby bodies: changes paired by seed
+    assert "| hopper | own | 20.0 | – | – | 10.0, 30.0, 20.0 |" in text
+    assert "| hopper | thigh_length- | 25.0 | +2.0 | 2 of 3 | 12.0, 29.0, 25.0 |" in text
+    assert ("| hopper | corner (thigh_length=0.62, leg_length=0.7, foot_length=0.12) | 40.0 | "
+            "+30.0 | 2 of 3 |") in text
     assert ("| hopper | 20.0 | 50.0 | 41.0 | 2.50x | 2 of 3 | 50.0 / 45.0, 40.0 / 41.0, "
             "60.0 / 30.0 |") in text
     assert "- half_cheetah-mlp-recommended-lever: stopped (nonfinite): update 9" in text

@@ -355,6 +355,7 @@ def test_cartpole_check_is_deterministic():
     (["--env", "mountain_car", "--controller", "pid"], "mountain_car has no PID"),
     (["--env", "cartpole", "--estimators", "orchid,bogus"], "unknown estimator"),
     (["--env", "cartpole", "--estimators", "perturbed"], "not per episode"),
+    (["--env", "cartpole", "--estimators", "episodic"], "not per episode"),
     (["--env", "cartpole", "--windows", "0"], "K must be"),
     (["--env", "cartpole", "--windows", "4,x"], "comma-separated integers"),
     (["--env", "cartpole", "--critic", "run"], "needs --run"),

@@ -21,7 +21,7 @@ from flax import struct
 
 import orchid_jax
 from orchid_jax.envs.fast import Fast, FastData
-from orchid_jax.learn.objective import Objective
+from orchid_jax.learn.objective import Objective, episode_credit
 from orchid_jax.learn.networks import Critic, MLPPolicy
 from orchid_jax.train import TrainConfig, Trainer, make_train
 
@@ -208,10 +208,9 @@ def test_constant_state_score_is_the_a2c_gradient(x64, name):
     bound = space.bound
     (l_one, _), g_one = jax.jit(lambda p, c, k: obj.value_and_grad(p, c, k, bound))(
         params, carries, key)
-    (l_ref, _), g_ref = jax.jit(lambda p, c, k: jax.value_and_grad(obj.loss, has_aux=True)(
-        p, c, k, bound))(params, carries, key)
+    l_ref, _ = jax.jit(lambda p, c, k: obj.loss(p, c, k, bound))(params, carries, key)
     np.testing.assert_allclose(float(l_one), float(l_ref), rtol=1e-12)
-    for a, b in zip(jax.tree.leaves(g_one), jax.tree.leaves(g_ref)):
+    for a, b in zip(jax.tree.leaves(g_one), jax.tree.leaves(grads)):  # jax.grad of the loss
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-14)
 
 
@@ -644,6 +643,71 @@ def test_perturbed_environments_run_antithetic_designs():
         pert.design_offsets(key, 511)
 
 
+def test_episode_credit_centres_the_returns_of_the_episodes_that_ended():
+    """Environment i's credit is the sum over its ended episodes of (G_j - mean G) over the
+    number that ended, whatever their lengths; with one episode (no baseline) none."""
+    ended = jnp.array([[False, True, False, True], [False, False, True, False],
+                       [False, False, False, False]])
+    returns = jnp.where(ended, jnp.array([[9.0, 20.0, 9.0, 40.0], [9.0, 9.0, 90.0, 9.0],
+                                          [9.0, 9.0, 9.0, 9.0]]), 0.0)
+    # three episodes, mean 50: env 0 (20 - 50 + 40 - 50) / 3, env 1 (90 - 50) / 3, env 2 none
+    np.testing.assert_allclose(episode_credit(ended, returns), [-40 / 3, 40 / 3, 0.0])
+    one = ended.at[0].set(False)
+    np.testing.assert_array_equal(episode_credit(one, returns), 0.0)
+
+
+def test_episodic_holds_each_episodes_design_and_credits_its_return():
+    """"episodic": each environment runs bound(w + sigma * width * eps) with the eps its
+    episode drew, keeps eps until the episode ends and draws a new one then; the design's
+    gradient is -sum_i credit_i eps_i / (sigma * width) from the episodes that ended; a
+    frozen design carries no eps and runs unperturbed; the trainer's updates move the
+    design with finite metrics."""
+    cfg = TrainConfig.for_env("fast", estimator="episodic", num_envs=64, window=16,
+                              design_noise=0.2, total_steps=64 * 16 * 4, eval_episodes=2)
+    tr = Trainer(cfg)
+    obj, space = tr.objective, tr.space
+    ts = tr.init(jax.random.PRNGKey(3))
+    eps0 = np.asarray(ts.carries.design_eps)
+    assert eps0.shape == (64, space.size) and 0.7 < eps0.std() < 1.3
+    # every other environment 10 steps before its time limit: those episodes end in the
+    # window, the others (if they stay on the rail) do not
+    late = jnp.arange(64) % 2 == 0
+    info = dict(ts.carries.state.info, t=jnp.where(late, tr.env.episode_length - 10, 0))
+    ts = ts.replace(carries=ts.carries.replace(state=ts.carries.state.replace(info=info)))
+    scale = 0.2 * (space.upper - space.lower)
+    _, key = jax.random.split(ts.key)  # the key of the update's window
+
+    @jax.jit
+    def window_and_update(ts):
+        _, rest = obj._window(ts.params["actor"], ts.params["design"], ts.carries, key,
+                              space.bound, jnp.asarray(scale, jnp.float32) * ts.carries.design_eps)
+        return rest, tr.update(ts)
+
+    rest, (ts1, m) = window_and_update(ts)
+    np.testing.assert_allclose(
+        np.asarray(rest["v"]),
+        np.asarray(jax.vmap(space.bound)(ts.params["design"] + scale * eps0)), rtol=1e-5)
+    ended = np.asarray(rest["finished"])
+    env_ended = ended.any(axis=1)
+    assert np.all(env_ended[::2]) and not np.all(env_ended[1::2])
+    eps1 = np.asarray(ts1.carries.design_eps)
+    np.testing.assert_array_equal(eps1[~env_ended], eps0[~env_ended])
+    assert np.all(eps1[env_ended] != eps0[env_ended])
+    G = np.asarray(rest["finished_return"], np.float64)[ended]
+    want = np.zeros(space.size)
+    for i, ret in zip(np.nonzero(ended)[0], G):
+        want -= (ret - G.mean()) * eps0[i] / scale / len(G)
+    # one design parameter (the mass): the gradient's norm, and Adam's first step against it
+    assert bool(m["finite"])
+    np.testing.assert_allclose(float(m["grad_norm_design"]), np.abs(want).sum(), rtol=1e-4)
+    moved = np.asarray(m["design"]) - np.asarray(space.bound(ts.params["design"]))
+    assert np.sign(moved[0]) == -np.sign(want[0]) and abs(moved[0]) > 1e-4
+    frozen = dataclasses.replace(obj, design_trainable=False)
+    carry = frozen.init_carry(tr.env.step_system(space.bound(ts.params["design"])),
+                              jax.random.PRNGKey(0))
+    assert carry.design_eps is None
+
+
 def test_perturbed_config_is_checked_and_trains():
     """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed", a noise for
     any other estimator, and hands the noise to the objective; a short run with it moves the
@@ -658,8 +722,10 @@ def test_perturbed_config_is_checked_and_trains():
     for bad in (0.0, 1.5):
         with pytest.raises(ValueError, match="design_noise"):
             TrainConfig.for_env("fast", estimator="perturbed", design_noise=bad)
-    with pytest.raises(ValueError, match="applies to estimator 'perturbed'"):
+    with pytest.raises(ValueError, match="applies to the estimators 'perturbed' and 'episodic'"):
         TrainConfig.for_env("fast", estimator="hybrid", design_noise=0.2)
+    with pytest.raises(ValueError, match="design_noise"):
+        TrainConfig.for_env("fast", estimator="episodic", design_noise=0.0)
     cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
                               total_steps=16 * 8 * 10, eval_episodes=2)
     assert make_objective(cfg).design_noise == 0.2

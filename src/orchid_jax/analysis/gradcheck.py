@@ -83,7 +83,7 @@ import numpy as np
 from orchid_jax.analysis.report import format_markdown, format_table
 from orchid_jax.analysis.single_episode import SingleEpisode, ZeroCritic, episode_keys
 from orchid_jax.analysis.statistics import window_statistics
-from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective
+from orchid_jax.learn.objective import ESTIMATORS, PERTURBING, EnvCarry, Objective
 from orchid_jax.learn.trainer import TrainConfig, make_objective
 
 #: the estimators a check covers by default: "hybrid"'s design gradient is exactly "analytic"'s
@@ -493,11 +493,11 @@ def validate(estimators, windows):
     for e in estimators:
         if e not in ESTIMATORS:
             raise ValueError(f"unknown estimator {e!r}; choose from {', '.join(ESTIMATORS)}")
-        if e == "perturbed":
-            raise ValueError("'perturbed' estimates the design gradient from a batch of "
-                             "environments with antithetic design noise, not per episode as "
-                             "this check measures; choose from "
-                             f"{', '.join(x for x in ESTIMATORS if x != 'perturbed')}")
+        if e in PERTURBING:
+            raise ValueError(f"{e!r} estimates the design gradient from a batch of "
+                             "environments with design noise, not per episode as this check "
+                             "measures; choose from "
+                             f"{', '.join(x for x in ESTIMATORS if x not in PERTURBING)}")
     windows = tuple(windows)
     if not windows:
         raise ValueError("give at least one window length K")

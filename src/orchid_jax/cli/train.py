@@ -91,9 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "updates in a row (0: off, a non-finite design stops the run; "
                         "default: the system's)")
     p.add_argument("--design-noise", type=positive_float, default=None, metavar="SIGMA",
-                   help="--estimator perturbed: the standard deviation of each "
-                        "environment's design offset, as a fraction of each parameter's "
-                        "range (default: 0.1)")
+                   help="--estimator perturbed or episodic: the standard deviation of "
+                        "each environment's design offset (per window; per episode under "
+                        "episodic), as a fraction of each parameter's range (default: 0.1)")
     p.add_argument("--design-init", default=None,
                    help="initial design as comma-separated SI values in the order of the "
                         "design space (default: the MJCF's default design)")

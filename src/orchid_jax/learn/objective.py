@@ -41,14 +41,28 @@ the critic at the window end and on truncation, not on termination) and
   contacts the pathwise derivative of single trajectories can be a biased estimate of the
   expected return's (Suh et al., "Do differentiable simulators give better policy
   gradients?", ICML 2022), the smoothed zeroth-order one is not, at the price of variance.
+- ``"episodic"``: as ``"perturbed"``, with the design's offset drawn per episode instead of
+  per window and scored by the episode's whole undiscounted return ``G_j``, not by a window's
+  ``R_0``: what the window cannot see (on the hopper, a long foot steadies 16 steps and
+  shortens the episode). Each environment draws ``eps ~ N(0, I)`` when its episode starts
+  and runs ``bound(w + sigma * width * eps)`` (``w`` as it is at each window) until the
+  episode ends; an episode that ends in a window is credited with the ``eps`` the window
+  ran (its own, except for an episode that began inside the same window: its first steps,
+  up to the window's end, run the design of the episode before it).
+  ``J_v = -(1/m) sum_j stop_grad(G_j - b) eps_j . (w - stop_grad(w)) / (sigma * width)``
+  over the ``m`` episodes that ended in the window, ``b`` their mean return; fewer than two:
+  no design gradient. Every episode ends in exactly one window and draws its ``eps`` afresh,
+  so the episodes counted over a run are independent draws, long ones as often as short
+  ones. The baseline includes each episode itself, which shrinks the estimate by ``1/m``,
+  not its direction.
 
 With ``score_through_states=False`` the score term ``log N(a_t; mu(s_t), sigma)`` sees the
 states (and the controller's memory) as constants: theta gets the textbook A2C/PPO policy
 gradient, which never passes through the dynamics, and the rollout runs with theta held
-constant. Only "hybrid" (the design then gets exactly "analytic"'s gradient), "perturbed"
-and "orchid" with a frozen design (method "fixed") accept it: under "orchid" the design's
-only path is the one it cuts, and "analytic" and "complete" differentiate the dynamics for
-theta by definition.
+constant. Only "hybrid" (the design then gets exactly "analytic"'s gradient), "perturbed",
+"episodic" and "orchid" with a frozen design (method "fixed") accept it: under "orchid" the
+design's only path is the one it cuts, and "analytic" and "complete" differentiate the
+dynamics for theta by definition.
 
 All three add the entropy bonus ``-beta H`` and the critic loss (eq. 10 with the n-step
 target) ``c_v mean (stop_grad(R_t) - V_phi(stop_grad(s_t), stop_grad(v)))^2``, whose
@@ -66,7 +80,9 @@ from orchid_jax.envs.base import Env
 from orchid_jax.learn.networks import gaussian_entropy, gaussian_log_prob
 from orchid_jax.learn.rollout import EnvCarry, unroll
 
-ESTIMATORS = ("orchid", "analytic", "complete", "hybrid", "perturbed")
+ESTIMATORS = ("orchid", "analytic", "complete", "hybrid", "perturbed", "episodic")
+#: the estimators that perturb the design (``design_noise``)
+PERTURBING = ("perturbed", "episodic")
 
 sg = jax.lax.stop_gradient
 
@@ -99,7 +115,7 @@ class Objective:
       env: the environment.
       policy: an ``MLPPolicy`` or ``PIDPolicy``.
       critic: a ``Critic``.
-      estimator: "orchid", "analytic", "complete", "hybrid" or "perturbed".
+      estimator: "orchid", "analytic", "complete", "hybrid", "perturbed" or "episodic".
       window: K, steps per window (gradient horizon).
       gamma: discount.
       entropy_coef: beta, weight of the entropy bonus.
@@ -127,20 +143,29 @@ class Objective:
     def __post_init__(self):
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
-        if self.estimator == "perturbed" and not self.design_noise > 0:
-            raise ValueError(f"estimator 'perturbed' needs design_noise > 0 (a fraction of each "
-                             f"design parameter's range), got {self.design_noise}")
+        if self.estimator in PERTURBING and not self.design_noise > 0:
+            raise ValueError(f"estimator {self.estimator!r} needs design_noise > 0 (a fraction "
+                             f"of each design parameter's range), got {self.design_noise}")
         check_score_states(self.estimator, self.design_trainable, self.score_through_states)
         if self.window < 1:
             raise ValueError(f"window must be >= 1, got {self.window}")
 
     # -- carries -------------------------------------------------------------------------
 
+    @property
+    def episodic(self) -> bool:
+        """Each episode carries its own design offset (estimator "episodic", design trained)."""
+        return self.estimator == "episodic" and self.design_trainable
+
     def init_carry(self, sys, key) -> EnvCarry:
-        """A fresh episode for one environment."""
+        """A fresh episode for one environment (with its design offset under "episodic")."""
         state = self.env.reset(sys, key, forward=False)
+        eps = None
+        if self.episodic:
+            eps = jax.random.normal(jax.random.fold_in(key, 1), (self.env.design_space.size,),
+                                    state.obs.dtype)
         return EnvCarry(state=state, policy_carry=self.policy.init_carry(state.obs.dtype),
-                        episode_return=jnp.zeros((), state.obs.dtype))
+                        episode_return=jnp.zeros((), state.obs.dtype), design_eps=eps)
 
     # -- the window ------------------------------------------------------------------------
 
@@ -160,7 +185,7 @@ class Objective:
                           finished=done)
             if not self.score_through_states:
                 record["pcarry"] = c.policy_carry
-            cont = EnvCarry(state=nxt, policy_carry=t.policy_carry, episode_return=ep_ret)
+            cont = c.replace(state=nxt, policy_carry=t.policy_carry, episode_return=ep_ret)
             new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
             return new, extra, record
 
@@ -293,6 +318,8 @@ class Objective:
             return self._hybrid_loss(params, carries, key, design_bound)
         if self.estimator == "perturbed":
             return self._perturbed_loss(params, carries, key, design_bound)
+        if self.estimator == "episodic":
+            return self._episodic_loss(params, carries, key, design_bound)
         w = params["design"] if self.design_trainable else sg(params["design"])
         diff, rest = self._window(params["actor"], w, carries, key, design_bound)
         if not self.score_through_states:
@@ -365,6 +392,28 @@ class Objective:
         design_term = -jnp.mean(adv * probe) / self.window
         return total + design_term, aux
 
+    def _episodic_loss(self, params, carries, key, design_bound):
+        """"episodic" (module docstring): the "orchid" loss for theta and phi on a window
+        whose environments run their episodes' designs, plus the design's zeroth-order term
+        from the episodes that ended in it; with the design frozen, the "orchid" loss at the
+        design itself."""
+        controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
+        if not self.design_trainable:
+            return controller.loss(params, carries, key, design_bound)
+        w = params["design"]
+        space = self.env.design_space
+        eps = carries.design_eps
+        scale = self.design_noise * jnp.asarray(space.upper - space.lower, eps.dtype)
+        diff, rest = self._window(params["actor"], sg(w), carries, key, design_bound,
+                                  scale * eps)
+        if not self.score_through_states:
+            diff = controller._constant_state_scores(params["actor"], diff, rest)
+        total, aux = controller._terms("orchid", diff, rest, params["critic"])
+        aux = dict(aux, design=design_bound(sg(w)))
+        credit = sg(episode_credit(rest["finished"], rest["finished_return"]))
+        probe = jnp.sum(eps * (w - sg(w)) / scale, axis=-1)
+        return total - jnp.sum(credit * probe), aux
+
     def value_and_grad(self, params, carries: EnvCarry, key, design_bound):
         """``jax.value_and_grad(self.loss, has_aux=True)``, with one rollout per window.
 
@@ -419,6 +468,27 @@ class Objective:
         (g_actor,) = vjp_actor(ct_scored)
         (g_design,) = vjp_design(ct_design)
         return (total + design_term, aux), dict(actor=g_actor, critic=g_critic, design=g_design)
+
+
+def episode_credit(ended, returns):
+    """Each environment's weight on its design offset under "episodic": ``sum_j (G_j - b) /
+    m`` over its episodes ``j`` that ended in the window, ``m`` the number of episodes that
+    ended in it and ``b`` their mean return (module docstring); zeros when fewer than two
+    ended.
+
+    Args:
+      ended: (envs, K) bool, an episode ended at the step.
+      returns: (envs, K), its undiscounted return G_j (read where ``ended``).
+
+    Returns:
+      (envs,) credits; the design's gradient estimate is ``sum_i credit_i eps_i / (sigma *
+      width)``.
+    """
+    count = jnp.sum(ended)
+    m = jnp.maximum(count, 1).astype(returns.dtype)
+    baseline = jnp.sum(jnp.where(ended, returns, 0.0)) / m
+    credit = jnp.sum(jnp.where(ended, returns - baseline, 0.0), axis=1) / m
+    return jnp.where(count >= 2, credit, 0.0)
 
 
 def _pull_back(vjp, ct_controller, ct_design):

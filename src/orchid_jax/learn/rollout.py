@@ -31,11 +31,14 @@ class EnvCarry:
       state: environment state.
       policy_carry: controller memory (PID integral; empty for the MLP).
       episode_return: undiscounted return of the running episode so far.
+      design_eps: estimator "episodic" only (None otherwise): the running episode's
+        standard-normal design offset, shape (design size,).
     """
 
     state: State
     policy_carry: Any
     episode_return: jax.Array
+    design_eps: Any = None
 
 
 @struct.dataclass
@@ -108,7 +111,7 @@ def deterministic_return(env, policy, actor, sys, carry: EnvCarry) -> jax.Array:
         ret, alive = x
         ret = ret + jnp.where(alive, t.next.reward, 0.0)
         alive = jnp.logical_and(alive, jnp.logical_not(t.next.done))
-        return EnvCarry(t.next, t.policy_carry, ec.episode_return), (ret, alive), None
+        return ec.replace(state=t.next, policy_carry=t.policy_carry), (ret, alive), None
 
     _, (ret, _), _ = unroll(env, policy, actor, sys, carry, after,
                             (jnp.zeros((), carry.state.obs.dtype), jnp.ones((), bool)),
@@ -130,7 +133,7 @@ def deterministic_qpos(env, policy, actor, sys, carry: EnvCarry):
     def after(ec, alive, t):
         record = (t.next.data.qpos, alive)
         alive = jnp.logical_and(alive, ~t.next.done)
-        return EnvCarry(t.next, t.policy_carry, ec.episode_return), alive, record
+        return ec.replace(state=t.next, policy_carry=t.policy_carry), alive, record
 
     _, _, (qpos, alive) = unroll(env, policy, actor, sys, carry, after, jnp.ones((), bool),
                                  length=env.episode_length)

@@ -20,7 +20,8 @@ import optax
 from flax import struct
 
 from orchid_jax.envs import Env, env_class, make
-from orchid_jax.learn.objective import ESTIMATORS, EnvCarry, Objective, check_score_states
+from orchid_jax.learn.objective import (ESTIMATORS, PERTURBING, EnvCarry, Objective,
+                                        check_score_states)
 from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
 from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
@@ -37,7 +38,7 @@ RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
 LR_SCHEDULES = ("constant", "linear", "design_linear")
 DESIGN_UNITS = ("si", "range")
-#: "perturbed"'s default design noise, a fraction of each parameter's range
+#: "perturbed"'s and "episodic"'s default design noise, a fraction of each parameter's range
 DESIGN_NOISE = 0.1
 
 
@@ -51,7 +52,7 @@ class TrainConfig:
       controller: "mlp" or "pid".
       method: "orchid" (design trained) or "fixed" (design frozen at its initial value).
       estimator: design-gradient estimator, "orchid", "analytic", "complete", "hybrid" or
-        "perturbed" (see :mod:`orchid_jax.learn.objective`).
+        "perturbed" or "episodic" (see :mod:`orchid_jax.learn.objective`).
       num_envs: parallel environments per seed.
       window: K, steps per gradient window (and per update).
       total_steps: environment steps per seed (rounded down to whole updates).
@@ -86,9 +87,10 @@ class TrainConfig:
         contacts one window's design gradient can overflow float32 while the rollout, the
         loss and the controller's gradient stay finite; a skipped update is a row of
         metrics.csv whose ``grad_norm_design`` is empty.
-      design_noise: "perturbed" only: the standard deviation of each environment's design
-        offset, as a fraction of each parameter's range (dimensionless; antithetic pairs,
-        so ``num_envs`` must be even).
+      design_noise: "perturbed" and "episodic" only: the standard deviation of each
+        environment's design offset (per window; per episode under "episodic"), as a
+        fraction of each parameter's range (dimensionless; "perturbed" runs antithetic
+        pairs, so ``num_envs`` must be even).
       backward_softening: contacts this many times softer (contact time constant) in the
         backward pass only; 1: exact gradients (legged systems,
         :meth:`orchid_jax.envs.legged.Legged.with_backward_softening`).
@@ -154,13 +156,14 @@ class TrainConfig:
         if self.total_steps < self.num_envs * self.window:
             raise ValueError(f"total_steps ({self.total_steps}) must cover at least one update "
                              f"of num_envs x window = {self.num_envs * self.window} steps")
-        if self.estimator != "perturbed" and self.design_noise != DESIGN_NOISE:
-            raise ValueError(f"design_noise applies to estimator 'perturbed', not "
+        if self.estimator not in PERTURBING and self.design_noise != DESIGN_NOISE:
+            raise ValueError(f"design_noise applies to the estimators "
+                             f"{' and '.join(map(repr, PERTURBING))}, not "
                              f"{self.estimator!r} (leave it at {DESIGN_NOISE})")
+        if self.estimator in PERTURBING and not 0 < self.design_noise <= 1:
+            raise ValueError(f"design_noise must be in (0, 1] (a fraction of each design "
+                             f"parameter's range), got {self.design_noise}")
         if self.estimator == "perturbed":
-            if not 0 < self.design_noise <= 1:
-                raise ValueError(f"design_noise must be in (0, 1] (a fraction of each design "
-                                 f"parameter's range), got {self.design_noise}")
             if self.num_envs % 2:
                 raise ValueError(f"estimator 'perturbed' runs antithetic pairs of designs: "
                                  f"num_envs must be even, got {self.num_envs}")
