@@ -133,7 +133,8 @@ def config_diff(recorded: dict, want: dict, skip=()) -> dict:
     """The entries of a recorded TrainConfig dict that train differently from ``want``, as
     ``{field: recorded value}``. A field the record lacks counts as its default: it was added
     later, and its default is what ran before. With ``method="fixed"`` the schedules
-    "design_linear" and "constant" count as one (they differ only in the design's step), and
+    "design_linear", "design_late" and "constant" count as one (they differ only in the
+    design's step), and
     the design's learning rate, clip and non-finite guard are not compared (a frozen design
     takes no step: ``make_optimizer`` gives it ``optax.set_to_zero()``)."""
     from orchid_jax.train import TrainConfig
@@ -145,7 +146,8 @@ def config_diff(recorded: dict, want: dict, skip=()) -> dict:
     def value(cfg: dict, k: str):
         v = cfg.get(k, defaults.get(k, missing))
         # a frozen design has no step to anneal: "fixed" trains the same either way
-        if k == "lr_schedule" and v == "design_linear" and cfg.get("method") == "fixed":
+        if k == "lr_schedule" and v in ("design_linear", "design_late") and \
+                cfg.get("method") == "fixed":
             return "constant"
         return norm(v)
 

@@ -302,6 +302,7 @@ def test_fixed_cells_ignore_only_the_design_step():
         want = common.train_config("quick", Cell("cartpole", "mlp", method))
         old = dict(want, lr_schedule="constant")
         assert common.same_config(old, dict(want, lr_schedule="design_linear")) is cached
+        assert common.same_config(old, dict(want, lr_schedule="design_late")) is cached
         assert not common.same_config(old, dict(want, lr_schedule="linear"))
         for field, value in (("lr_design", 0.5), ("clip_design", 0.5),
                              ("design_skip_nonfinite", 3)):

@@ -46,7 +46,10 @@ def _trials(url, name):
     return study.get_trials(deepcopy=False)
 
 
-@pytest.mark.parametrize("instant", ["before-sampling", "after-sampling"])
+# a worker killed inside ask (no design sampled yet) under -m slow: the same recovery path
+# as after sampling, which the default suite runs (20 s of two workers' compiling)
+@pytest.mark.parametrize("instant", [pytest.param("before-sampling", marks=pytest.mark.slow),
+                                     "after-sampling"])
 def test_killed_worker_trials_are_rerun_once(postgres, tmp_path, instant):
     url, password = postgres
     tiny = [*TINY, "--study-name", f"{instant}/"]

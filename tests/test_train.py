@@ -296,7 +296,7 @@ def test_fixed_method_updates_do_not_read_the_design_step_settings():
 
     ref = updates(base)
     for change in (dict(lr_design=0.5), dict(clip_design=0.01),
-                   dict(lr_schedule="design_linear")):
+                   dict(lr_schedule="design_linear"), dict(lr_schedule="design_late")):
         got = updates(dataclasses.replace(base, **change))
         for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(got)):
             assert np.array_equal(np.asarray(a), np.asarray(b)), change
@@ -305,34 +305,41 @@ def test_fixed_method_updates_do_not_read_the_design_step_settings():
 
 
 @pytest.mark.parametrize("schedule, annealed", [("linear", ("actor", "critic", "design")),
-                                                ("design_linear", ("design",))])
+                                                ("design_linear", ("design",)),
+                                                ("design_late", ("design",))])
 def test_linear_lr_schedule_scales_each_step_by_the_remaining_fraction(schedule, annealed):
     """With lr_schedule="linear" update u of every group is (1 - u / num_updates) times the
     constant schedule's update from the same optimiser state (the last one 1 / num_updates
     of it); with "design_linear" the design's is, and the actor's and critic's are the
-    constant schedule's."""
+    constant schedule's; with "design_late" the design's is 0 for the first half (h =
+    num_updates // 2 updates) and (1 - (u - h) / (num_updates - h)) from then on."""
     import dataclasses
 
     from orchid_jax.train import make_optimizer
 
-    cfg = TrainConfig.for_env("fast", "mlp", **TINY)
+    cfg = TrainConfig.for_env("fast", "mlp", **dict(TINY, total_steps=8 * 4 * 7))
     n = cfg.num_updates
     params = {"actor": jnp.ones(3), "critic": jnp.ones(2), "design": jnp.ones(1)}
     grads = jax.tree.map(lambda x: 0.3 * x, params)
     const = make_optimizer(cfg)
     lin = make_optimizer(dataclasses.replace(cfg, lr_schedule=schedule))
     sc, sl = const.init(params), lin.init(params)
+    h = n // 2
+    assert n >= 4  # a first half and a second half of more than one update each
     for u in range(n):
         uc, sc = const.update(grads, sc, params)
         ul, sl = lin.update(grads, sl, params)
         for g in params:
             factor = (1 - u / n) if g in annealed else 1.0
+            if schedule == "design_late" and g in annealed:
+                factor = 0.0 if u < h else 1 - (u - h) / (n - h)
             np.testing.assert_allclose(ul[g], factor * uc[g], rtol=1e-6, atol=1e-12)
+    last_steps = n - h if schedule == "design_late" else n
     for g in params:
-        last = abs(float(uc[g][0])) / (n if g in annealed else 1)
+        last = abs(float(uc[g][0])) / (last_steps if g in annealed else 1)
         assert float(jnp.abs(ul[g]).max()) == pytest.approx(last)
     with pytest.raises(ValueError, match="lr_schedule must be one of constant, linear, "
-                                         "design_linear"):
+                                         "design_linear, design_late"):
         TrainConfig.for_env("fast", "mlp", lr_schedule="cosine")
 
 
@@ -603,11 +610,27 @@ def test_perturbed_design_gradient_is_the_window_return_gradient(x64, name):
     """"perturbed"'s zeroth-order design gradient, from antithetic designs about 1e-2 of the
     range apart around one start state, equals the pathwise gradient of the same window return
     (what "analytic" differentiates) up to the sampling error of eps eps^T over 1024 pairs;
-    its controller and critic gradients are "orchid"'s on the perturbed window."""
+    its controller and critic gradients are "orchid"'s on the perturbed window. Each pair of
+    environments runs w + d and w - d, d ~ N(0, (sigma * range)^2), so the window's returns
+    differ between the batch's halves; a frozen design runs "orchid"'s loss, unperturbed."""
     pert, ana, params, one, many, key = _perturbed_pair(name, 1e-2, 2048)
-    bound = pert.env.design_space.bound
+    space = pert.env.design_space
+    bound = space.bound
+    d = np.asarray(pert.design_offsets(key, 2048, jnp.float64))
+    np.testing.assert_array_equal(d[:1024], -d[1024:])
+    assert 0.008 < np.std(d[:, 0]) / (space.upper - space.lower)[0] < 0.012
+    with pytest.raises(ValueError, match="even"):
+        pert.design_offsets(key, 2047)
     g_p, aux = jax.jit(lambda p, c, k: jax.grad(pert.loss, has_aux=True)(p, c, k, bound))(
         params, many, key)
+    ret = np.asarray(aux["returns"])[:, 0]
+    # one start state, no action noise: the two halves differ by their designs alone
+    assert np.mean(ret[:1024] != ret[1024:]) > 0.9
+    frozen = dataclasses.replace(pert, design_trainable=False)
+    unperturbed = dataclasses.replace(pert, estimator="orchid", design_trainable=False)
+    trace = lambda obj: str(jax.make_jaxpr(lambda p, c, k: obj.loss(p, c, k, bound))(
+        params, many, key))
+    assert trace(frozen) == trace(unperturbed)
     g_a, _ = _design_grad(ana, params, one, key)
     gp, ga = np.asarray(g_p["design"]), np.asarray(g_a["design"])
     assert np.linalg.norm(ga) > 1e-8
@@ -616,31 +639,6 @@ def test_perturbed_design_gradient_is_the_window_return_gradient(x64, name):
     assert 0.85 < np.linalg.norm(gp) / np.linalg.norm(ga) < 1.15, (gp, ga)
     # the run's design is the mean design, not one environment's
     np.testing.assert_allclose(np.asarray(aux["design"]), np.asarray(bound(params["design"])))
-
-
-def test_perturbed_environments_run_antithetic_designs():
-    """Each pair of environments runs w + d and w - d, d ~ N(0, (sigma * range)^2): the
-    window's returns differ between the two halves of the batch; a frozen design gets no
-    gradient and every environment runs it unperturbed (equal returns)."""
-    pert, _, params, _, many, key = _perturbed_pair("fast", 0.1, 512)
-    space = pert.env.design_space
-    d = np.asarray(pert.design_offsets(key, 512, jnp.float64))
-    np.testing.assert_array_equal(d[:256], -d[256:])
-    width = space.upper - space.lower
-    assert 0.08 < np.std(d[:, 0]) / width[0] < 0.12
-    bound = space.bound
-    grad = lambda obj: jax.jit(lambda p, c, k: jax.grad(obj.loss, has_aux=True)(p, c, k, bound))
-    _, aux = grad(pert)(params, many, key)
-    ret = np.asarray(aux["returns"])[:, 0]
-    # one start state, no action noise: the two halves differ by their designs alone
-    assert np.mean(ret[:256] != ret[256:]) > 0.9
-    frozen = dataclasses.replace(pert, design_trainable=False)
-    g, aux_f = grad(frozen)(params, many, key)
-    assert float(jnp.abs(g["design"]).max()) == 0.0
-    frozen_ret = np.asarray(aux_f["returns"])[:, 0]
-    assert np.ptp(frozen_ret) <= 1e-12 * np.abs(frozen_ret).max()  # every env: one design
-    with pytest.raises(ValueError, match="even"):
-        pert.design_offsets(key, 511)
 
 
 def test_episode_credit_centres_the_returns_of_the_episodes_that_ended():

@@ -71,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "default: the system's")
     p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=None,
                    help="learning rates: constant, every group's annealed linearly to 0 at "
-                        "the last update (linear), or the design's alone (design_linear)")
+                        "the last update (linear), the design's alone (design_linear), or "
+                        "the design held for the first half, then annealed (design_late)")
     p.add_argument("--entropy-coef", type=float, default=None, help="entropy bonus weight")
     p.add_argument("--gamma", type=float, default=None, help="discount")
     p.add_argument("--no-critic-design", action="store_true",

@@ -125,6 +125,8 @@ class Objective:
         factor per update for the score terms; off for the design-gradient check).
       score_through_states: False holds the states constant in the controller's score term
         (module docstring).
+      design_noise: "perturbed" and "episodic": the standard deviation of the design
+        offsets, a fraction of each parameter's range (dimensionless).
     """
 
     env: Env

@@ -36,7 +36,7 @@ CONTROLLERS = ("mlp", "pid")
 #: measurement behind the choice).
 RECOMMENDED_ESTIMATOR = "analytic"
 METHODS = ("orchid", "fixed")
-LR_SCHEDULES = ("constant", "linear", "design_linear")
+LR_SCHEDULES = ("constant", "linear", "design_linear", "design_late")
 DESIGN_UNITS = ("si", "range")
 #: "perturbed"'s and "episodic"'s default design noise, a fraction of each parameter's range
 DESIGN_NOISE = 0.1
@@ -73,7 +73,9 @@ class TrainConfig:
         falls linearly from 1 at the first update to 0 after the last (PPO's annealing), or
         "design_linear": the design's step alone falls so, and the actor's and critic's stay
         constant (a decreasing step makes the design settle; the controller keeps learning
-        at the design it settles on).
+        at the design it settles on), or "design_late": the design holds still for the
+        first half of the updates and its step then falls linearly from 1 to 0 over the
+        second half (the design follows a controller that has learned something).
       clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
       critic_conditioning: feed the design to the critic (False: ablation).
       normalize_advantages: standardise advantages per update (A2C practice).
@@ -335,17 +337,25 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     ``design_units="range"`` the design's gradient is scaled by each parameter's range
     before clipping and Adam, and its update by the range after them. With
     ``lr_schedule="linear"`` each group's update is scaled by ``1 - u / num_updates`` at update
-    u, and with ``"design_linear"`` the design's alone (the constant schedule adds nothing to
-    the state, so its checkpoints stay as they were).
+    u, and with ``"design_linear"`` the design's alone; with ``"design_late"`` the design's is
+    0 for the first ``num_updates // 2`` updates and ``1 - (u - h) / (num_updates - h)`` from
+    ``h = num_updates // 2`` on (the constant schedule adds nothing to the state, so its
+    checkpoints stay as they were).
     """
-    def group(clip, lr, annealed=cfg.lr_schedule == "linear"):
+    def group(clip, lr, annealed=cfg.lr_schedule == "linear", late=False):
         g = _group(clip, lr)
-        if annealed:
+        if late:
+            half = cfg.num_updates // 2
+            g = optax.chain(g, optax.scale_by_schedule(optax.join_schedules(
+                [optax.constant_schedule(0.0),
+                 optax.linear_schedule(1.0, 0.0, cfg.num_updates - half)], [half])))
+        elif annealed:
             g = optax.chain(g, optax.scale_by_schedule(
                 optax.linear_schedule(1.0, 0.0, cfg.num_updates)))
         return g
 
     design_annealed = cfg.lr_schedule in ("linear", "design_linear")
+    late = cfg.lr_schedule == "design_late"
     if cfg.method == "fixed":
         design = optax.set_to_zero()
     elif cfg.design_units == "range":
@@ -354,10 +364,10 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
         # Adam on w / width: the gradient in those units is g * width, and a step of the
         # normalised parameter is a step of width times as many SI units.
         design = optax.chain(_scale_by(width),
-                             group(cfg.clip_design, cfg.lr_design, design_annealed),
+                             group(cfg.clip_design, cfg.lr_design, design_annealed, late),
                              _scale_by(width))
     else:
-        design = group(cfg.clip_design, cfg.lr_design, design_annealed)
+        design = group(cfg.clip_design, cfg.lr_design, design_annealed, late)
     if cfg.method != "fixed" and cfg.design_skip_nonfinite:
         design = optax.apply_if_finite(design, cfg.design_skip_nonfinite)
     return optax.partition(
