@@ -33,7 +33,9 @@ jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 # collection order, so the two workers end together instead of one finishing a long file alone.
 HEAVY_FIRST = ("test_train.py", "test_user_models.py", "test_brax.py", "test_distributed.py",
                "test_user_system.py", "test_program_cache.py", "test_search_storage.py",
-               "test_mujoco_oracle.py", "test_gradcheck.py", "test_baselines.py")
+               "test_mujoco_oracle.py", "test_gradcheck.py", "test_baselines.py",
+               "test_tree_step.py", "test_design_space.py", "test_constraint_step.py",
+               "test_cli.py", "test_resume.py", "test_legged_oracle.py")
 
 
 def pytest_collection_modifyitems(items):
