@@ -706,6 +706,36 @@ def test_episodic_holds_each_episodes_design_and_credits_its_return():
     assert carry.design_eps is None
 
 
+def test_episodic_design_gradient_is_the_whole_episode_return_gradient(x64):
+    """With one start state, a deterministic policy and a window as long as the episode
+    (every episode ends at its last step, once), "episodic"'s design gradient from 1024
+    antithetic pairs of designs 1e-2 of the range apart (their second moment scaled to
+    exactly 1) is minus the pathwise derivative of the whole episode's return (jax.grad
+    through the rollout) up to the smoothing's second-order terms."""
+    from orchid_jax.learn.rollout import deterministic_return
+
+    _, ana, params, one, many, key = _perturbed_pair("fast", 1e-2, 2048)
+    env = ana.env
+    space = env.design_space
+    obj = dataclasses.replace(ana, estimator="episodic", window=env.episode_length,
+                              design_noise=1e-2)
+    eps = jax.random.normal(jax.random.PRNGKey(5), (1024, space.size), jnp.float64)
+    eps = eps / jnp.sqrt(jnp.mean(eps ** 2))  # second moment exactly 1: no sampling error
+    carries = many.replace(design_eps=jnp.concatenate([eps, -eps]))
+    g, aux = jax.jit(lambda p, c, k: jax.grad(obj.loss, has_aux=True)(p, c, k, space.bound))(
+        params, carries, key)
+    assert int(aux["finished_count"]) == 2048  # each environment's episode ended, once
+    start = jax.tree.map(lambda x: x[0], one)
+
+    def episode_return(w):
+        return deterministic_return(env, obj.policy, params["actor"],
+                                    env.step_system(space.bound(w)), start)
+
+    pathwise = float(jax.jit(jax.grad(episode_return))(params["design"])[0])
+    assert abs(pathwise) > 1e-3
+    assert 0.99 < -float(g["design"][0]) / pathwise < 1.01, (float(g["design"][0]), pathwise)
+
+
 def test_perturbed_config_is_checked_and_trains():
     """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed", a noise for
     any other estimator, and hands the noise to the objective; a short run with it moves the

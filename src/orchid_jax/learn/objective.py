@@ -43,12 +43,14 @@ the critic at the window end and on truncation, not on termination) and
   gradients?", ICML 2022), the smoothed zeroth-order one is not, at the price of variance.
 - ``"episodic"``: as ``"perturbed"``, with the design's offset drawn per episode instead of
   per window and scored by the episode's whole undiscounted return ``G_j``, not by a window's
-  ``R_0``: what the window cannot see (on the hopper, a long foot steadies 16 steps and
-  shortens the episode). Each environment draws ``eps ~ N(0, I)`` when its episode starts
-  and runs ``bound(w + sigma * width * eps)`` (``w`` as it is at each window) until the
-  episode ends; an episode that ends in a window is credited with the ``eps`` the window
-  ran (its own, except for an episode that began inside the same window: its first steps,
-  up to the window's end, run the design of the episode before it).
+  ``R_0``: what the window cannot see (on the hopper the window's return asks for a longer
+  foot, whole episodes for a shorter one; results/legged.md). Each environment draws
+  ``eps ~ N(0, I)`` when its episode starts and runs ``bound(w + sigma * width * eps)``
+  (``w`` as it is at each window) until the episode ends; an episode that ends in a window
+  is credited with the ``eps`` the window ran (its own, except for an episode that began
+  inside the same window: its first steps, up to the window's end, run the design of the
+  episode before it). A reset state is built with the design of the window it falls in
+  (the first episodes' with the mean design).
   ``J_v = -(1/m) sum_j stop_grad(G_j - b) eps_j . (w - stop_grad(w)) / (sigma * width)``
   over the ``m`` episodes that ended in the window, ``b`` their mean return; fewer than two:
   no design gradient. Every episode ends in exactly one window and draws its ``eps`` afresh,
