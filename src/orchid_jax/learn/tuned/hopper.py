@@ -1,26 +1,29 @@
-"""hopper's training settings: a first choice and two levers, not tuned by a sweep yet.
+"""hopper's training settings: the design follows whole episodes, late in the run.
 
-The design update is "analytic"'s ("hybrid"): results/gradient_check.md finds the analytic
-design gradient uphill through the hopper's contacts for an untrained policy (cosine +0.56 at
-K=16, +0.85 at K=64) and the paper's estimator downhill or undetermined. The controller's
-update is the A2C policy gradient with the states held constant (``score_through_states=
-False``): the paper's, differentiated through the states, sent the actor's gradient through
-the contacts (norms of 1e3-1e5 before clipping) and reached about half the return (5 seeds,
-300k steps: fixed design 158.2 and co-design 185.3 with it, 301.1 and 302.4 without;
-results/legged.md, "Runs at other settings"); it also costs a second pass back through the
-physics (the fixed-design cell took 110 s instead of 647 s, both beside other jobs). 300k
-steps per seed. The design's step falls linearly to zero over the run, as cart-pole's does, at
-lr_design 1e-3 of each parameter's range per update: with 3e-3 the legs grew 20-25 % and the
-median fell to 281.9 (the A2C update; with the paper's controller update three of five seeds
-collapsed).
+The design update is "episodic"'s: a zeroth-order estimate from each episode's whole return,
+one design offset (0.1 of each range) per episode. Every window-return estimate lengthens the
+foot (pathwise "hybrid": 236.0 over 15 seeds against the fixed design's 251.9; zeroth-order
+"perturbed": 174.8), while whole episodes ask for a shorter one: the fixed cell's controllers
+score higher on a shorter foot and longer thigh and leg in 5 of 5 seeds, and +73 in the median
+on the corner those point to, results/landscape.md's best body (results/legged.md, "Which way
+does a whole episode's return slope"). The design is held still for the first half of the
+run (``lr_schedule="design_late"``), so that it follows a controller that has learned
+something, and then moves at up to 5e-2 of each range per update, falling to zero: with
+3e-3 to 1e-2 over the whole run (design_linear) or 2e-2 late, the body moved too little to
+gain (218.6-261.3; results/legged.md, "Runs at other settings"). The controller's update is
+the A2C policy gradient with the states held constant (``score_through_states=False``): the
+paper's, differentiated through the states, sent the actor's gradient through the contacts
+(norms of 1e3-1e5 before clipping) and reached about half the return (5 seeds, 300k steps:
+fixed design 158.2 and co-design 185.3 with it, 301.1 and 302.4 without). No update passes
+back through the physics, so a run costs what a fixed-design run costs. 300k steps per seed.
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
 
 TUNED = Tuned(
     system="hopper",
-    common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="hybrid",
-                    lr_schedule="design_linear", score_through_states=False),
-    mlp=Settings(lr_actor=1e-3, lr_design=1e-3),
-    evidence=("results/gradient_check.md", "benchmarks/RESULTS.md", "results/legged.md"),
+    common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="episodic",
+                    lr_schedule="design_late", score_through_states=False),
+    mlp=Settings(lr_actor=1e-3, lr_design=5e-2),
+    evidence=("results/legged.md", "results/landscape.md", "results/gradient_check.md"),
 )
