@@ -352,6 +352,23 @@ def skipped_design_updates(run: pathlib.Path) -> tuple[int, int]:
     return sum(r.get("grad_norm_design") == "" for r in rows), len(rows)
 
 
+def confirmations(results: pathlib.Path, env: str) -> list:
+    """(tag, fixed summary, recommended summary) of each pair of runs named
+    ``<env>-mlp-fixed-seeds<...>`` and ``<env>-mlp-recommended-seeds<...>`` with the same
+    tag under ``raw/legged/``: the two methods on seeds the cells did not use."""
+    root = results / "raw" / MODE
+    out = []
+    for rec in sorted(root.glob(f"{env}-mlp-recommended-seeds*")):
+        tag = rec.name[len(f"{env}-mlp-recommended-"):]
+        try:
+            pair = [json.loads((root / f"{env}-mlp-{m}-{tag}" / "summary.json").read_text())
+                    for m in ("fixed", "recommended")]
+        except (OSError, ValueError):
+            continue
+        out.append((tag, *pair))
+    return out
+
+
 def _runs(results: pathlib.Path) -> list:
     """(run dir, summary, config or None) of every run under ``raw/legged/`` with a readable
     summary.json, by name."""
@@ -548,6 +565,13 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             lines.append(f"- {env}, on the further seeds alone (seeds {MORE_BASE_SEED} on, "
                          f"trained after the first 5): {compare(a, b, 'recommended ', 'fixed ')} "
                          f"(the first 5 seeds: {np.median(r0):.1f} against {np.median(f0):.1f}).")
+        for tag, fixed_s, rec_s in confirmations(results, env):
+            a, b = rec_s["eval_return"], fixed_s["eval_return"]
+            lines.append(f"- {env}, confirmation on other seeds (`{env}-mlp-recommended-{tag}` "
+                         f"and `{env}-mlp-fixed-{tag}`, {len(a)} and {len(b)} seeds, each one "
+                         f"run of today's command with `--seed`): "
+                         f"{compare(a, b, 'recommended ', 'fixed ')}; pooled with the cells' "
+                         f"seeds: {compare(list(rec_r) + list(a), list(fix_r) + list(b))}.")
         rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
         for m in ("cmaes", "random") + tuple(PPO_SCALE):
             b = loaded.get(Cell(env, "mlp", m))

@@ -589,6 +589,21 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     assert ("recommended median 400.0 against fixed 200.0 at equal env steps, seeds 3 and 3: "
             "2.00x") in text
     assert "on the further seeds alone" not in text
+    assert "confirmation on other seeds" not in text
+    # the two methods on seeds the cells did not use, and pooled with the cells' seeds
+    for method, returns in (("fixed", [500.0, 600.0]), ("recommended", [350.0, 450.0])):
+        run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds15-16"
+        run.mkdir()
+        (run / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert ("confirmation on other seeds (`hopper-mlp-recommended-seeds15-16` and "
+            "`hopper-mlp-fixed-seeds15-16`, 2 and 2 seeds") in text
+    assert ("recommended median 400.0 against fixed 550.0, 0.73x, above in 0 of 4 pairs; "
+            "pooled with the cells' seeds: median 400.0 against 300.0, 1.33x, above in") in text
+    for method in ("fixed", "recommended"):
+        run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds15-16"
+        (run / "summary.json").unlink()
+        run.rmdir()
     # the seeds' spread: resampled medians from 300/300 up to 500/100
     lo, hi = (float(x) for x in text.split("bootstrap interval over the seeds: ")[1]
               .split(";")[0].split("-"))

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.23229889571666723" name="thigh_geom" size="0.050000000000000003 0.23229889571666718" type="capsule" mass="4.1725412967008157" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.71459779143333435">
+        <geom friction="0.9" pos="0 0 -0.28119257092475897" name="thigh_geom" size="0.050000000000000003 0.28119257092475886" type="capsule" mass="4.940561350904547" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.81238514184951782">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.25705909729003906" type="capsule" mass="2.8523224821777236" pos="0 0 -0.0070590972900390625" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.3641181945800781">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999531507492065" type="capsule" mass="3.7866192471230193" pos="0 0 -0.099995315074920654" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999063014984129">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.062864174246788029 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.20140747725963593" type="capsule" mass="5.4605084909797252" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099988681375980382 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090033955872058868" type="capsule" mass="2.9412987874911329" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.234268993139267" name="thigh_geom" size="0.050000000000000003 0.23426899313926691" type="capsule" mass="4.2034875146492938" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.71853798627853382">
+        <geom friction="0.9" pos="0 0 -0.30950939655303961" name="thigh_geom" size="0.050000000000000003 0.30950939655303955" type="capsule" mass="5.3853610077384957" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.8690187931060791">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.25982522964477539" type="capsule" mass="2.8801306776481126" pos="0 0 -0.0098252296447753906" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.36965045928955076">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34980666637420654" type="capsule" mass="3.7847227435317472" pos="0 0 -0.099806666374206543" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54961333274841306">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.062755962014198308 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.20173211395740512" type="capsule" mass="5.4678516000862656" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099997115433216099 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090008653700351715" type="capsule" mass="2.9407264658504961" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

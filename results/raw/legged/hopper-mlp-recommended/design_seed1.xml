@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.24011331796646118" name="thigh_geom" size="0.050000000000000003 0.24011331796646113" type="capsule" mass="4.2952899543608218" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.73022663593292225">
+        <geom friction="0.9" pos="0 0 -0.25122103095054626" name="thigh_geom" size="0.050000000000000003 0.25122103095054621" type="capsule" mass="4.4697695019057511" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.75244206190109242">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.26661667227745056" type="capsule" mass="2.9484057057507966" pos="0 0 -0.016616672277450562" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.3832333445549011">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.3492768406867981" type="capsule" mass="3.7793963547725613" pos="0 0 -0.099276840686798096" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54855368137359617">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.062380408048629772 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.20285877585411069" type="capsule" mass="5.4933360917982093" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999775290489201 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000067412853241" type="capsule" mass="2.940545972188211" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>
