@@ -49,9 +49,10 @@ toe 0.26 m (the heel, 0.13 m behind the ankle, scales with it).
   larger gear costs nothing in the task and an optimiser would take the largest allowed;
   a gear is a design variable once motor mass or power enters the task.
 
-Training: its settings (``orchid_jax/learn/tuned/hopper.py``) are a first choice (the
-estimator from results/gradient_check.md, a 300k-step budget), not tuned by a sweep yet;
-results/legged.md has what they give against the fixed design.
+Training: its settings (``orchid_jax/learn/tuned/hopper.py``: the design follows whole
+episodes' returns, held still for the first half of a 300k-step run) were chosen among a
+handful of runs on seeds 0-14, not by a sweep; results/legged.md has what they give against
+the fixed design, on those seeds and on others.
 """
 
 from __future__ import annotations
