@@ -134,9 +134,9 @@ def config_diff(recorded: dict, want: dict, skip=()) -> dict:
     ``{field: recorded value}``. A field the record lacks counts as its default: it was added
     later, and its default is what ran before. With ``method="fixed"`` the schedules
     "design_linear", "design_late" and "constant" count as one (they differ only in the
-    design's step), and
-    the design's learning rate, clip and non-finite guard are not compared (a frozen design
-    takes no step: ``make_optimizer`` gives it ``optax.set_to_zero()``)."""
+    design's step), and the design's learning rate, clip and non-finite guard are not
+    compared (a frozen design takes no step: ``make_optimizer`` gives it
+    ``optax.set_to_zero()``)."""
     from orchid_jax.train import TrainConfig
 
     norm = lambda x: list(x) if isinstance(x, tuple) else x
