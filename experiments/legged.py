@@ -212,7 +212,7 @@ def _body(run: pathlib.Path) -> dict:
 NEIGHBOUR_STEP = 0.1
 NEIGHBOUR_EPISODES = 32
 #: the systems whose fixed-design controllers are tried on nearby bodies (the hopper, whose
-#: co-design does not beat its fixed design; each half-cheetah episode is 1000 steps)
+#: window-return design updates lengthened the foot; each half-cheetah episode is 1000 steps)
 NEIGHBOUR_SYSTEMS = ("hopper",)
 
 
@@ -479,21 +479,16 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
     if skipped:
         lines += ["", "Design updates skipped (`design_skip_nonfinite`):", ""] + skipped
 
-    def body(env, method):
+    def measured(env, method, measure=body_check):
+        """``measure`` of a cell's checkpoint (None without the cell, its checkpoint, or
+        ``gaits``)."""
         c = Cell(env, "mlp", method)
         run = common.cell_dir(results, MODE, c)
         if loaded.get(c) is None or not gaits or not (run / "checkpoint.msgpack").exists():
             return None
-        return body_check(run)
+        return measure(run)
 
-    def body_neighbours(env):
-        c = Cell(env, "mlp", "fixed")
-        run = common.cell_dir(results, MODE, c)
-        if loaded.get(c) is None or not gaits or not (run / "checkpoint.msgpack").exists():
-            return None
-        return neighbours(run)
-
-    bodies = [(env, body(env, "fixed"), body(env, "recommended")) for env in SYSTEMS]
+    bodies = [(env, measured(env, "fixed"), measured(env, "recommended")) for env in SYSTEMS]
     bodies = [b for b in bodies if b[1] is not None and b[2] is not None]
     if bodies:
         lines += ["", "A second evaluation, and does the co-designed body matter to its "
@@ -512,7 +507,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             lines.append(f"| {env} | {ref:.1f} | {np.median(own):.1f} | {np.median(dflt):.1f} | "
                          f"{ratio} | {sum(x > y for x, y in zip(own, dflt))} of {len(own)} | "
                          f"{pairs} |")
-    near = [(env, body_neighbours(env)) for env in NEIGHBOUR_SYSTEMS]
+    near = [(env, measured(env, "fixed", neighbours)) for env in NEIGHBOUR_SYSTEMS]
     near = [(env, n) for env, n in near if n is not None]
     if near:
         lines += ["", "Which way does a whole episode's return slope for the fixed cell's "

@@ -364,24 +364,37 @@ class Objective:
         eps = jax.random.normal(key, (n // 2, space.size), dtype)
         return self.design_noise * width * jnp.concatenate([eps, -eps])
 
+    def _controller_terms_at(self, params, carries, key, design_bound, offsets):
+        """The "orchid" loss for theta and phi (the design held constant) on a window whose
+        environments run ``design_bound(w + offsets)``, one raw offset per environment: what
+        "perturbed" and "episodic" train the controller and critic with.
+
+        Returns:
+          (total, aux, diff, rest): the loss and its aux, whose ``design`` is the mean design
+          ``design_bound(w)``, and the window's records (:meth:`_window`).
+        """
+        controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
+        w = sg(params["design"])
+        diff, rest = self._window(params["actor"], w, carries, key, design_bound, offsets)
+        if not self.score_through_states:
+            diff = controller._constant_state_scores(params["actor"], diff, rest)
+        total, aux = controller._terms("orchid", diff, rest, params["critic"])
+        return total, dict(aux, design=design_bound(w)), diff, rest
+
     def _perturbed_loss(self, params, carries, key, design_bound):
         """"perturbed" (module docstring): the "orchid" loss for theta and phi on a window
         whose environments run perturbed designs, plus the design's zeroth-order term; with
         the design frozen, the "orchid" loss at the design itself."""
-        controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
         if not self.design_trainable:  # a frozen design runs as it is, unperturbed
+            controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
             return controller.loss(params, carries, key, design_bound)
         w = params["design"]
         n = jax.tree.leaves(carries)[0].shape[0]
         k_noise, key = jax.random.split(key)
         offsets = self.design_offsets(k_noise, n, jnp.asarray(w).dtype)
-        diff, rest = controller._window(params["actor"], sg(w), carries, key, design_bound,
-                                        offsets)
-        if not self.score_through_states:
-            diff = controller._constant_state_scores(params["actor"], diff, rest)
-        total, aux = controller._terms("orchid", diff, rest, params["critic"])
-        v = design_bound(sg(w))
-        aux = dict(aux, design=v)
+        total, aux, diff, rest = self._controller_terms_at(params, carries, key, design_bound,
+                                                           offsets)
+        v = aux["design"]
         # R_0 as "analytic" has it: the critic's design input is the mean design, so the
         # design follows the physics of its window, not the critic's slope in v
         phi = sg(params["critic"])
@@ -401,19 +414,15 @@ class Objective:
         whose environments run their episodes' designs, plus the design's zeroth-order term
         from the episodes that ended in it; with the design frozen, the "orchid" loss at the
         design itself."""
-        controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
         if not self.design_trainable:
+            controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
             return controller.loss(params, carries, key, design_bound)
         w = params["design"]
         space = self.env.design_space
         eps = carries.design_eps
         scale = self.design_noise * jnp.asarray(space.upper - space.lower, eps.dtype)
-        diff, rest = self._window(params["actor"], sg(w), carries, key, design_bound,
-                                  scale * eps)
-        if not self.score_through_states:
-            diff = controller._constant_state_scores(params["actor"], diff, rest)
-        total, aux = controller._terms("orchid", diff, rest, params["critic"])
-        aux = dict(aux, design=design_bound(sg(w)))
+        total, aux, _, rest = self._controller_terms_at(params, carries, key, design_bound,
+                                                        scale * eps)
         credit = sg(episode_credit(rest["finished"], rest["finished_return"]))
         probe = jnp.sum(eps * (w - sg(w)) / scale, axis=-1)
         return total - jnp.sum(credit * probe), aux

@@ -342,20 +342,20 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     ``h = num_updates // 2`` on (the constant schedule adds nothing to the state, so its
     checkpoints stay as they were).
     """
-    def group(clip, lr, annealed=cfg.lr_schedule == "linear", late=False):
-        g = _group(clip, lr)
-        if late:
-            half = cfg.num_updates // 2
-            g = optax.chain(g, optax.scale_by_schedule(optax.join_schedules(
-                [optax.constant_schedule(0.0),
-                 optax.linear_schedule(1.0, 0.0, cfg.num_updates - half)], [half])))
-        elif annealed:
-            g = optax.chain(g, optax.scale_by_schedule(
-                optax.linear_schedule(1.0, 0.0, cfg.num_updates)))
-        return g
+    n, half = cfg.num_updates, cfg.num_updates // 2
+    linear = optax.linear_schedule(1.0, 0.0, n)
+    # each group's step factor at update u (None: constant)
+    controller_schedule = linear if cfg.lr_schedule == "linear" else None
+    design_schedule = {"linear": linear, "design_linear": linear,
+                       "design_late": optax.join_schedules(
+                           [optax.constant_schedule(0.0),
+                            optax.linear_schedule(1.0, 0.0, n - half)], [half])
+                       }.get(cfg.lr_schedule)
 
-    design_annealed = cfg.lr_schedule in ("linear", "design_linear")
-    late = cfg.lr_schedule == "design_late"
+    def group(clip, lr, schedule):
+        g = _group(clip, lr)
+        return g if schedule is None else optax.chain(g, optax.scale_by_schedule(schedule))
+
     if cfg.method == "fixed":
         design = optax.set_to_zero()
     elif cfg.design_units == "range":
@@ -364,15 +364,15 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
         # Adam on w / width: the gradient in those units is g * width, and a step of the
         # normalised parameter is a step of width times as many SI units.
         design = optax.chain(_scale_by(width),
-                             group(cfg.clip_design, cfg.lr_design, design_annealed, late),
+                             group(cfg.clip_design, cfg.lr_design, design_schedule),
                              _scale_by(width))
     else:
-        design = group(cfg.clip_design, cfg.lr_design, design_annealed, late)
+        design = group(cfg.clip_design, cfg.lr_design, design_schedule)
     if cfg.method != "fixed" and cfg.design_skip_nonfinite:
         design = optax.apply_if_finite(design, cfg.design_skip_nonfinite)
     return optax.partition(
-        {"actor": group(cfg.clip_actor, cfg.lr_actor),
-         "critic": group(cfg.clip_critic, cfg.lr_critic),
+        {"actor": group(cfg.clip_actor, cfg.lr_actor, controller_schedule),
+         "critic": group(cfg.clip_critic, cfg.lr_critic, controller_schedule),
          "design": design},
         {"actor": "actor", "critic": "critic", "design": "design"})
 
