@@ -163,8 +163,34 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         lines.append(f"- {env}, {label}, on its further seeds alone (seeds {MORE_BASE_SEED} "
                      f"on, trained after the first 5 had picked it) against the default's: "
                      f"{legged.compare(more, ref_more)}.")
+    lines += fresh_seeds(results, rows, ref_returns)
     lines.append("")
     return "\n".join(lines)
+
+
+def fresh_seeds(results: pathlib.Path, rows: list, ref_returns: dict) -> list[str]:
+    """One line per run of a design on seeds its cell did not use (``<system>-<design>-
+    seeds<...>/`` beside the cell, trained by hand with ``--seed``), against legged.md's
+    fixed design on the same seeds (``raw/legged/<system>-mlp-fixed-seeds<...>/``), and both
+    pooled with their cells' seeds."""
+    lines = []
+    for env, label, _, s in rows:
+        if s is None or label == "default" or env not in ref_returns:
+            continue
+        for run in sorted(run_dir(results, env, label).parent.glob(f"{env}-{label}-seeds*")):
+            tag = run.name[len(f"{env}-{label}-"):]
+            ref = pathlib.Path(results) / "raw" / legged.MODE / f"{env}-mlp-fixed-{tag}"
+            try:
+                a, b = (json.loads((d / "summary.json").read_text())["eval_return"]
+                        for d in (run, ref))
+            except (OSError, ValueError, KeyError):
+                continue
+            lines.append(f"- {env}, {label} on other seeds (`{run.name}`, {len(a)} seeds, "
+                         f"trained after it was picked) against the default design on the same "
+                         f"seeds (legged.md's `{ref.name}`): {legged.compare(a, b)}; pooled with "
+                         f"the cells' seeds: "
+                         f"{legged.compare(list(s['eval_return']) + a, list(ref_returns[env]) + b)}.")
+    return lines
 
 
 def main():

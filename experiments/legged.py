@@ -64,6 +64,15 @@ def pairs_above(returns, ref_returns) -> int:
     return sum(a > b for a in returns for b in ref_returns)
 
 
+def rank_test(returns, ref_returns) -> str:
+    """"one-sided rank test p = P": Mann-Whitney's U test (scipy) of ``returns`` being
+    larger than ``ref_returns``."""
+    from scipy.stats import mannwhitneyu
+
+    p = mannwhitneyu(returns, ref_returns, alternative="greater").pvalue
+    return f"one-sided rank test p = {p:.3f}"
+
+
 def compare(returns, ref_returns, label: str = "", ref_label: str = "") -> str:
     """"<label>median A against <ref_label>B, A/Bx, above in P of N pairs": two sets of
     seeds' medians, their ratio (left out when B <= 0) and :func:`pairs_above`."""
@@ -560,13 +569,20 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
             lines.append(f"- {env}, on the further seeds alone (seeds {MORE_BASE_SEED} on, "
                          f"trained after the first 5): {compare(a, b, 'recommended ', 'fixed ')} "
                          f"(the first 5 seeds: {np.median(r0):.1f} against {np.median(f0):.1f}).")
-        for tag, fixed_s, rec_s in confirmations(results, env):
+        rec_all, fix_all = list(rec_r), list(fix_r)
+        confirmed = confirmations(results, env)
+        for tag, fixed_s, rec_s in confirmed:
             a, b = rec_s["eval_return"], fixed_s["eval_return"]
+            rec_all += a
+            fix_all += b
             lines.append(f"- {env}, confirmation on other seeds (`{env}-mlp-recommended-{tag}` "
                          f"and `{env}-mlp-fixed-{tag}`, {len(a)} and {len(b)} seeds, each one "
                          f"run of today's command with `--seed`): "
-                         f"{compare(a, b, 'recommended ', 'fixed ')}; pooled with the cells' "
-                         f"seeds: {compare(list(rec_r) + list(a), list(fix_r) + list(b))}.")
+                         f"{compare(a, b, 'recommended ', 'fixed ')}.")
+        if confirmed:
+            lines.append(f"- {env}, pooled over the cells' seeds and every confirmation's "
+                         f"({len(rec_all)} and {len(fix_all)} seeds): "
+                         f"{compare(rec_all, fix_all)}; {rank_test(rec_all, fix_all)}.")
         rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
         for m in ("cmaes", "random") + tuple(PPO_SCALE):
             b = loaded.get(Cell(env, "mlp", m))

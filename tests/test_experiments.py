@@ -552,6 +552,20 @@ def test_landscape_designs_and_report(tmp_path):
             landscape.build(tmp_path, [], 1.0, ("hopper",)).splitlines()
             if r.startswith("| hopper")}
     assert rows["default"][3:5] == ["3", "200.0"]
+    # a design on other seeds against the default design on the same ones (legged's run)
+    fresh = landscape.run_dir(tmp_path, "hopper", "leg_length-upper-seeds15-16")
+    ref = tmp_path / "raw" / legged.MODE / "hopper-mlp-fixed-seeds15-16"
+    doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
+    assert "on other seeds" not in doc
+    for d, returns in ((fresh, [250.0, 350.0]), (ref, [500.0, 600.0])):
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
+    doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
+    assert ("- hopper, leg_length-upper on other seeds (`hopper-leg_length-upper-seeds15-16`, 2 "
+            "seeds, trained after it was picked) against the default design on the same seeds "
+            "(legged.md's `hopper-mlp-fixed-seeds15-16`): median 300.0 against 550.0, 0.55x, "
+            "above in 0 of 4 pairs; pooled with the cells' seeds: median 300.0 against 300.0, "
+            "1.00x, above in 12 of 25 pairs.") in doc
 
 
 def test_pointed_corner_pairs_the_returns_by_seed():
@@ -598,10 +612,24 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert ("confirmation on other seeds (`hopper-mlp-recommended-seeds15-16` and "
             "`hopper-mlp-fixed-seeds15-16`, 2 and 2 seeds") in text
-    assert ("recommended median 400.0 against fixed 550.0, 0.73x, above in 0 of 4 pairs; "
-            "pooled with the cells' seeds: median 400.0 against 300.0, 1.33x, above in") in text
-    for method in ("fixed", "recommended"):
-        run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds15-16"
+    assert "recommended median 400.0 against fixed 550.0, 0.73x, above in 0 of 4 pairs." in text
+    assert ("pooled over the cells' seeds and every confirmation's (5 and 5 seeds): median "
+            "400.0 against 300.0, 1.33x, above in 14 of 25 pairs; one-sided rank test p = ") in text
+    # a second confirmation joins the pool: 300/350/400/450/500 + 700 against 100-600 + 50
+    for method, returns in (("fixed", [50.0]), ("recommended", [700.0])):
+        run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds30"
+        run.mkdir()
+        (run / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
+    text = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "`hopper-mlp-fixed-seeds30`, 1 and 1 seeds" in text
+    pooled = text.split("every confirmation's (6 and 6 seeds): ")[1].split("\n")[0]
+    assert pooled.startswith("median 425.0 against 250.0, 1.70x, above in 25 of 36 pairs;")
+    # 25 of 36 pairs above, two ties (U = 26): scipy's exact one-sided p, not a hand-typed number
+    from scipy.stats import mannwhitneyu
+    p = mannwhitneyu([300, 400, 500, 350, 450, 700], [100, 200, 300, 500, 600, 50],
+                     alternative="greater").pvalue
+    assert pooled.endswith(f"one-sided rank test p = {p:.3f}.")
+    for run in (tmp_path / "raw" / legged.MODE).glob("hopper-mlp-*-seeds*"):
         (run / "summary.json").unlink()
         run.rmdir()
     # the seeds' spread: resampled medians from 300/300 up to 500/100
