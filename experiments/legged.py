@@ -579,6 +579,11 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
                          f"and `{env}-mlp-fixed-{tag}`, {len(a)} and {len(b)} seeds, each one "
                          f"run of today's command with `--seed`): "
                          f"{compare(a, b, 'recommended ', 'fixed ')}.")
+        if len(confirmed) > 1:
+            a, b = rec_all[len(rec_r):], fix_all[len(fix_r):]
+            lines.append(f"- {env}, on the confirmations' seeds alone ({len(a)} and {len(b)} "
+                         f"seeds, none used to choose the settings): {compare(a, b)}; "
+                         f"{rank_test(a, b)}.")
         if confirmed:
             lines.append(f"- {env}, pooled over the cells' seeds and every confirmation's "
                          f"({len(rec_all)} and {len(fix_all)} seeds): "

@@ -622,6 +622,8 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
         (run / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "`hopper-mlp-fixed-seeds30`, 1 and 1 seeds" in text
+    assert ("on the confirmations' seeds alone (3 and 3 seeds, none used to choose the "
+            "settings): median 450.0 against 500.0, 0.90x, above in 5 of 9 pairs;") in text
     pooled = text.split("every confirmation's (6 and 6 seeds): ")[1].split("\n")[0]
     assert pooled.startswith("median 425.0 against 250.0, 1.70x, above in 25 of 36 pairs;")
     # 25 of 36 pairs above, two ties (U = 26): scipy's exact one-sided p, not a hand-typed number
