@@ -12,8 +12,9 @@ something, and then moves at up to 5e-2 of each range per update, falling to zer
 3e-3 to 1e-2 over the whole run (design_linear) or 2e-2 late, the body moved too little to
 gain (218.6-261.3; results/legged.md, "Runs at other settings"). Chosen on seeds 0-14: there
 316.1 against the fixed design's 251.9 (1.25x); on seeds 15-29, trained after the choice,
-312.2 against 383.6 (0.81x), pooled 1.14x: co-design fails less often and never reaches the
-fixed design's best seeds (results/legged.md, "confirmation"). The controller's update is
+312.2 against 383.6 (0.81x), on seeds 30-44 318.8 against 180.1 (1.77x): 1.15x over those
+30 seeds and 1.19x over all 45. Co-design fails less often and rarely reaches the fixed
+design's hopping seeds (results/legged.md, "confirmation"). The controller's update is
 the A2C policy gradient with the states held constant (``score_through_states=False``): the
 paper's, differentiated through the states, sent the actor's gradient through the contacts
 (norms of 1e3-1e5 before clipping) and reached about half the return (5 seeds, 300k steps:
