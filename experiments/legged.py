@@ -73,6 +73,14 @@ def rank_test(returns, ref_returns) -> str:
     return f"one-sided rank test p = {p:.3f}"
 
 
+def tested(returns, ref_returns) -> str:
+    """:func:`compare`, the ratio's bootstrap interval (:func:`ratio_interval`) and
+    :func:`rank_test`, for two sets of seeds trained apart."""
+    lo, hi = ratio_interval(returns, ref_returns)
+    return (f"{compare(returns, ref_returns)}; the ratio's {100 * CONFIDENCE:.0f}% bootstrap "
+            f"interval {lo:.2f}-{hi:.2f}; {rank_test(returns, ref_returns)}")
+
+
 def compare(returns, ref_returns, label: str = "", ref_label: str = "") -> str:
     """"<label>median A against <ref_label>B, A/Bx, above in P of N pairs": two sets of
     seeds' medians, their ratio (left out when B <= 0) and :func:`pairs_above`."""
@@ -582,12 +590,11 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
         if len(confirmed) > 1:
             a, b = rec_all[len(rec_r):], fix_all[len(fix_r):]
             lines.append(f"- {env}, on the confirmations' seeds alone ({len(a)} and {len(b)} "
-                         f"seeds, none used to choose the settings): {compare(a, b)}; "
-                         f"{rank_test(a, b)}.")
+                         f"seeds, none used to choose the settings): {tested(a, b)}.")
         if confirmed:
             lines.append(f"- {env}, pooled over the cells' seeds and every confirmation's "
                          f"({len(rec_all)} and {len(fix_all)} seeds): "
-                         f"{compare(rec_all, fix_all)}; {rank_test(rec_all, fix_all)}.")
+                         f"{tested(rec_all, fix_all)}.")
         rec_steps = loaded[Cell(env, "mlp", "recommended")]["env_steps"]
         for m in ("cmaes", "random") + tuple(PPO_SCALE):
             b = loaded.get(Cell(env, "mlp", m))

@@ -614,7 +614,8 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
             "`hopper-mlp-fixed-seeds15-16`, 2 and 2 seeds") in text
     assert "recommended median 400.0 against fixed 550.0, 0.73x, above in 0 of 4 pairs." in text
     assert ("pooled over the cells' seeds and every confirmation's (5 and 5 seeds): median "
-            "400.0 against 300.0, 1.33x, above in 14 of 25 pairs; one-sided rank test p = ") in text
+            "400.0 against 300.0, 1.33x, above in 14 of 25 pairs; the ratio's 90% bootstrap "
+            "interval ") in text
     # a second confirmation joins the pool: 300/350/400/450/500 + 700 against 100-600 + 50
     for method, returns in (("fixed", [50.0]), ("recommended", [700.0])):
         run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds30"
@@ -623,7 +624,8 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     text = legged.build(tmp_path, [], 0.0, gaits=False)
     assert "`hopper-mlp-fixed-seeds30`, 1 and 1 seeds" in text
     assert ("on the confirmations' seeds alone (3 and 3 seeds, none used to choose the "
-            "settings): median 450.0 against 500.0, 0.90x, above in 5 of 9 pairs;") in text
+            "settings): median 450.0 against 500.0, 0.90x, above in 5 of 9 pairs; the ratio's "
+            "90% bootstrap interval ") in text
     pooled = text.split("every confirmation's (6 and 6 seeds): ")[1].split("\n")[0]
     assert pooled.startswith("median 425.0 against 250.0, 1.70x, above in 25 of 36 pairs;")
     # 25 of 36 pairs above, two ties (U = 26): scipy's exact one-sided p, not a hand-typed number
@@ -631,6 +633,8 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     p = mannwhitneyu([300, 400, 500, 350, 450, 700], [100, 200, 300, 500, 600, 50],
                      alternative="greater").pvalue
     assert pooled.endswith(f"one-sided rank test p = {p:.3f}.")
+    lo, hi = (float(x) for x in pooled.split("bootstrap interval ")[1].split(";")[0].split("-"))
+    assert 0.5 <= lo < 1.70 < hi <= 14.0  # resampled medians within 300/600 and 700/50
     for run in (tmp_path / "raw" / legged.MODE).glob("hopper-mlp-*-seeds*"):
         (run / "summary.json").unlink()
         run.rmdir()
