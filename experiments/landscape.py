@@ -185,11 +185,11 @@ def fresh_seeds(results: pathlib.Path, rows: list, ref_returns: dict) -> list[st
                         for d in (run, ref))
             except (OSError, ValueError, KeyError):
                 continue
+            pooled = legged.compare(list(s["eval_return"]) + a, list(ref_returns[env]) + b)
             lines.append(f"- {env}, {label} on other seeds (`{run.name}`, {len(a)} seeds, "
                          f"trained after it was picked) against the default design on the same "
                          f"seeds (legged.md's `{ref.name}`): {legged.compare(a, b)}; pooled with "
-                         f"the cells' seeds: "
-                         f"{legged.compare(list(s['eval_return']) + a, list(ref_returns[env]) + b)}.")
+                         f"the cells' seeds: {pooled}.")
     return lines
 
 
