@@ -1,25 +1,29 @@
-"""half_cheetah's training settings: the hopper's earlier ones (before ``tuned/hopper.py``
-took the "episodic" estimator), taken over without a sweep of their own, and a guard.
+"""half_cheetah's training settings: the hopper's (``tuned/hopper.py``), taken over without a
+sweep of their own, and a guard.
 
-The design update is "analytic"'s ("hybrid") with its step annealed linearly; the
-controller's is the A2C policy gradient with the states held constant, as the hopper's still
-is. 300k steps per seed, 15 seeds: fixed design 102.8, co-design 172.2 (results/legged.md).
-The exact design gradient through these contacts can overflow float32 in one window while the
-rollout stays finite (the first co-design cell stopped so at update 19;
-results/gradient_check.md finds it 1e3-1e19 times the truth's norm for an untrained policy):
-``design_skip_nonfinite=20`` skips such a design update (4 of 1460 in the cell's first 5
-seeds) and stops the run after 20 in a row. The first fixed cell (one solver iteration)
-stopped on a non-finite loss; that was the physics: with one Newton iteration the model
-itself diverges now and then (envs/half_cheetah.py), so the MJCF now sets two.
+The design update is "episodic"'s (a zeroth-order estimate from each episode's whole return,
+one design offset of 0.1 of each range per episode), held still for the first half of the run
+and then moved at up to 5e-2 of each range per update, falling to zero
+(``lr_schedule="design_late"``); the controller's is the A2C policy gradient with the states
+held constant. These are the hopper's settings, tried once on the half-cheetah and kept: over
+15 seeds of 300k steps, co-design 400.5 against the fixed design's 102.8, where the pathwise
+design gradient ("hybrid", with ``design_linear`` and the default 1e-3: the previous default)
+reached 172.2 (results/legged.md). The exact design gradient through these contacts can
+overflow float32 in one window while the rollout stays finite (results/gradient_check.md finds
+it 1e3-1e19 times the truth's norm for an untrained policy; "hybrid" skipped 9 of 4380
+updates): ``design_skip_nonfinite=20`` skips such a design update and stops the run after 20
+in a row. With "episodic" no design update passes back through the physics, and the guard
+only matters when the estimator is changed back. With one Newton iteration the model itself
+diverges now and then (envs/half_cheetah.py), so the MJCF sets two.
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
 
 TUNED = Tuned(
     system="half_cheetah",
-    common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="hybrid",
-                    lr_schedule="design_linear", score_through_states=False,
+    common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="episodic",
+                    lr_schedule="design_late", score_through_states=False,
                     design_skip_nonfinite=20),
-    mlp=Settings(lr_actor=1e-3),
-    evidence=("benchmarks/RESULTS.md", "results/legged.md"),
+    mlp=Settings(lr_actor=1e-3, lr_design=5e-2),
+    evidence=("results/legged.md", "results/gradient_check.md"),
 )
