@@ -1,12 +1,14 @@
 """What a design update costs: trace, XLA and run time of one training update per estimator.
 
-    python benchmarks/bench_estimators.py [--env hopper] [--runs 5] [fixed hybrid perturbed]
+    python benchmarks/bench_estimators.py [--env hopper] [--runs 5] [VARIANT ...]
 
 One ``Trainer.update`` (window, gradients, optax step) of the system's defaults (the hopper's:
 64 envs, K = 16, the A2C controller update), jitted, in one process, for each variant:
 ``fixed`` (the design frozen: no design gradient), ``hybrid`` (the design's gradient is
-"analytic"'s, one pass back through the physics) and ``perturbed`` (the design's is a
-zeroth-order estimate from antithetic design noise: no pass back through the physics).
+"analytic"'s, one pass back through the physics), ``perturbed`` (the design's is a
+zeroth-order estimate from antithetic design noise: no pass back through the physics) and
+``episodic`` (a zeroth-order estimate from whole episodes' returns, one design offset per
+episode: none either).
 Run time: best of ``--runs`` calls after a first one, each from the same initial state. The
 variants are compiled in the order given; each gets a fresh function, so no trace is reused.
 """
@@ -21,7 +23,7 @@ from bench_contact import measure
 from orchid_jax.train import TrainConfig, Trainer
 
 VARIANTS = {"fixed": dict(method="fixed"), "hybrid": dict(estimator="hybrid"),
-            "perturbed": dict(estimator="perturbed")}
+            "perturbed": dict(estimator="perturbed"), "episodic": dict(estimator="episodic")}
 
 
 def measure_variant(env: str, variant: str, runs: int) -> dict:

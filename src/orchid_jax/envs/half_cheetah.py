@@ -50,9 +50,10 @@ shin 0.3065, foot 0.1955 m; front thigh 0.2719, shin 0.217, foot 0.1532 m.
   (computed with MuJoCo as for the hopper; 2-10 % at the default design).
 - Not designed: the gears, for the hopper's reason (the control cost is on the action).
 
-Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are the hopper's first
-choice, taken over unmeasured, not tuned yet; with them the first cell stopped on a
-non-finite loss (results/legged.md).
+Training: its settings (``orchid_jax/learn/tuned/half_cheetah.py``) are the hopper's (the
+design follows whole episodes, held still for the first half of a 300k-step run), taken over
+without a sweep of their own; results/legged.md has what they give against the fixed design,
+on the cell's seeds and on others.
 """
 
 from __future__ import annotations
