@@ -60,11 +60,12 @@ TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_crit
                  "lr_design", "snapshots", "snapshot_episodes", "eval_episodes",
                  "score_through_states")
 #: levers of the design gradient through contacts: each legged check is repeated for
-#: "analytic" (the design update of every tuned default) at the training window with
-#: contacts 4x and 16x softer in the backward pass only (envs/legged.py; the forward pass,
-#: and so the truth, is unchanged) and, for a trained policy, without its critic (V = 0 at
-#: window ends and on truncation), and with each episode's window gradient clipped to the
-#: median norm of its batch (the batch-mean clip of the trainer cannot turn the gradient)
+#: "analytic" (the pathwise design update; the legged robots' defaults no longer use it) at
+#: the training window with contacts 4x and 16x softer in the backward pass only
+#: (envs/legged.py; the forward pass, and so the truth, is unchanged) and, for a trained
+#: policy, without its critic (V = 0 at window ends and on truncation), and with each
+#: episode's window gradient clipped to the median norm of its batch (the batch-mean clip
+#: of the trainer cannot turn the gradient)
 LEVERS = {"soft4": dict(backward_softening=4.0), "soft16": dict(backward_softening=16.0),
           "critic-zero": dict(critic="zero"), "clip50": dict(clip_quantile=0.5)}
 LEVER_LABEL = {"soft4": "contacts 4x softer in the backward pass",
@@ -174,11 +175,12 @@ NOTES = {
         "(\"orchid\" 30 and 5e10 times), with cosines whose intervals straddle zero; with one "
         "solver iteration (this file's earlier version) it was 2.6e4 and 3e19. A window's "
         "pathwise gradient through this chaotic contact system (docs/design.md: runs 1e-14 "
-        "apart part by O(1) within 60 control steps) is not usable as it is; the co-design "
-        "cell's exact design gradient overflowed float32 in 4 of 1460 updates, which its "
-        "default skips (results/legged.md). Softening the contacts 4x in the backward pass "
-        "(the levers' table) damps the explosion 150-fold (norm ratio 39 instead of 5.8e3 at "
-        "K=16) but leaves the direction undetermined (cosine +0.17 [-0.53, +0.82]); 16x "
+        "apart part by O(1) within 60 control steps) is not usable as it is; under the "
+        "previous default (\"hybrid\") the co-design cell's exact design gradient overflowed "
+        "float32 in 9 of 4380 updates, which it skipped (results/legged.md). Softening the "
+        "contacts 4x in the backward pass (the levers' table) damps the explosion 150-fold "
+        "(norm ratio 39 instead of 5.8e3 at K=16) but leaves the direction undetermined "
+        "(cosine +0.17 [-0.53, +0.82]); 16x "
         "damps it less (154) and is as undetermined (-0.10). With a trained policy (seed 0 of "
         "the fixed-design cell of results/legged.md, mean return 12-23 on these 200-step "
         "episodes) the truth is undetermined as well (entries of 7-1190 per m, standard "
@@ -194,7 +196,8 @@ NOTES = {
         "+0.62 [-0.64, +0.86]); without its critic it is the same as with it (+0.67, norm "
         "ratio 2.3e7). The half-cheetah's "
         "gain from co-design (results/legged.md) does not come from a design gradient this "
-        "check can confirm."),
+        "check can confirm: its default now takes the design's step from whole episodes' "
+        "returns (\"episodic\"), without a pass back through the contacts."),
 }
 
 RECOMMENDATION = (
@@ -400,7 +403,7 @@ def lever_lines(checks: dict, levers: dict) -> list[str]:
     if not levers:
         return []
     lines = ["## Levers of the design gradient through contacts", "",
-             "Each legged check again for `analytic` (the tuned defaults' design update) at the "
+             "Each legged check again for `analytic` (the pathwise design update) at the "
              "training window: with its gradient taken through contacts with 4 or 16 times the "
              "model's contact time constant (`backward_softening`, envs/legged.py; `python -m "
              "orchid_jax.gradcheck --backward-softening C`; the forward pass, and so the returns "
