@@ -9,13 +9,13 @@ held constant. These are the hopper's settings, tried once on the half-cheetah a
 15 seeds of 300k steps, co-design 400.5 against the fixed design's 102.8 (on seeds 15-29,
 trained after, 368.4 against 167.7), where the pathwise design gradient ("hybrid", with
 ``design_linear`` and the default 3e-3: the previous default) reached 172.2
-(results/legged.md). The exact design gradient through these contacts can
-overflow float32 in one window while the rollout stays finite (results/gradient_check.md finds
-it 1e3-1e19 times the truth's norm for an untrained policy; "hybrid" skipped 9 of 4380
-updates): ``design_skip_nonfinite=20`` skips such a design update and stops the run after 20
-in a row. With "episodic" no design update passes back through the physics, and the guard
-only matters when the estimator is changed back. With one Newton iteration the model itself
-diverges now and then (envs/half_cheetah.py), so the MJCF sets two.
+(results/legged.md). The exact design gradient through these contacts can overflow float32 in
+one window while the rollout stays finite (results/gradient_check.md finds it 1e3-1e19 times
+the truth's norm for an untrained policy; "hybrid" skipped 9 of 4380 updates):
+``design_skip_nonfinite=20`` skips such a design update and stops the run after 20 in a row.
+With "episodic" no design update passes back through the physics, and the guard only matters
+when the estimator is changed back. With one Newton iteration the model itself diverges now
+and then (envs/half_cheetah.py), so the MJCF sets two.
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
