@@ -83,6 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's update) or hold them constant (--no-score-through-states: "
                         "the A2C policy gradient; estimator hybrid or --method fixed); "
                         "default: the system's")
+    p.add_argument("--obs-norm", action=argparse.BooleanOptionalAction, default=None,
+                   help="standardise the controller's and the critic's observations by "
+                        "running statistics (Brax PPO's normalize_observations); default: "
+                        "the system's")
     p.add_argument("--backward-softening", type=positive_float, default=None, metavar="C",
                    help="legged systems: differentiate through contacts C times softer "
                         "(contact time constant) than the forward pass's (1: exact "
@@ -180,6 +184,7 @@ def config_from_args(args):
                         ("eval_episodes", "eval_episodes"), ("snapshots", "snapshots"),
                         ("snapshot_episodes", "snapshot_episodes"),
                         ("score_through_states", "score_through_states"),
+                        ("obs_norm", "obs_norm"),
                         ("backward_softening", "backward_softening"),
                         ("design_skip_nonfinite", "design_skip_nonfinite"),
                         ("design_noise", "design_noise")):

@@ -10,6 +10,11 @@ learned, state-independent ``log_std``; the environment receives ``tanh(a_raw)``
   a per-episode carry, reset with the episode.
 - :class:`Critic`: ``V_phi(s, v)`` (eq. 4), an MLP on the scaled observation and the design
   normalised to [-1, 1] by its bounds; ``conditioned=False`` drops v (the ablation).
+
+With ``obs_norm=True`` the MLP policy and the critic standardise their (scaled) observation by
+running statistics kept in their parameters under ``"obs_norm"`` (:func:`obs_stats_init`,
+:func:`obs_stats_update`): Brax PPO's observation normaliser. No gradient reaches them; the
+trainer replaces them after every update (:mod:`orchid_jax.learn.trainer`).
 """
 
 from __future__ import annotations
@@ -24,6 +29,49 @@ import numpy as np
 from flax import struct
 
 LOG_2PI = float(np.log(2 * np.pi))
+#: the smallest standard deviation the observation normaliser divides by
+OBS_STD_MIN = 1e-6
+
+
+def obs_stats_init(size: int) -> dict:
+    """Running observation statistics before any data: zero mean, unit standard deviation.
+
+    Args:
+      size: observation size.
+
+    Returns:
+      ``{"count", "mean", "m2"}`` (float32): observations seen, their mean and their summed
+      squared deviations from it.
+    """
+    return {"count": jnp.zeros((), jnp.float32), "mean": jnp.zeros((size,), jnp.float32),
+            "m2": jnp.zeros((size,), jnp.float32)}
+
+
+def obs_stats_update(stats: dict, obs: jax.Array) -> dict:
+    """``stats`` merged with a batch of observations (Chan et al.'s pairwise update).
+
+    Args:
+      stats: as :func:`obs_stats_init` returns.
+      obs: observations, shape (..., size) (scaled by the system's ``obs_scale``).
+    """
+    x = obs.reshape(-1, obs.shape[-1]).astype(jnp.float32)
+    n_b = jnp.asarray(x.shape[0], jnp.float32)
+    mean_b = jnp.mean(x, axis=0)
+    m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+    n = stats["count"] + n_b
+    delta = mean_b - stats["mean"]
+    mean = stats["mean"] + delta * (n_b / n)
+    m2 = stats["m2"] + m2_b + delta ** 2 * (stats["count"] * n_b / n)
+    return {"count": n, "mean": mean, "m2": m2}
+
+
+def obs_normalize(stats: dict, x: jax.Array) -> jax.Array:
+    """``x`` standardised by ``stats`` (held constant: no gradient reaches them); the
+    identity before any data."""
+    stats = jax.lax.stop_gradient(stats)
+    var = jnp.where(stats["count"] > 0, stats["m2"] / jnp.maximum(stats["count"], 1.0), 1.0)
+    std = jnp.maximum(jnp.sqrt(var), OBS_STD_MIN)
+    return (x - stats["mean"].astype(x.dtype)) / std.astype(x.dtype)
 
 
 @struct.dataclass
@@ -67,6 +115,7 @@ class MLPPolicy:
       obs_scale: per-entry scale applied to observations before the network.
       hidden: hidden layer widths.
       init_log_std: initial log standard deviation of the raw action.
+      obs_norm: standardise the scaled observation by running statistics (module docstring).
     """
 
     obs_size: int
@@ -74,14 +123,18 @@ class MLPPolicy:
     obs_scale: tuple[float, ...]
     hidden: tuple[int, ...] = (64, 64, 64)
     init_log_std: float = -0.5
+    obs_norm: bool = False
 
     def _net(self):
         return _MLP(self.hidden, self.action_size, out_scale=0.01)
 
     def init(self, key):
         params = self._net().init(key, jnp.zeros((self.obs_size,)))
-        return {"net": params,
-                "log_std": jnp.full((self.action_size,), self.init_log_std, jnp.float32)}
+        out = {"net": params,
+               "log_std": jnp.full((self.action_size,), self.init_log_std, jnp.float32)}
+        if self.obs_norm:
+            out["obs_norm"] = obs_stats_init(self.obs_size)
+        return out
 
     def init_carry(self, dtype=jnp.float32):
         return ()
@@ -89,6 +142,8 @@ class MLPPolicy:
     def apply(self, params, obs, carry, dt):
         """(mean, log_std, new_carry) for one observation."""
         x = obs * jnp.asarray(self.obs_scale, obs.dtype)
+        if self.obs_norm:
+            x = obs_normalize(params["obs_norm"], x)
         return self._net().apply(params["net"], x), params["log_std"], carry
 
 
@@ -139,6 +194,8 @@ class Critic:
       upper: design upper bounds.
       conditioned: feed the design to the critic (False: the ablation without it).
       hidden: hidden layer widths.
+      obs_norm: standardise the scaled observation by running statistics (module docstring);
+        the parameters are then ``{"params": ..., "obs_norm": ...}``.
     """
 
     obs_size: int
@@ -148,12 +205,15 @@ class Critic:
     upper: tuple[float, ...]
     conditioned: bool = True
     hidden: tuple[int, ...] = (64, 64)
+    obs_norm: bool = False
 
     def _net(self):
         return _MLP(self.hidden, 1, out_scale=1.0)
 
-    def _inputs(self, obs, v):
+    def _inputs(self, obs, v, stats=None):
         x = obs * jnp.asarray(self.obs_scale, obs.dtype)
+        if stats is not None:
+            x = obs_normalize(stats, x)
         if not self.conditioned:
             return x
         lo, hi = jnp.asarray(self.lower, obs.dtype), jnp.asarray(self.upper, obs.dtype)
@@ -161,9 +221,15 @@ class Critic:
         return jnp.concatenate([x, vn])
 
     def init(self, key):
-        return self._net().init(key, self._inputs(jnp.zeros((self.obs_size,)),
-                                                  jnp.asarray(self.lower)))
+        params = self._net().init(key, self._inputs(jnp.zeros((self.obs_size,)),
+                                                    jnp.asarray(self.lower)))
+        if self.obs_norm:
+            params = {**params, "obs_norm": obs_stats_init(self.obs_size)}
+        return params
 
     def apply(self, params, obs, v):
         """V(s, v), a scalar."""
-        return self._net().apply(params, self._inputs(obs, v))[0]
+        if not self.obs_norm:
+            return self._net().apply(params, self._inputs(obs, v))[0]
+        x = self._inputs(obs, v, params["obs_norm"])
+        return self._net().apply({"params": params["params"]}, x)[0]

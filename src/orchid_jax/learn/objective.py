@@ -299,7 +299,7 @@ class Objective:
         total = actor_term - self.entropy_coef * entropy + self.value_coef * critic_loss
         aux = dict(carries=rest["carries"], design=rest["v"], actor_loss=actor_term,
                    critic_loss=critic_loss, advantages=adv, actions=rest["a"],
-                   returns=sg(returns), entropy=entropy,
+                   returns=sg(returns), entropy=entropy, obs=sg(diff["obs"]),
                    finished_return_sum=jnp.sum(rest["finished_return"]),
                    finished_count=jnp.sum(rest["finished"]),
                    mean_reward=jnp.mean(sg(diff["reward"])))

@@ -22,7 +22,7 @@ from flax import struct
 from orchid_jax.envs import Env, env_class, make
 from orchid_jax.learn.objective import (ESTIMATORS, PERTURBING, EnvCarry, Objective,
                                         check_score_states)
-from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy
+from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy, obs_stats_update
 from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
 
@@ -79,6 +79,11 @@ class TrainConfig:
       clip_actor, clip_critic, clip_design: global-norm gradient clipping per group.
       critic_conditioning: feed the design to the critic (False: ablation).
       normalize_advantages: standardise advantages per update (A2C practice).
+      obs_norm: standardise the observations the MLP controller and the critic see by
+        running statistics of every window's observations so far (Brax PPO's
+        ``normalize_observations``); they sit in the parameters under ``"obs_norm"``, take no
+        gradient and no optimizer step, and are replaced after each update from that
+        update's window (so update u normalises by the windows before it).
       score_through_states: True (the paper's): the controller's score term is
         differentiated through the states its earlier actions led to; False: the states
         are constants there, the textbook A2C policy gradient, for "hybrid" or a frozen
@@ -129,6 +134,7 @@ class TrainConfig:
     clip_design: float = 1.0
     critic_conditioning: bool = True
     normalize_advantages: bool = True
+    obs_norm: bool = False
     score_through_states: bool = True
     design_skip_nonfinite: int = 0
     design_noise: float = DESIGN_NOISE
@@ -370,11 +376,19 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
         design = group(cfg.clip_design, cfg.lr_design, design_schedule)
     if cfg.method != "fixed" and cfg.design_skip_nonfinite:
         design = optax.apply_if_finite(design, cfg.design_skip_nonfinite)
-    return optax.partition(
-        {"actor": group(cfg.clip_actor, cfg.lr_actor, controller_schedule),
-         "critic": group(cfg.clip_critic, cfg.lr_critic, controller_schedule),
-         "design": design},
-        {"actor": "actor", "critic": "critic", "design": "design"})
+    groups = {"actor": group(cfg.clip_actor, cfg.lr_actor, controller_schedule),
+              "critic": group(cfg.clip_critic, cfg.lr_critic, controller_schedule),
+              "design": design}
+    if not cfg.obs_norm:
+        return optax.partition(groups, {"actor": "actor", "critic": "critic", "design": "design"})
+
+    def labels(params):
+        # the observation statistics are replaced by the trainer, never stepped
+        def of(name):
+            return {k: "statistics" if k == "obs_norm" else name for k in params[name]}
+        return {"actor": of("actor"), "critic": of("critic"), "design": "design"}
+
+    return optax.partition(dict(groups, statistics=optax.set_to_zero()), labels)
 
 
 def make_policy(cfg: TrainConfig, env: Env):
@@ -382,7 +396,7 @@ def make_policy(cfg: TrainConfig, env: Env):
         return PIDPolicy(env.action_size, env.pid_error, tuple(cfg.pid_init_gains),
                          cfg.init_log_std)
     return MLPPolicy(env.observation_size, env.action_size, tuple(env.obs_scale),
-                     init_log_std=cfg.init_log_std)
+                     init_log_std=cfg.init_log_std, obs_norm=cfg.obs_norm)
 
 
 def make_env(cfg: TrainConfig) -> Env:
@@ -399,7 +413,7 @@ def make_objective(cfg: TrainConfig) -> Objective:
     ds = env.design_space
     critic = Critic(env.observation_size, ds.size, tuple(env.obs_scale),
                     tuple(map(float, ds.lower)), tuple(map(float, ds.upper)),
-                    conditioned=cfg.critic_conditioning)
+                    conditioned=cfg.critic_conditioning, obs_norm=cfg.obs_norm)
     return Objective(env=env, policy=make_policy(cfg, env), critic=critic,
                      estimator=cfg.estimator, window=cfg.window, gamma=cfg.gamma,
                      entropy_coef=cfg.entropy_coef, value_coef=cfg.value_coef,
@@ -452,6 +466,8 @@ class Trainer:
                                                            self.space.bound)
         updates, opt_state = self.tx.update(grads, ts.opt_state, ts.params)
         params = optax.apply_updates(ts.params, updates)
+        if self.cfg.obs_norm:
+            params = self._with_obs_stats(params, aux["obs"])
         count = aux["finished_count"]
         metrics = dict(
             env_steps=(ts.update + 1) * self.cfg.steps_per_update,
@@ -470,6 +486,16 @@ class Trainer:
         ts = ts.replace(params=params, opt_state=opt_state, carries=aux["carries"], key=key,
                         update=ts.update + 1)
         return ts, metrics
+
+    def _with_obs_stats(self, params, obs):
+        """``params`` with the observation statistics merged with a window's observations
+        (the same statistics for the controller and the critic)."""
+        scaled = obs * jnp.asarray(self.env.obs_scale, obs.dtype)
+        stats = obs_stats_update(params["critic"]["obs_norm"], jax.lax.stop_gradient(scaled))
+        out = dict(params, critic={**params["critic"], "obs_norm": stats})
+        if "obs_norm" in params["actor"]:
+            out["actor"] = {**params["actor"], "obs_norm": stats}
+        return out
 
     def run(self, ts: TrainState, num_updates: int, start=None):
         """``num_updates`` updates in one scan; returns (state, stacked metrics).

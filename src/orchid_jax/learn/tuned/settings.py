@@ -30,6 +30,7 @@ class Settings:
     clip_design: Optional[float] = None
     critic_conditioning: Optional[bool] = None
     normalize_advantages: Optional[bool] = None
+    obs_norm: Optional[bool] = None
     score_through_states: Optional[bool] = None
     design_skip_nonfinite: Optional[int] = None
     design_noise: Optional[float] = None
