@@ -372,18 +372,30 @@ def skipped_design_updates(run: pathlib.Path) -> tuple[int, int]:
 def confirmations(results: pathlib.Path, env: str) -> list:
     """(tag, fixed summary, recommended summary) of each pair of runs named
     ``<env>-mlp-fixed-seeds<...>`` and ``<env>-mlp-recommended-seeds<...>`` with the same
-    tag under ``raw/legged/``: the two methods on seeds the cells did not use."""
+    tag under ``raw/legged/``, both trained with today's settings (:func:`_settings_diff`;
+    a pair from before a change of defaults is one of the other settings' runs): the two
+    methods on seeds the cells did not use."""
     root = results / "raw" / MODE
     out = []
     for rec in sorted(root.glob(f"{env}-mlp-recommended-seeds*")):
         tag = rec.name[len(f"{env}-mlp-recommended-"):]
         try:
-            pair = [json.loads((root / f"{env}-mlp-{m}-{tag}" / "summary.json").read_text())
-                    for m in ("fixed", "recommended")]
+            dirs = [root / f"{env}-mlp-{m}-{tag}" for m in ("fixed", "recommended")]
+            pair = [json.loads((d / "summary.json").read_text()) for d in dirs]
         except (OSError, ValueError):
+            continue
+        if any(_settings_diff(_config(d)) for d in dirs):
             continue
         out.append((tag, *pair))
     return out
+
+
+def _config(run: pathlib.Path):
+    """A run's config.json, or None."""
+    try:
+        return json.loads((run / "config.json").read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _runs(results: pathlib.Path) -> list:
@@ -396,11 +408,7 @@ def _runs(results: pathlib.Path) -> list:
             s = json.loads((run / "summary.json").read_text())
         except (OSError, ValueError):
             continue
-        try:
-            cfg = json.loads((run / "config.json").read_text())
-        except (OSError, ValueError):
-            cfg = None
-        out.append((run, s, cfg))
+        out.append((run, s, _config(run)))
     return out
 
 

@@ -8,6 +8,7 @@ import json
 import os
 import pathlib
 import runpy
+import shutil
 import subprocess
 import sys
 import types
@@ -635,9 +636,23 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     assert pooled.endswith(f"one-sided rank test p = {p:.3f}.")
     lo, hi = (float(x) for x in pooled.split("bootstrap interval ")[1].split(";")[0].split("-"))
     assert 0.5 <= lo < 1.70 < hi <= 14.0  # resampled medians within 300/600 and 700/50
+    # a pair trained before a change of defaults (one of its config.json differs from today's
+    # settings) is not a confirmation: it is not pooled
+    for method, returns in (("fixed", [10.0]), ("recommended", [900.0])):
+        run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds40"
+        run.mkdir()
+        (run / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
+        cfg = dict(common.train_config(legged.MODE, common.Cell("hopper", "mlp", method)),
+                   env="hopper", method="fixed" if method == "fixed" else "orchid")
+        if method == "recommended":
+            cfg["gamma"] = 0.5
+        (run / "config.json").write_text(json.dumps(cfg))
+    text40 = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "`hopper-mlp-fixed-seeds40`" not in text40
+    assert "every confirmation's (6 and 6 seeds)" in text40
+    assert "| hopper | hopper-mlp-recommended-seeds40 |" in text40 and "gamma=0.5" in text40
     for run in (tmp_path / "raw" / legged.MODE).glob("hopper-mlp-*-seeds*"):
-        (run / "summary.json").unlink()
-        run.rmdir()
+        shutil.rmtree(run)
     # the seeds' spread: resampled medians from 300/300 up to 500/100
     lo, hi = (float(x) for x in text.split("bootstrap interval over the seeds: ")[1]
               .split(";")[0].split("-"))
