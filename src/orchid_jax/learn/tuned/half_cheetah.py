@@ -1,5 +1,13 @@
 """half_cheetah's training settings: the hopper's (``tuned/hopper.py``), taken over without a
-sweep of their own, and a guard.
+sweep of their own, observation normalisation, and a guard.
+
+Both networks standardise their observations by running statistics (``obs_norm=True``, Brax
+PPO's ``normalize_observations``): the half-cheetah's 17 observations mix angles of a tenth of
+a radian with velocities of 10 rad/s. Tried once on top of the settings below, 15 seeds in one
+run: co-design 879.5 (317.0-1074.2) against 400.5 without it, above Brax PPO at 3x the env
+steps (523.7; results/legged.md, ``half_cheetah-mlp-recommended-obsnorm``). On the hopper the
+same switch lifted the fixed design (349.2 against 251.9) and lowered co-design (270.5, the
+body going to the short-legged, long-footed corner), so the hopper keeps it off.
 
 The design update is "episodic"'s (a zeroth-order estimate from each episode's whole return,
 one design offset of 0.1 of each range per episode), held still for the first half of the run
@@ -24,7 +32,7 @@ TUNED = Tuned(
     system="half_cheetah",
     common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="episodic",
                     lr_schedule="design_late", score_through_states=False,
-                    design_skip_nonfinite=20),
+                    design_skip_nonfinite=20, obs_norm=True),
     mlp=Settings(lr_actor=1e-3, lr_design=5e-2),
     evidence=("results/legged.md", "results/gradient_check.md"),
 )
