@@ -55,10 +55,12 @@ LEGGED_KINDS = (("untrained", "default"), ("trained", "default"))
 LEGGED_EPISODES = (256, 64)
 HORIZON = 200
 #: TrainConfig fields an untrained check does not read (it runs every estimator, and no
-#: update is taken): retuning them leaves an untrained check valid
+#: update is taken): retuning them leaves an untrained check valid. ``obs_norm``: before any
+#: update the observation statistics are empty and standardise nothing (the networks' inputs
+#: are the same bits; tests/test_obs_norm.py)
 TRAINING_ONLY = ("total_steps", "estimator", "lr_schedule", "lr_actor", "lr_critic",
                  "lr_design", "snapshots", "snapshot_episodes", "eval_episodes",
-                 "score_through_states")
+                 "score_through_states", "obs_norm")
 #: levers of the design gradient through contacts: each legged check is repeated for
 #: "analytic" (the pathwise design update; the legged robots' defaults no longer use it) at
 #: the training window with contacts 4x and 16x softer in the backward pass only
@@ -182,8 +184,10 @@ NOTES = {
         "(norm ratio 39 instead of 5.8e3 at K=16) but leaves the direction undetermined "
         "(cosine +0.17 [-0.53, +0.82]); 16x "
         "damps it less (154) and is as undetermined (-0.10). With a trained policy (seed 0 of "
-        "the fixed-design cell of results/legged.md, mean return 12-23 on these 200-step "
-        "episodes) the truth is undetermined as well (entries of 7-1190 per m, standard "
+        "the fixed-design cell of results/legged.md as it was before observation "
+        "normalisation became the half-cheetah's default, now "
+        "`half_cheetah-mlp-fixed-no-obs-norm`; mean return 12-23 on these 200-step "
+        "episodes; not yet checked with the new cell's policy) the truth is undetermined as well (entries of 7-1190 per m, standard "
         "errors of 620-710) and the estimators explode further: \"analytic\" is 1.5e7 "
         "times the truth's norm at K=16 and 1.7e17 at K=64, with 1 and 10 of the 256 "
         "episodes non-finite; every cosine interval spans zero. Clipping each episode's "
