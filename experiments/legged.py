@@ -65,12 +65,12 @@ def pairs_above(returns, ref_returns) -> int:
 
 
 def rank_test(returns, ref_returns) -> str:
-    """"one-sided rank test p = P": Mann-Whitney's U test (scipy) of ``returns`` being
-    larger than ``ref_returns``."""
+    """"one-sided rank test p = P" (or "p < 0.001"): Mann-Whitney's U test (scipy) of
+    ``returns`` being larger than ``ref_returns``."""
     from scipy.stats import mannwhitneyu
 
     p = mannwhitneyu(returns, ref_returns, alternative="greater").pvalue
-    return f"one-sided rank test p = {p:.3f}"
+    return "one-sided rank test " + ("p < 0.001" if p < 0.001 else f"p = {p:.3f}")
 
 
 def tested(returns, ref_returns) -> str:

@@ -634,6 +634,8 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     p = mannwhitneyu([300, 400, 500, 350, 450, 700], [100, 200, 300, 500, 600, 50],
                      alternative="greater").pvalue
     assert pooled.endswith(f"one-sided rank test p = {p:.3f}.")
+    assert legged.rank_test([10, 11, 12, 13, 14, 15, 16], [1, 2, 3, 4, 5, 6, 7]) == \
+        "one-sided rank test p < 0.001"  # scipy's exact p: 1 / C(14, 7) = 2.9e-4
     lo, hi = (float(x) for x in pooled.split("bootstrap interval ")[1].split(";")[0].split("-"))
     assert 0.5 <= lo < 1.70 < hi <= 14.0  # resampled medians within 300/600 and 700/50
     # a pair trained before a change of defaults (one of its config.json differs from today's
