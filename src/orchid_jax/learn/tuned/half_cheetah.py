@@ -4,20 +4,21 @@ sweep of their own, observation normalisation, and a guard.
 Both networks standardise their observations by running statistics (``obs_norm=True``, Brax
 PPO's ``normalize_observations``): the half-cheetah's 17 observations mix angles of a tenth of
 a radian with velocities of 10 rad/s. Tried once on top of the settings below, 15 seeds in one
-run: co-design 879.5 (317.0-1074.2) against 400.5 without it, above Brax PPO at 3x the env
-steps (523.7; results/legged.md, ``half_cheetah-mlp-recommended-obsnorm``). On the hopper the
-same switch lifted the fixed design (349.2 against 251.9) and lowered co-design (270.5, the
-body going to the short-legged, long-footed corner), so the hopper keeps it off.
+run (``half_cheetah-mlp-recommended-obsnorm``): co-design 879.5 against 400.5 without it; kept.
+The cells trained with it: co-design 890.1 against the fixed design's 376.1 (2.37x), on seeds
+15-29 785.0 against 354.5, above Brax PPO at 3x the env steps (523.7; results/legged.md). On
+the hopper the same switch lifted the fixed design (349.2 against 251.9) and lowered co-design
+(270.5, the body going to the short-legged, long-footed corner), so the hopper keeps it off.
 
 The design update is "episodic"'s (a zeroth-order estimate from each episode's whole return,
 one design offset of 0.1 of each range per episode), held still for the first half of the run
 and then moved at up to 5e-2 of each range per update, falling to zero
 (``lr_schedule="design_late"``); the controller's is the A2C policy gradient with the states
 held constant. These are the hopper's settings, tried once on the half-cheetah and kept: over
-15 seeds of 300k steps, co-design 400.5 against the fixed design's 102.8 (on seeds 15-29,
-trained after, 368.4 against 167.7), where the pathwise design gradient ("hybrid", with
-``design_linear`` and the default 3e-3: the previous default) reached 172.2
-(results/legged.md). The exact design gradient through these contacts can overflow float32 in
+15 seeds of 300k steps, without observation normalisation, co-design 400.5 against the fixed
+design's 102.8 (on seeds 15-29, trained after, 368.4 against 167.7), where the pathwise design
+gradient ("hybrid", with ``design_linear`` and the default 3e-3: the default before) reached
+172.2 (results/legged.md). The exact design gradient through these contacts can overflow float32 in
 one window while the rollout stays finite (results/gradient_check.md finds it 1e3-1e19 times
 the truth's norm for an untrained policy; "hybrid" skipped 9 of 4380 updates):
 ``design_skip_nonfinite=20`` skips such a design update and stops the run after 20 in a row.
