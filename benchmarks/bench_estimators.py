@@ -8,7 +8,8 @@ One ``Trainer.update`` (window, gradients, optax step) of the system's defaults 
 "analytic"'s, one pass back through the physics), ``perturbed`` (the design's is a
 zeroth-order estimate from antithetic design noise: no pass back through the physics) and
 ``episodic`` (a zeroth-order estimate from whole episodes' returns, one design offset per
-episode: none either).
+episode: none either), and ``obs-norm`` / ``no-obs-norm`` ("episodic" with the
+observation statistics on and off: what ``obs_norm`` costs).
 Run time: best of ``--runs`` calls after a first one, each from the same initial state. The
 variants are compiled in the order given; each gets a fresh function, so no trace is reused.
 """
@@ -23,7 +24,9 @@ from bench_contact import measure
 from orchid_jax.train import TrainConfig, Trainer
 
 VARIANTS = {"fixed": dict(method="fixed"), "hybrid": dict(estimator="hybrid"),
-            "perturbed": dict(estimator="perturbed"), "episodic": dict(estimator="episodic")}
+            "perturbed": dict(estimator="perturbed"), "episodic": dict(estimator="episodic"),
+            "obs-norm": dict(estimator="episodic", obs_norm=True),
+            "no-obs-norm": dict(estimator="episodic", obs_norm=False)}
 
 
 def measure_variant(env: str, variant: str, runs: int) -> dict:

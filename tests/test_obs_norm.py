@@ -145,3 +145,17 @@ def test_cli_flag_reaches_the_run_and_resumes(tmp_path, monkeypatch):
     off = tmp_path / "off"
     assert _cli.run_cli([*args, "--no-obs-norm", "--out", str(off)])[0] == 0
     assert json.loads((off / "config.json").read_text())["obs_norm"] is False
+
+
+def test_pid_controller_leaves_its_error_alone_and_the_critic_normalises():
+    """A PID controller reads its error from the raw observation: only the critic keeps
+    statistics, and they are merged as the MLP's are."""
+    cfg = TrainConfig.for_env("fast", "pid", obs_norm=True, **SMALL)
+    trainer = Trainer(cfg)
+    ts = trainer.init(jax.random.PRNGKey(2))
+    seen = _window_obs(trainer, ts) * np.asarray(trainer.env.obs_scale)
+    ts, _ = jax.jit(trainer.update)(ts)
+    assert "obs_norm" not in ts.params["actor"]
+    stats = ts.params["critic"]["obs_norm"]
+    assert float(stats["count"]) == len(seen)
+    np.testing.assert_allclose(stats["mean"], seen.mean(0), rtol=1e-4, atol=1e-6)
