@@ -391,10 +391,12 @@ def confirmations(results: pathlib.Path, env: str) -> list:
 
 
 def _config(run: pathlib.Path):
-    """A run's config.json, or None."""
+    """A run's config.json (``rundir.read_config``), or None."""
+    from orchid_jax.runs import rundir
+
     try:
-        return json.loads((run / "config.json").read_text())
-    except (OSError, ValueError):
+        return rundir.read_config(run)
+    except rundir.ConfigError:
         return None
 
 
