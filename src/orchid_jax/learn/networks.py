@@ -65,6 +65,13 @@ def obs_stats_update(stats: dict, obs: jax.Array) -> dict:
     return {"count": n, "mean": mean, "m2": m2}
 
 
+def scaled_obs(obs: jax.Array, obs_scale, stats=None) -> jax.Array:
+    """What the networks see of an observation: ``obs * obs_scale``, standardised by
+    ``stats`` (:func:`obs_normalize`) when they are given."""
+    x = obs * jnp.asarray(obs_scale, obs.dtype)
+    return x if stats is None else obs_normalize(stats, x)
+
+
 def obs_normalize(stats: dict, x: jax.Array) -> jax.Array:
     """``x`` standardised by ``stats`` (held constant: no gradient reaches them); the
     identity before any data."""
@@ -141,9 +148,7 @@ class MLPPolicy:
 
     def apply(self, params, obs, carry, dt):
         """(mean, log_std, new_carry) for one observation."""
-        x = obs * jnp.asarray(self.obs_scale, obs.dtype)
-        if self.obs_norm:
-            x = obs_normalize(params["obs_norm"], x)
+        x = scaled_obs(obs, self.obs_scale, params["obs_norm"] if self.obs_norm else None)
         return self._net().apply(params["net"], x), params["log_std"], carry
 
 
@@ -211,9 +216,7 @@ class Critic:
         return _MLP(self.hidden, 1, out_scale=1.0)
 
     def _inputs(self, obs, v, stats=None):
-        x = obs * jnp.asarray(self.obs_scale, obs.dtype)
-        if stats is not None:
-            x = obs_normalize(stats, x)
+        x = scaled_obs(obs, self.obs_scale, stats)
         if not self.conditioned:
             return x
         lo, hi = jnp.asarray(self.lower, obs.dtype), jnp.asarray(self.upper, obs.dtype)

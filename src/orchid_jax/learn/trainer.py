@@ -22,7 +22,8 @@ from flax import struct
 from orchid_jax.envs import Env, env_class, make
 from orchid_jax.learn.objective import (ESTIMATORS, PERTURBING, EnvCarry, Objective,
                                         check_score_states)
-from orchid_jax.learn.networks import Critic, MLPPolicy, PIDPolicy, obs_stats_update
+from orchid_jax.learn.networks import (Critic, MLPPolicy, PIDPolicy, obs_stats_update,
+                                       scaled_obs)
 from orchid_jax.learn.rollout import deterministic_return
 from orchid_jax.learn.tuned import tuned_for
 
@@ -490,8 +491,8 @@ class Trainer:
     def _with_obs_stats(self, params, obs):
         """``params`` with the observation statistics merged with a window's observations
         (the same statistics for the controller and the critic)."""
-        scaled = obs * jnp.asarray(self.env.obs_scale, obs.dtype)
-        stats = obs_stats_update(params["critic"]["obs_norm"], jax.lax.stop_gradient(scaled))
+        stats = obs_stats_update(params["critic"]["obs_norm"],
+                                 jax.lax.stop_gradient(scaled_obs(obs, self.env.obs_scale)))
         out = dict(params, critic={**params["critic"], "obs_norm": stats})
         if "obs_norm" in params["actor"]:
             out["actor"] = {**params["actor"], "obs_norm": stats}
