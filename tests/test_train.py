@@ -652,6 +652,11 @@ def test_episode_credit_centres_the_returns_of_the_episodes_that_ended():
     np.testing.assert_allclose(episode_credit(ended, returns), [-40 / 3, 40 / 3, 0.0])
     one = ended.at[0].set(False)
     np.testing.assert_array_equal(episode_credit(one, returns), 0.0)
+    # split by the offset each episode ran: env 0's second episode began in the window
+    fresh = jnp.zeros_like(ended).at[0, 3].set(True)
+    own, nxt = episode_credit(ended, returns, fresh)
+    np.testing.assert_allclose(own, [-30 / 3, 40 / 3, 0.0])
+    np.testing.assert_allclose(nxt, [-10 / 3, 0.0, 0.0])
 
 
 def test_episodic_holds_each_episodes_design_and_credits_its_return():
@@ -674,23 +679,44 @@ def test_episodic_holds_each_episodes_design_and_credits_its_return():
     ts = ts.replace(carries=ts.carries.replace(state=ts.carries.state.replace(info=info)))
     scale = 0.2 * (space.upper - space.lower)
     _, key = jax.random.split(ts.key)  # the key of the update's window
+    k_next, k_window = jax.random.split(key)  # as Objective._episodic_loss splits it
+    eps_next = jax.random.normal(k_next, eps0.shape, jnp.float32)
+    s32 = jnp.asarray(scale, jnp.float32)
 
     @jax.jit
     def window_and_update(ts):
-        _, rest = obj._window(ts.params["actor"], ts.params["design"], ts.carries, key,
-                              space.bound, jnp.asarray(scale, jnp.float32) * ts.carries.design_eps)
+        _, rest = obj._window(ts.params["actor"], ts.params["design"], ts.carries, k_window,
+                              space.bound, s32 * ts.carries.design_eps,
+                              fresh=(s32 * eps_next, eps_next))
         return rest, tr.update(ts)
 
     rest, (ts1, m) = window_and_update(ts)
-    np.testing.assert_allclose(
-        np.asarray(rest["v"]),
-        np.asarray(jax.vmap(space.bound)(ts.params["design"] + scale * eps0)), rtol=1e-5)
+    w = ts.params["design"]
+    v_own = np.asarray(jax.vmap(space.bound)(w + scale * eps0))
+    v_next = np.asarray(jax.vmap(space.bound)(w + scale * np.asarray(eps_next)))
     ended = np.asarray(rest["finished"])
     env_ended = ended.any(axis=1)
     assert np.all(env_ended[::2]) and not np.all(env_ended[1::2])
+    # each step runs its episode's design: the window's own offset up to and including the
+    # step its episode ends at, the next episode's from its reset on
+    after = np.cumsum(ended, axis=1) - ended > 0
+    np.testing.assert_array_equal(np.asarray(rest["fresh"]), after)
+    want_v = np.where(after[..., None], v_next[:, None], v_own[:, None])
+    np.testing.assert_allclose(np.asarray(rest["v"]), want_v, rtol=1e-5)
+    # the oracle for one environment whose episode ended: its new episode is env.reset and
+    # env.step on the system of its own design, with the window's recorded actions
+    i = int(np.nonzero(env_ended)[0][0])
+    t0 = int(np.nonzero(ended[i])[0][0])
+    sys_i = tr.env.step_system(jnp.asarray(v_next[i]))
+    k_reset = jax.random.split(jax.random.split(k_window, 64)[i])[0]
+    state = tr.env.reset(sys_i, k_reset, forward=False)
+    for t in range(t0 + 1, cfg.window):
+        state = tr.env.step(sys_i, state, jnp.tanh(rest["a"][i, t]))
+    np.testing.assert_allclose(np.asarray(rest["carries"].state.obs[i]), np.asarray(state.obs),
+                               rtol=1e-5, atol=1e-6)
     eps1 = np.asarray(ts1.carries.design_eps)
     np.testing.assert_array_equal(eps1[~env_ended], eps0[~env_ended])
-    assert np.all(eps1[env_ended] != eps0[env_ended])
+    np.testing.assert_array_equal(eps1[env_ended], np.asarray(eps_next)[env_ended])
     G = np.asarray(rest["finished_return"], np.float64)[ended]
     want = np.zeros(space.size)
     for i, ret in zip(np.nonzero(ended)[0], G):

@@ -161,24 +161,35 @@ class Objective:
         """Each episode carries its own design offset (estimator "episodic", design trained)."""
         return self.estimator == "episodic" and self.design_trainable
 
-    def init_carry(self, sys, key) -> EnvCarry:
-        """A fresh episode for one environment (with its design offset under "episodic")."""
+    def init_carry(self, sys, key, eps=None) -> EnvCarry:
+        """A fresh episode for one environment (with its design offset under "episodic":
+        ``eps``, or drawn from ``key`` when None; ``sys`` must then be its design's)."""
         state = self.env.reset(sys, key, forward=False)
-        eps = None
-        if self.episodic:
+        if self.episodic and eps is None:
             eps = jax.random.normal(jax.random.fold_in(key, 1), (self.env.design_space.size,),
                                     state.obs.dtype)
         return EnvCarry(state=state, policy_carry=self.policy.init_carry(state.obs.dtype),
-                        episode_return=jnp.zeros((), state.obs.dtype), design_eps=eps)
+                        episode_return=jnp.zeros((), state.obs.dtype),
+                        design_eps=eps if self.episodic else None)
 
     # -- the window ------------------------------------------------------------------------
 
-    def _rollout(self, actor, sys, carry: EnvCarry, key):
-        """K steps of one environment; returns (final carry, per-step records)."""
-        k_reset, k_steps = jax.random.split(key)
-        reset = sg(self.init_carry(sys, k_reset))
+    def _rollout(self, actor, sys, carry: EnvCarry, key, fresh=None):
+        """K steps of one environment; returns (final carry, per-step records).
 
-        def after(c: EnvCarry, extra, t):
+        ``fresh``: None, or ``(sys_next, eps_next)`` ("episodic"): an episode that starts in
+        the window starts on ``sys_next``, the design of its own offset ``eps_next``, and runs
+        it to the window's end (and on: its carry holds ``eps_next``); the records then say,
+        per step, whether it ran ``sys_next`` (``fresh``).
+        """
+        k_reset, k_steps = jax.random.split(key)
+        if fresh is None:
+            reset = sg(self.init_carry(sys, k_reset))
+        else:
+            sys_next, eps_next = fresh
+            reset = sg(self.init_carry(sys_next, k_reset, eps_next))
+
+        def after(c: EnvCarry, started, t):
             nxt = t.next
             done = jnp.logical_or(nxt.terminated, nxt.truncated)
             ep_ret = c.episode_return + nxt.reward
@@ -187,14 +198,22 @@ class Objective:
                           truncated=nxt.truncated, final_obs=nxt.obs,
                           finished_return=jnp.where(done, sg(ep_ret), 0.0),
                           finished=done)
+            if fresh is not None:
+                record["fresh"] = started
+                started = jnp.logical_or(started, done)
             if not self.score_through_states:
                 record["pcarry"] = c.policy_carry
             cont = c.replace(state=nxt, policy_carry=t.policy_carry, episode_return=ep_ret)
             new = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset, cont)
-            return new, extra, record
+            return new, started, record
 
         keys = jax.random.split(k_steps, self.window)
-        final, _, records = unroll(self.env, self.policy, actor, sys, carry, after, keys=keys,
+        system = None
+        if fresh is not None:
+            system = lambda started: jax.tree.map(lambda a, b: jnp.where(started, b, a), sys,
+                                                  fresh[0])
+        final, _, records = unroll(self.env, self.policy, actor, sys, carry, after,
+                                   jnp.zeros((), bool), keys=keys, system=system,
                                    fixed_actions=self.estimator == "complete")
         return final, records
 
@@ -212,12 +231,17 @@ class Objective:
                                reverse=True)
         return rets
 
-    def _window(self, actor, w, carries: EnvCarry, key, design_bound, offsets=None):
+    def _window(self, actor, w, carries: EnvCarry, key, design_bound, offsets=None,
+                fresh=None):
         """The rollout of one window over a batch: the part every loss differentiates.
 
         ``offsets``: None, or one raw design offset per environment (shape (n, size)): the
         environments then run the designs ``design_bound(w + offset)``, and ``rest["v"]``
         holds them, one row per environment.
+        ``fresh``: None, or ``(next_offsets, next_eps)`` ("episodic", with ``offsets``): an
+        episode that starts in the window runs ``design_bound(w + next_offset)`` from its
+        reset state on (:meth:`_rollout`); ``rest["v"]`` then holds each step's design
+        (shape (n, K, size)), ``rest["v_end"]`` each environment's at the window's end.
 
         Returns:
           (diff, rest): ``diff`` holds the float records a loss differentiates (per-step
@@ -233,14 +257,25 @@ class Objective:
             sys, sys_axis = jax.vmap(self.env.step_system)(v), 0
         n = jax.tree.leaves(carries)[0].shape[0]
         keys = jax.random.split(key, n)
-        final, rec = jax.vmap(self._rollout, in_axes=(None, sys_axis, 0, 0))(
-            actor if self.score_through_states else sg(actor), sys, carries, keys)
+        actor = actor if self.score_through_states else sg(actor)
+        if fresh is None:
+            final, rec = jax.vmap(self._rollout, in_axes=(None, sys_axis, 0, 0))(
+                actor, sys, carries, keys)
+        else:
+            v_next = jax.vmap(design_bound)(w + fresh[0])
+            sys_next = jax.vmap(self.env.step_system)(v_next)
+            final, rec = jax.vmap(self._rollout, in_axes=(None, 0, 0, 0, 0))(
+                actor, sys, carries, keys, (sys_next, fresh[1]))
         # rec leaves: (n_envs, K, ...)
         diff = dict(obs=rec["obs"], mean=rec["mean"], log_std=rec["log_std"],
                     reward=rec["reward"], final_obs=rec["final_obs"], end_obs=final.state.obs)
         rest = dict(carries=final, v=v, a=rec["a"], terminated=rec["terminated"],
                     truncated=rec["truncated"], finished_return=rec["finished_return"],
                     finished=rec["finished"], pcarry=rec.get("pcarry"))
+        if fresh is not None:
+            ran_next = rec["fresh"][..., None]
+            rest.update(v=jnp.where(ran_next, v_next[:, None], v[:, None]), fresh=rec["fresh"],
+                        v_end=jnp.where(jnp.any(rec["finished"], axis=1)[:, None], v_next, v))
         return diff, rest
 
     def _constant_state_scores(self, actor, diff, rest):
@@ -250,20 +285,28 @@ class Objective:
         mean, log_std = jax.vmap(jax.vmap(apply))(sg(diff["obs"]), sg(rest["pcarry"]))
         return dict(diff, mean=mean, log_std=log_std)
 
-    def _critic_maps(self, v):
+    def _critic_maps(self, v, v_end=None):
         """(V over a window's (envs, K) observations, V over (envs,) observations) for the
-        design ``v``: one design (shape (size,)) or one per environment (shape (n, size))."""
-        v_axis = None if v.ndim == 1 else 0
-        value = jax.vmap(jax.vmap(self.critic.apply, in_axes=(None, 0, None)),
-                         in_axes=(None, 0, v_axis))
-        return value, jax.vmap(self.critic.apply, in_axes=(None, 0, v_axis))
+        design ``v``: one design (shape (size,)), one per environment (shape (n, size)) or
+        one per step (shape (n, K, size)); the second map's, ``v_end`` (default ``v``)."""
+        v_end = v if v_end is None else v_end
+        if v.ndim == 3:
+            value = jax.vmap(jax.vmap(self.critic.apply, in_axes=(None, 0, 0)),
+                             in_axes=(None, 0, 0))
+        else:
+            value = jax.vmap(jax.vmap(self.critic.apply, in_axes=(None, 0, None)),
+                             in_axes=(None, 0, None if v.ndim == 1 else 0))
+        return value, jax.vmap(self.critic.apply, in_axes=(None, 0, None if v_end.ndim == 1
+                                                           else 0))
 
-    def _constant_returns(self, diff, rest, phi, v):
+    def _constant_returns(self, diff, rest, phi, v, v_end=None):
         """The window's n-step returns with rewards and the critic's bootstraps at design
-        ``v`` held constant (no gradient passes through them)."""
-        value, end_value = self._critic_maps(v)
+        ``v`` (``v_end`` after the window; default ``v``) held constant (no gradient passes
+        through them)."""
+        v_end = v if v_end is None else v_end
+        value, end_value = self._critic_maps(v, v_end)
         v_final = sg(value(phi, sg(diff["final_obs"]), v))
-        v_end = sg(end_value(phi, sg(diff["end_obs"]), v))
+        v_end = sg(end_value(phi, sg(diff["end_obs"]), v_end))
         return jax.vmap(self._returns)(sg(diff["reward"]), rest["terminated"],
                                        rest["truncated"], v_final, v_end)
 
@@ -274,14 +317,15 @@ class Objective:
         (module docstring); the records carry them on to theta and w.
         """
         v_c = sg(rest["v"])
-        value, end_value = self._critic_maps(v_c)
+        v_e = sg(rest.get("v_end", rest["v"]))
+        value, end_value = self._critic_maps(v_c, v_e)
         if estimator == "analytic":
             phi_b = sg(phi)
             returns = jax.vmap(self._returns)(
                 diff["reward"], rest["terminated"], rest["truncated"],
-                value(phi_b, diff["final_obs"], v_c), end_value(phi_b, diff["end_obs"], v_c))
+                value(phi_b, diff["final_obs"], v_c), end_value(phi_b, diff["end_obs"], v_e))
         else:
-            returns = self._constant_returns(diff, rest, phi, v_c)
+            returns = self._constant_returns(diff, rest, phi, v_c, v_e)
         values = value(phi, sg(diff["obs"]), v_c)
         target = sg(returns)
         critic_loss = jnp.mean((target - values) ** 2)
@@ -364,7 +408,7 @@ class Objective:
         eps = jax.random.normal(key, (n // 2, space.size), dtype)
         return self.design_noise * width * jnp.concatenate([eps, -eps])
 
-    def _controller_terms_at(self, params, carries, key, design_bound, offsets):
+    def _controller_terms_at(self, params, carries, key, design_bound, offsets, fresh=None):
         """The "orchid" loss for theta and phi (the design held constant) on a window whose
         environments run ``design_bound(w + offsets)``, one raw offset per environment: what
         "perturbed" and "episodic" train the controller and critic with.
@@ -375,7 +419,8 @@ class Objective:
         """
         controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
         w = sg(params["design"])
-        diff, rest = self._window(params["actor"], w, carries, key, design_bound, offsets)
+        diff, rest = self._window(params["actor"], w, carries, key, design_bound, offsets,
+                                  fresh)
         if not self.score_through_states:
             diff = controller._constant_state_scores(params["actor"], diff, rest)
         total, aux = controller._terms("orchid", diff, rest, params["critic"])
@@ -420,12 +465,15 @@ class Objective:
         w = params["design"]
         space = self.env.design_space
         eps = carries.design_eps
+        k_next, key = jax.random.split(key)
+        eps_next = jax.random.normal(k_next, eps.shape, eps.dtype)
         scale = self.design_noise * jnp.asarray(space.upper - space.lower, eps.dtype)
-        total, aux, _, rest = self._controller_terms_at(params, carries, key, design_bound,
-                                                        scale * eps)
-        credit = sg(episode_credit(rest["finished"], rest["finished_return"]))
-        probe = jnp.sum(eps * (w - sg(w)) / scale, axis=-1)
-        return total - jnp.sum(credit * probe), aux
+        total, aux, _, rest = self._controller_terms_at(
+            params, carries, key, design_bound, scale * eps, fresh=(scale * eps_next, eps_next))
+        credit, credit_next = sg(episode_credit(rest["finished"], rest["finished_return"],
+                                                rest["fresh"]))
+        probe = lambda e: jnp.sum(e * (w - sg(w)) / scale, axis=-1)
+        return total - jnp.sum(credit * probe(eps)) - jnp.sum(credit_next * probe(eps_next)), aux
 
     def value_and_grad(self, params, carries: EnvCarry, key, design_bound):
         """``jax.value_and_grad(self.loss, has_aux=True)``, with one rollout per window.
@@ -483,7 +531,7 @@ class Objective:
         return (total + design_term, aux), dict(actor=g_actor, critic=g_critic, design=g_design)
 
 
-def episode_credit(ended, returns):
+def episode_credit(ended, returns, fresh=None):
     """Each environment's weight on its design offset under "episodic": ``sum_j (G_j - b) /
     m`` over its episodes ``j`` that ended in the window, ``m`` the number of episodes that
     ended in it and ``b`` their mean return (module docstring); zeros when fewer than two
@@ -492,16 +540,23 @@ def episode_credit(ended, returns):
     Args:
       ended: (envs, K) bool, an episode ended at the step.
       returns: (envs, K), its undiscounted return G_j (read where ``ended``).
+      fresh: None, or (envs, K) bool: the episode ending at the step began in this window
+        (it ran the window's next offset, not the one the window began with).
 
     Returns:
-      (envs,) credits; the design's gradient estimate is ``sum_i credit_i eps_i / (sigma *
-      width)``.
+      (envs,) credits, or with ``fresh`` two: those of the episodes that ran the offset the
+      window began with and those of the episodes that began in it (one baseline over all);
+      the design's gradient estimate is ``sum_i credit_i eps_i / (sigma * width)`` over the
+      offsets each ran.
     """
     count = jnp.sum(ended)
     m = jnp.maximum(count, 1).astype(returns.dtype)
     baseline = jnp.sum(jnp.where(ended, returns, 0.0)) / m
-    credit = jnp.sum(jnp.where(ended, returns - baseline, 0.0), axis=1) / m
-    return jnp.where(count >= 2, credit, 0.0)
+    centred = jnp.where(ended, returns - baseline, 0.0)
+    if fresh is None:
+        return jnp.where(count >= 2, jnp.sum(centred, axis=1) / m, 0.0)
+    sums = [jnp.sum(jnp.where(f, centred, 0.0), axis=1) / m for f in (~fresh, fresh)]
+    return tuple(jnp.where(count >= 2, x, 0.0) for x in sums)
 
 
 def _pull_back(vjp, ct_controller, ct_design):

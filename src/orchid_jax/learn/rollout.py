@@ -62,7 +62,7 @@ class Transition:
 
 def unroll(env, policy, actor, sys, carry: EnvCarry, after: Callable, extra: Any = (), *,
            keys: Optional[jax.Array] = None, length: Optional[int] = None,
-           fixed_actions: bool = False):
+           fixed_actions: bool = False, system: Optional[Callable] = None):
     """Roll the controller out on ``sys`` for one step per key (or ``length`` steps).
 
     Args:
@@ -78,6 +78,8 @@ def unroll(env, policy, actor, sys, carry: EnvCarry, after: Callable, extra: Any
         (``action = mean``) for ``length`` steps.
       length: the number of steps without ``keys``.
       fixed_actions: the dynamics see the actions as constants (no gradient through them).
+      system: None, or ``system(extra) -> sys`` for each step (the system may change within
+        the rollout with the caller's carry); None: ``sys`` at every step.
 
     Returns:
       (the final carry, the final ``extra``, the records stacked along a leading step axis).
@@ -91,7 +93,7 @@ def unroll(env, policy, actor, sys, carry: EnvCarry, after: Callable, extra: Any
             eps = jax.random.normal(k, mean.shape, mean.dtype)
             action = mean + jnp.exp(log_std).astype(mean.dtype) * eps
         drive = jax.lax.stop_gradient(action) if fixed_actions else action
-        nxt = env.step(sys, ec.state, jnp.tanh(drive))
+        nxt = env.step(sys if system is None else system(x), ec.state, jnp.tanh(drive))
         ec, x, record = after(ec, x, Transition(mean=mean, log_std=log_std, action=action,
                                                 next=nxt, policy_carry=pcarry))
         return (ec, x), record
