@@ -659,12 +659,23 @@ def test_episode_credit_centres_the_returns_of_the_episodes_that_ended():
     np.testing.assert_allclose(nxt, [-10 / 3, 0.0, 0.0])
 
 
-def test_episodic_holds_each_episodes_design_and_credits_its_return():
+def test_episodic_holds_each_episodes_design_and_credits_its_return(monkeypatch):
     """"episodic": each environment runs bound(w + sigma * width * eps) with the eps its
-    episode drew, keeps eps until the episode ends and draws a new one then; the design's
-    gradient is -sum_i credit_i eps_i / (sigma * width) from the episodes that ended; a
-    frozen design carries no eps and runs unperturbed; the trainer's updates move the
-    design with finite metrics."""
+    episode drew, keeps eps until the episode ends and starts the next episode, from its
+    reset state on, on the design of a new eps; the design's gradient is -sum_i credit_i
+    eps_i / (sigma * width) from the episodes that ended; a frozen design carries no eps and
+    runs unperturbed; the trainer's updates move the design with finite metrics. The mass
+    sets the start position here (as a legged robot's legs set its torso's height), so a
+    reset built on another episode's design is seen."""
+    from orchid_jax.envs.fast import Fast
+
+    plain = Fast._init_q
+
+    def init_q(self, key, sys):
+        qpos, qvel = plain(self, key, sys)
+        return qpos * 0.1 + 0.5 * (sys.mass - 1.0), qvel
+
+    monkeypatch.setattr(Fast, "_init_q", init_q)
     cfg = TrainConfig.for_env("fast", estimator="episodic", num_envs=64, window=16,
                               design_noise=0.2, total_steps=64 * 16 * 4, eval_episodes=2)
     tr = Trainer(cfg)
