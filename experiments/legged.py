@@ -384,10 +384,20 @@ def confirmations(results: pathlib.Path, env: str) -> list:
             pair = [json.loads((d / "summary.json").read_text()) for d in dirs]
         except (OSError, ValueError):
             continue
-        if any(_settings_diff(_config(d)) for d in dirs):
+        if any(_settings_diff(_config(d)) or _inherited(d) for d in dirs):
             continue
         out.append((tag, *pair))
     return out
+
+
+#: a run folder's note that its "episodic" design update ran an earlier trainer's: each new
+#: episode ran the ending episode's design, from a reset built with it, to its window's end
+#: (objective.py, "episodic"); such runs are listed with it and never count as today's
+INHERITED = "episodic_inherited.json"
+
+
+def _inherited(run: pathlib.Path) -> bool:
+    return (run / INHERITED).exists()
 
 
 def _config(run: pathlib.Path):
@@ -477,13 +487,18 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
     shown = {common.cell_dir(results, MODE, c).name for c in cells if loaded[c] is not None}
     shown |= {more_dir(common.cell_dir(results, MODE, c)).name for c in more}
     # every finished run that is not one of today's cells, with how it differs from them
-    others = [(run, s, _settings_diff(cfg) or "today's") for run, s, cfg in runs
+    others = [(run, s, ", ".join(x for x in (_settings_diff(cfg), _inherited(run) and
+                                             "episodic's reset before 2026-12-24") if x)
+               or "today's") for run, s, cfg in runs
               if run.name not in shown and s.get("status") == "ok" and cfg is not None]
     if others:
         lines += ["", "Runs at other settings (levers and earlier defaults): the settings "
-                  "column gives how each differs from its system's defaults today; healthy "
-                  "steps and forward speed are left out (–) where the run's checkpoint is "
-                  "not kept.", "",
+                  "column gives how each differs from its system's defaults today "
+                  "(\"episodic's reset before 2026-12-24\": its design update ran the "
+                  "trainer before that day's fix, each new episode starting on the ending "
+                  "episode's design until its window ended; src/orchid_jax/learn/"
+                  "objective.py); healthy steps and forward speed are left out (–) where "
+                  "the run's checkpoint is not kept.", "",
                   "| system | run | estimator | seeds | median | min | max | healthy steps | "
                   "forward m/s | env steps | wall s (compile s) | median final design | "
                   "settings |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -653,6 +653,23 @@ def test_legged_report_compares_co_design_with_the_fixed_design(tmp_path):
     assert "`hopper-mlp-fixed-seeds40`" not in text40
     assert "every confirmation's (6 and 6 seeds)" in text40
     assert "| hopper | hopper-mlp-recommended-seeds40 |" in text40 and "gamma=0.5" in text40
+    # so is a pair with today's settings whose co-design ran the earlier "episodic" reset
+    for method, returns in (("fixed", [10.0]), ("recommended", [900.0])):
+        run = tmp_path / "raw" / legged.MODE / f"hopper-mlp-{method}-seeds50"
+        run.mkdir()
+        (run / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
+        (run / "config.json").write_text(json.dumps(dict(
+            common.train_config(legged.MODE, common.Cell("hopper", "mlp", method)),
+            env="hopper", method="fixed" if method == "fixed" else "orchid")))
+    text50 = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "`hopper-mlp-fixed-seeds50`, 1 and 1 seeds" in text50  # today's: a confirmation
+    (tmp_path / "raw" / legged.MODE / "hopper-mlp-recommended-seeds50" /
+     legged.INHERITED).write_text("{}")
+    text50 = legged.build(tmp_path, [], 0.0, gaits=False)
+    assert "`hopper-mlp-fixed-seeds50`" not in text50
+    assert "every confirmation's (6 and 6 seeds)" in text50
+    row = [l for l in text50.splitlines() if "| hopper-mlp-recommended-seeds50 |" in l]
+    assert len(row) == 1 and row[0].endswith("| episodic's reset before 2026-12-24 |"), row
     for run in (tmp_path / "raw" / legged.MODE).glob("hopper-mlp-*-seeds*"):
         shutil.rmtree(run)
     # the seeds' spread: resampled medians from 300/300 up to 500/100

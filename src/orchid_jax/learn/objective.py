@@ -44,19 +44,23 @@ the critic at the window end and on truncation, not on termination) and
 - ``"episodic"``: as ``"perturbed"``, with the design's offset drawn per episode instead of
   per window and scored by the episode's whole undiscounted return ``G_j``, not by a window's
   ``R_0``: what the window cannot see (on the hopper the window's return asks for a longer
-  foot, whole episodes for a shorter one; results/legged.md). Each environment draws
-  ``eps ~ N(0, I)`` when its episode starts and runs ``bound(w + sigma * width * eps)``
-  (``w`` as it is at each window) until the episode ends; an episode that ends in a window
-  is credited with the ``eps`` the window ran (its own, except for an episode that began
-  inside the same window: its first steps, up to the window's end, run the design of the
-  episode before it). A reset state is built with the design of the window it falls in
-  (the first episodes' with the mean design).
+  foot, whole episodes for a shorter one; results/legged.md). Each environment runs
+  ``bound(w + sigma * width * eps)`` (``w`` as it is at each window) with the ``eps ~ N(0,
+  I)`` of its running episode, from the episode's reset state, which is built with that
+  design, to its end. Each window draws one ``eps`` per environment for an episode that
+  starts in it (two that start in the same window of one environment share it); the first
+  episodes run the mean design's reset state and their own ``eps`` from the first window.
+  An episode that ends in a window is credited with the ``eps`` it ran.
   ``J_v = -(1/m) sum_j stop_grad(G_j - b) eps_j . (w - stop_grad(w)) / (sigma * width)``
   over the ``m`` episodes that ended in the window, ``b`` their mean return; fewer than two:
-  no design gradient. Every episode ends in exactly one window and draws its ``eps`` afresh,
+  no design gradient. Every episode ends in exactly one window with an ``eps`` drawn for it,
   so the episodes counted over a run are independent draws, long ones as often as short
   ones. The baseline includes each episode itself, which shrinks the estimate by ``1/m``,
-  not its direction.
+  not its direction. (Before 2026-12-24 a new episode ran the ending episode's design until
+  its window ended, from a reset state built with it: on the hopper that credited an
+  episode with the jump of its legs at the window's end, and the estimate pointed to short
+  legs at z = -10 to -18 where whole episodes on fixed designs rise with longer ones;
+  ``experiments/episodic_direction.py``.)
 
 With ``score_through_states=False`` the score term ``log N(a_t; mu(s_t), sigma)`` sees the
 states (and the controller's memory) as constants: theta gets the textbook A2C/PPO policy
