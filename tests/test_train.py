@@ -691,8 +691,9 @@ def test_episodic_holds_each_episodes_design_and_credits_its_return(monkeypatch)
     scale = 0.2 * (space.upper - space.lower)
     _, key = jax.random.split(ts.key)  # the key of the update's window
     k_next, k_window = jax.random.split(key)  # as Objective._episodic_loss splits it
-    eps_next = jax.random.normal(k_next, eps0.shape, jnp.float32)
-    s32 = jnp.asarray(scale, jnp.float32)
+    dtype = ts.carries.design_eps.dtype  # float64 where an earlier test left x64 on
+    eps_next = jax.random.normal(k_next, eps0.shape, dtype)
+    s32 = jnp.asarray(scale, dtype)
 
     @jax.jit
     def window_and_update(ts):

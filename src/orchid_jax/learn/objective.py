@@ -59,8 +59,8 @@ the critic at the window end and on truncation, not on termination) and
   not its direction. (Before 2026-12-24 a new episode ran the ending episode's design until
   its window ended, from a reset state built with it: on the hopper that credited an
   episode with the jump of its legs at the window's end, and the estimate pointed to short
-  legs at z = -10 to -18 where whole episodes on fixed designs rise with longer ones;
-  ``experiments/episodic_direction.py``.)
+  legs at z = -9.5 to -19 where whole episodes on nearby fixed designs mostly rise with
+  longer ones; ``experiments/episodic_direction.py``.)
 
 With ``score_through_states=False`` the score term ``log N(a_t; mu(s_t), sigma)`` sees the
 states (and the controller's memory) as constants: theta gets the textbook A2C/PPO policy
@@ -216,8 +216,9 @@ class Objective:
         if fresh is not None:
             system = lambda started: jax.tree.map(lambda a, b: jnp.where(started, b, a), sys,
                                                   fresh[0])
-        final, _, records = unroll(self.env, self.policy, actor, sys, carry, after,
-                                   jnp.zeros((), bool), keys=keys, system=system,
+        started = () if fresh is None else jnp.zeros((), bool)
+        final, _, records = unroll(self.env, self.policy, actor, sys, carry, after, started,
+                                   keys=keys, system=system,
                                    fixed_actions=self.estimator == "complete")
         return final, records
 

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.28119257092475897" name="thigh_geom" size="0.050000000000000003 0.28119257092475886" type="capsule" mass="4.940561350904547" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.81238514184951782">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999531507492065" type="capsule" mass="3.7866192471230193" pos="0 0 -0.099995315074920654" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54999063014984129">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999996423721313" type="capsule" mass="3.7866659856001506" pos="0 0 -0.099999964237213135" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999992847442625">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099988681375980382 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090033955872058868" type="capsule" mass="2.9412987874911329" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.23533453047275546" name="thigh_geom" size="0.050000000000000003 0.2353345304727554" type="capsule" mass="4.2202249359443584" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.72066906094551086">
+        <geom friction="0.9" pos="0 0 -0.30999863147735601" name="thigh_geom" size="0.050000000000000003 0.30999863147735596" type="capsule" mass="5.3930458919590558" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999726295471191">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.25176951289176941" type="capsule" mass="2.7991457798220525" pos="0 0 -0.0017695128917694092" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.3535390257835388">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999796748161316" type="capsule" mass="3.7866459120234333" pos="0 0 -0.099997967481613159" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.5499959349632263">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.03259182453155518 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29222452640533447" type="capsule" mass="7.5147417467808992" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

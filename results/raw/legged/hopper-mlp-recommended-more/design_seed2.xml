@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30950939655303961" name="thigh_geom" size="0.050000000000000003 0.30950939655303955" type="capsule" mass="5.3853610077384957" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.8690187931060791">
+        <geom friction="0.9" pos="0 0 -0.30999907851219183" name="thigh_geom" size="0.050000000000000003 0.30999907851219172" type="capsule" mass="5.3930529139658363" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999815702438354">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34980666637420654" type="capsule" mass="3.7847227435317472" pos="0 0 -0.099806666374206543" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54961333274841306">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999996423721313" type="capsule" mass="3.7866659856001506" pos="0 0 -0.099999964237213135" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999992847442625">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099997115433216099 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090008653700351715" type="capsule" mass="2.9407264658504961" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

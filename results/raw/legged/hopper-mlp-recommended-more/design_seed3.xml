@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30834558606147772" name="thigh_geom" size="0.050000000000000003 0.30834558606147766" type="capsule" mass="5.3670799152861886" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86669117212295532">
+        <geom friction="0.9" pos="0 0 -0.30999803543090826" name="thigh_geom" size="0.050000000000000003 0.3099980354309082" type="capsule" mass="5.3930365292833491" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999607086181641">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.32447934150695801" type="capsule" mass="3.5301047027700507" pos="0 0 -0.074479341506958008" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.49895868301391599">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34998777508735657" type="capsule" mass="3.786543446900493" pos="0 0 -0.099987775087356567" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54997555017471311">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099992719590663914 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09002184122800827" type="capsule" mass="2.9410247606985314" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30970361828804016" name="thigh_geom" size="0.050000000000000003 0.30970361828804011" type="capsule" mass="5.3884118356177222" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86940723657608021">
+        <geom friction="0.9" pos="0 0 -0.30999556183815002" name="thigh_geom" size="0.050000000000000003 0.30999556183814997" type="capsule" mass="5.3929976741791616" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999112367629994">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34904253482818604" type="capsule" mass="3.7770408553674133" pos="0 0 -0.099042534828186035" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54808506965637205">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999373555183411" type="capsule" mass="3.7866033680250202" pos="0 0 -0.099993735551834106" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54998747110366819">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999350607395177 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001948177814484" type="capsule" mass="2.940574790504038" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099995260238647465 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090014219284057617" type="capsule" mass="2.9408523563880564" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.20398843288421634" name="thigh_geom" size="0.050000000000000003 0.20398843288421628" type="capsule" mass="3.7278415864300416" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.65797686576843262">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000122785568237" type="capsule" mass="1.7760593905810824" pos="0 0 0.099998772144317627" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000245571136472">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999966621398926" type="capsule" mass="3.7866629895439239" pos="0 0 -0.099999666213989258" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999933242797849">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032500286698341374 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29249913990497589" type="capsule" mass="7.5209533578028616" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30930897593498236" name="thigh_geom" size="0.050000000000000003 0.3093089759349823" type="capsule" mass="5.3822128080319134" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.8686179518699646">
+        <geom friction="0.9" pos="0 0 -0.30999386310577398" name="thigh_geom" size="0.050000000000000003 0.30999386310577393" type="capsule" mass="5.3929709905533976" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86998772621154785">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34710606932640076" type="capsule" mass="3.7575733808255296" pos="0 0 -0.097106069326400757" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54421213865280149">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999886155128479" type="capsule" mass="3.7866549001921128" pos="0 0 -0.09999886155128479" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999772310256956">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.094139722287654881 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.10758083313703537" type="capsule" mass="3.3381998005965947" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

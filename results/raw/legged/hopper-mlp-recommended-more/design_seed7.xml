@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.3053517639636994" name="thigh_geom" size="0.050000000000000003 0.30535176396369934" type="capsule" mass="5.3200530677435127" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86070352792739868">
+        <geom friction="0.9" pos="0 0 -0.3099998831748963" name="thigh_geom" size="0.050000000000000003 0.30999988317489618" type="capsule" mass="5.3930655535780403" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999976634979248">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34989872574806213" type="capsule" mass="3.7856482253000632" pos="0 0 -0.099898725748062134" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54979745149612425">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34997916221618652" type="capsule" mass="3.7864568608755516" pos="0 0 -0.099979162216186523" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54995832443237302">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099994753599166875 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09001573920249939" type="capsule" mass="2.9408867361332542" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

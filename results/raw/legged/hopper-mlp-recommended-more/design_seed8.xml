@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.28196582198143005" name="thigh_geom" size="0.050000000000000003 0.28196582198143" type="capsule" mass="4.9527075500996407" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.81393164396286">
+        <geom friction="0.9" pos="0 0 -0.3099998831748963" name="thigh_geom" size="0.050000000000000003 0.30999988317489618" type="capsule" mass="5.3930655535780403" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999976634979248">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.31434449553489685" type="capsule" mass="3.4282181182865581" pos="0 0 -0.064344495534896851" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.47868899106979368">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34996753931045532" type="capsule" mass="3.7863400146827249" pos="0 0 -0.099967539310455322" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54993507862091062">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.089070451557636265 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.12278864532709123" type="capsule" mass="3.682192408181455" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999954104423527 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000137686729431" type="capsule" mass="2.9405338381604937" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

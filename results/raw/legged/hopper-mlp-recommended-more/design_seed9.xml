@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30994111299514771" name="thigh_geom" size="0.050000000000000003 0.30994111299514765" type="capsule" mass="5.3921423937533" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.8698822259902953">
+        <geom friction="0.9" pos="0 0 -0.30959141254425054" name="thigh_geom" size="0.050000000000000003 0.30959141254425049" type="capsule" mass="5.3866493119158223" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86918282508850098">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34981915354728699" type="capsule" mass="3.78484827828763" pos="0 0 -0.099819153547286987" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54963830709457395">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099997480511665349 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090007558465003967" type="capsule" mass="2.9407016922105744" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

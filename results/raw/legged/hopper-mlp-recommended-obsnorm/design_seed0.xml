@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.20644812285900119" name="thigh_geom" size="0.050000000000000003 0.20644812285900113" type="capsule" mass="3.7664783062045046" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.66289624571800232">
+        <geom friction="0.9" pos="0 0 -0.19192892313003543" name="thigh_geom" size="0.050000000000000003 0.19192892313003537" type="capsule" mass="3.5384112501818956" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.6338578462600708">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15007694065570831" type="capsule" mass="1.7768205386653837" pos="0 0 0.099923059344291687" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.1501538813114166">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000006556510925" type="capsule" mass="1.7760477059617996" pos="0 0 0.099999934434890747" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.15000013113021848">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032506679296493535 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29247996211051941" type="capsule" mass="7.5205195663119877" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.032500003576278691 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29249998927116394" type="capsule" mass="7.520972570013412" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.17093692719936374" name="thigh_geom" size="0.050000000000000003 0.17093692719936371" type="capsule" mass="3.2086697491819711" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.59187385439872742">
+        <geom friction="0.9" pos="0 0 -0.30970174074172974" name="thigh_geom" size="0.050000000000000003 0.30970174074172968" type="capsule" mass="5.3883823431892441" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86940348148345936">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000057220458984" type="capsule" mass="1.7760527992573845" pos="0 0 0.099999427795410156" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000114440917967">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34551063179969788" type="capsule" mass="3.7415342934234457" pos="0 0 -0.095510631799697876" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54102126359939573">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032504004538059239 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.2924879863858223" type="capsule" mass="7.5207010711432503" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.09999944001436234 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001679956912994" type="capsule" mass="2.9405687234901792" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

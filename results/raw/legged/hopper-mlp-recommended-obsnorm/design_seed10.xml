@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.19207550585269931" name="thigh_geom" size="0.050000000000000003 0.19207550585269925" type="capsule" mass="3.5407137662052164" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.63415101170539856">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000241994857788" type="capsule" mass="1.7760713748059875" pos="0 0 0.099997580051422119" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000483989715574">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999996423721313" type="capsule" mass="3.7866659856001506" pos="0 0 -0.099999964237213135" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999992847442625">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032561776340007793 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29231467097997665" type="capsule" mass="7.51678076902179" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.09999965608119965 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001031756401062" type="capsule" mass="2.9405540615400216" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

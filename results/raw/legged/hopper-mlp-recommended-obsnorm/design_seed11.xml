@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.20559866726398471" name="thigh_geom" size="0.050000000000000003 0.20559866726398465" type="capsule" mass="3.753135088920232" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.66119733452796936">
+        <geom friction="0.9" pos="0 0 -0.3099993765354157" name="thigh_geom" size="0.050000000000000003 0.30999937653541565" type="capsule" mass="5.3930575953036897" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.8699987530708313">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000000596046448" type="capsule" mass="1.7760471067505543" pos="0 0 0.099999994039535522" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000001192092893">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34995478391647339" type="capsule" mass="3.7862117834762374" pos="0 0 -0.099954783916473389" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54990956783294676">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.034228761792182934 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.28731371462345123" type="capsule" mass="7.4036618012175879" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099995319843292241 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090014040470123291" type="capsule" mass="2.9408483117121511" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

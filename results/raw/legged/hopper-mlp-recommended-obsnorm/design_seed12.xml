@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.14679867029190066" name="thigh_geom" size="0.050000000000000003 0.14679867029190063" type="capsule" mass="2.8295068963272256" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.54359734058380127">
+        <geom friction="0.9" pos="0 0 -0.30995559692382812" name="thigh_geom" size="0.050000000000000003 0.30995559692382807" type="capsule" mass="5.3923699067729878" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86991119384765614">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000000596046448" type="capsule" mass="1.7760471067505543" pos="0 0 0.099999994039535522" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000001192092893">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34997653961181641" type="capsule" mass="3.7864304955807597" pos="0 0 -0.099976539611816406" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54995307922363279">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.0570680695772171 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.21879579126834872" type="capsule" mass="5.8538228877259337" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999991357326512 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000025928020477" type="capsule" mass="2.940531310238053" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.15153929591178897" name="thigh_geom" size="0.050000000000000003 0.15153929591178894" type="capsule" mass="2.9039724694315292" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.55307859182357788">
+        <geom friction="0.9" pos="0 0 -0.30968144536018377" name="thigh_geom" size="0.050000000000000003 0.30968144536018366" type="capsule" mass="5.38806354408141" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86936289072036743">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000002086162567" type="capsule" mass="1.7760472565533654" pos="0 0 0.099999979138374329" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000004172325132">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.25462004542350769" type="capsule" mass="2.8278024584157411" pos="0 0 -0.0046200454235076904" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.35924009084701536">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.067064446508884434 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.18880666047334671" type="capsule" mass="5.175484730175457" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099258196651935582 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.092225410044193268" type="capsule" mass="2.9908683130516969" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

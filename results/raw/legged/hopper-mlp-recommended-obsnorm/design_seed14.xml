@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.22602154314517978" name="thigh_geom" size="0.050000000000000003 0.22602154314517972" type="capsule" mass="4.0739368730879262" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.70204308629035939">
+        <geom friction="0.9" pos="0 0 -0.30999970436096197" name="thigh_geom" size="0.050000000000000003 0.30999970436096191" type="capsule" mass="5.393062744775329" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999940872192383">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15009894967079163" type="capsule" mass="1.7770417974176989" pos="0 0 0.099901050329208374" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15019789934158323">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34991639852523804" type="capsule" mass="3.7858258914342851" pos="0 0 -0.099916398525238037" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54983279705047605">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032599930763244633 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29220020771026611" type="capsule" mass="7.5141916708577448" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999969005584721 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000009298324585" type="capsule" mass="2.9405328269915181" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.12509182095527652" name="thigh_geom" size="0.050000000000000003 0.12509182095527649" type="capsule" mass="2.4885365042846312" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.50018364191055298">
+        <geom friction="0.9" pos="0 0 -0.30996948480606079" name="thigh_geom" size="0.050000000000000003 0.30996948480606074" type="capsule" mass="5.392588057116968" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86993896961212147">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.18733911216259003" type="capsule" mass="2.1514207443064155" pos="0 0 0.062660887837409973" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.22467822432518003">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34997197985649109" type="capsule" mass="3.786384655920497" pos="0 0 -0.099971979856491089" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54994395971298216">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032501374483108532 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29249587655067444" type="capsule" mass="7.5208795424675845" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999603927135472 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001188218593597" type="capsule" mass="2.9405576006314389" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.12500061094760895" name="thigh_geom" size="0.050000000000000003 0.12500061094760892" type="capsule" mass="2.4871037808345196" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.5000012218952179">
+        <geom friction="0.9" pos="0 0 -0.3096652626991272" name="thigh_geom" size="0.050000000000000003 0.30966526269912714" type="capsule" mass="5.3878093474359563" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86933052539825428">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.1504233181476593" type="capsule" mass="1.7803027050144464" pos="0 0 0.099576681852340698" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15084663629531858">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34881451725959778" type="capsule" mass="3.7747485727486412" pos="0 0 -0.098814517259597778" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54762903451919553">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032502924203872692 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29249122738838196" type="capsule" mass="7.5207743808940393" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999350607395177 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001948177814484" type="capsule" mass="2.940574790504038" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

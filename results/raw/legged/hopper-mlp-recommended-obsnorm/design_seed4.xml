@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.1250004768371582" name="thigh_geom" size="0.050000000000000003 0.12500047683715818" type="capsule" mass="2.4871016742324858" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.50000095367431641">
+        <geom friction="0.9" pos="0 0 -0.12645769119262695" name="thigh_geom" size="0.050000000000000003 0.12645769119262693" type="capsule" mass="2.5099915438017164" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.50291538238525391">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.17405776679515839" type="capsule" mass="2.0179020977908571" pos="0 0 0.075942233204841614" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.19811553359031675">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.30107158422470093" type="capsule" mass="3.294784260162205" pos="0 0 -0.051071584224700928" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.45214316844940183">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032822412550449376 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29153276234865189" type="capsule" mass="7.4990944124557615" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.098979842960834508 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09306047111749649" type="capsule" mass="3.0097569495306518" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.22323589026927951" name="thigh_geom" size="0.050000000000000003 0.22323589026927945" type="capsule" mass="4.0301799400360272" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.69647178053855896">
+        <geom friction="0.9" pos="0 0 -0.30693167448043823" name="thigh_geom" size="0.050000000000000003 0.30693167448043818" type="capsule" mass="5.3448702441070921" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86386334896087635">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.1520983874797821" type="capsule" mass="1.7971423386402083" pos="0 0 0.097901612520217896" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15419677495956419">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34994286298751831" type="capsule" mass="3.7860919412271836" pos="0 0 -0.099942862987518311" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.5498857259750366">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032525149285793309 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29242455214262009" type="capsule" mass="7.5192662223657551" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099007395207881932 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.092977814376354218" type="capsule" mass="3.0078872980933076" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.1833535581827164" name="thigh_geom" size="0.050000000000000003 0.18335355818271634" type="capsule" mass="3.4037097325801517" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.61670711636543274">
+        <geom friction="0.9" pos="0 0 -0.16306571662425998" name="thigh_geom" size="0.050000000000000003 0.16306571662425992" type="capsule" mass="3.0850290625939492" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.5761314332485199">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15085314214229584" type="capsule" mass="1.7846237671068841" pos="0 0 0.099146857857704163" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15170628428459165">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.16923744976520538" type="capsule" mass="1.96944298556918" pos="0 0 0.080762550234794617" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.18847489953041074">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032742706239223492 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29177188128232956" type="capsule" mass="7.5045031553104691" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.082072866261005406 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.1437814012169838" type="capsule" mass="4.1570373594939447" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.17379818856716156" name="thigh_geom" size="0.050000000000000003 0.17379818856716153" type="capsule" mass="3.253614337647341" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.59759637713432301">
+        <geom friction="0.9" pos="0 0 -0.30997994542121887" name="thigh_geom" size="0.050000000000000003 0.30997994542121882" type="capsule" mass="5.3927523720756305" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86995989084243763">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000411868095398" type="capsule" mass="1.7760884523264779" pos="0 0 0.099995881319046021" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000823736190794">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999969601631165" type="capsule" mass="3.7866632891495473" pos="0 0 -0.099999696016311646" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999939203262327">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032530245482921598 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.2924092635512352" type="capsule" mass="7.5189204025758283" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

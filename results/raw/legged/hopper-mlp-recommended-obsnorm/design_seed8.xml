@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.15621307492256167" name="thigh_geom" size="0.050000000000000003 0.15621307492256162" type="capsule" mass="2.9773880184552568" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.56242614984512329">
+        <geom friction="0.9" pos="0 0 -0.17710255086421969" name="thigh_geom" size="0.050000000000000003 0.17710255086421964" type="capsule" mass="3.305519139233525" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.60420510172843933">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15039916336536407" type="capsule" mass="1.7800598746573015" pos="0 0 0.099600836634635925" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15079832673072813">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15019583702087402" type="capsule" mass="1.7780158152968819" pos="0 0 0.099804162979125977" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.15039167404174802">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.0439903336763382 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.25802899897098541" type="capsule" mass="6.7412571388125695" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.077726234793663029 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.15682129561901093" type="capsule" mass="4.4519928219843106" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.12500058114528656" name="thigh_geom" size="0.050000000000000003 0.12500058114528653" type="capsule" mass="2.4871033127007345" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.50000116229057312">
+        <geom friction="0.9" pos="0 0 -0.30937045812606817" name="thigh_geom" size="0.050000000000000003 0.30937045812606812" type="capsule" mass="5.3831785680311226" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86874091625213623">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15000014007091522" type="capsule" mass="1.7760484549758562" pos="0 0 0.099999859929084778" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15000028014183042">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999650716781616" type="capsule" mass="3.7866312313479251" pos="0 0 -0.099996507167816162" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.5499930143356323">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032760729193687436 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29171781241893768" type="capsule" mass="7.5032801464335259" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999991357326512 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000025928020477" type="capsule" mass="2.940531310238053" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.21640963852405551" name="thigh_geom" size="0.050000000000000003 0.21640963852405545" type="capsule" mass="3.9229534283642771" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.68281927704811096">
+        <geom friction="0.9" pos="0 0 -0.30999976396560674" name="thigh_geom" size="0.050000000000000003 0.30999976396560669" type="capsule" mass="5.3930636810429" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999952793121338">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.27980470657348633" type="capsule" mass="3.0809862870618887" pos="0 0 -0.029804706573486328" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.40960941314697263">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999877214431763" type="capsule" mass="3.7866540013752448" pos="0 0 -0.099998772144317627" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999754428863523">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099847910106182103 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090456269681453705" type="capsule" mass="2.9508513008110842" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.09999984979629517 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000450611114502" type="capsule" mass="2.9405409163433287" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30341556668281555" name="thigh_geom" size="0.050000000000000003 0.3034155666828155" type="capsule" mass="5.289639351975886" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.85683113336563099">
+        <geom friction="0.9" pos="0 0 -0.30999985337257385" name="thigh_geom" size="0.050000000000000003 0.3099998533725738" type="capsule" mass="5.3930650854442552" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999970674514759">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34979915618896484" type="capsule" mass="3.7846472429148434" pos="0 0 -0.099799156188964844" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54959831237792967">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34959444403648376" type="capsule" mass="3.7825892518929702" pos="0 0 -0.099594444036483765" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54918888807296751">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099759255647659306 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090722233057022095" type="capsule" mass="2.9568672506361127" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099997733831405644 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090006798505783081" type="capsule" mass="2.9406845023379762" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

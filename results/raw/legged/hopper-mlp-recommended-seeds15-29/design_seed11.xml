@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30958724021911627" name="thigh_geom" size="0.050000000000000003 0.30958724021911621" type="capsule" mass="5.3865837731858708" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86917448043823242">
+        <geom friction="0.9" pos="0 0 -0.30999991297721868" name="thigh_geom" size="0.050000000000000003 0.30999991297721863" type="capsule" mass="5.3930660217118271" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999982595443726">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.349366694688797" type="capsule" mass="3.7802996657248022" pos="0 0 -0.099366694688796997" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54873338937759397">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999966621398926" type="capsule" mass="3.7866629895439239" pos="0 0 -0.099999666213989258" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999933242797849">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099957068562507634 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090128794312477112" type="capsule" mass="2.9434439824745429" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30989333987236029" name="thigh_geom" size="0.050000000000000003 0.30989333987236017" type="capsule" mass="5.3913919752953587" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86978667974472046">
+        <geom friction="0.9" pos="0 0 -0.3099949061870575" name="thigh_geom" size="0.050000000000000003 0.30999490618705744" type="capsule" mass="5.3929873752358839" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86998981237411488">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34914523363113403" type="capsule" mass="3.7780732963430097" pos="0 0 -0.099145233631134033" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54829046726226804">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999960660934448" type="capsule" mass="3.7866623903326788" pos="0 0 -0.099999606609344482" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999921321868894">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999991357326512 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000025928020477" type="capsule" mass="2.940531310238053" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099997026026248936 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090008921921253204" type="capsule" mass="2.940732532864355" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.3097651898860932" name="thigh_geom" size="0.050000000000000003 0.30976518988609308" type="capsule" mass="5.3893790000182875" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86953037977218628">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34280744194984436" type="capsule" mass="3.7143588650280588" pos="0 0 -0.09280744194984436" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.5356148838996887">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999933838844299" type="capsule" mass="3.7866596938820747" pos="0 0 -0.099999338388442993" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999867677688596">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099964183866977696 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090107448399066925" type="capsule" mass="2.9429611492883168" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099998225569725041 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000532329082489" type="capsule" mass="2.9406511337617554" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

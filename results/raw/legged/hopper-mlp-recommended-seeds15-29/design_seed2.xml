@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.26456677913665777" name="thigh_geom" size="0.050000000000000003 0.26456677913665771" type="capsule" mass="4.6794040241964874" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.77913355827331543">
+        <geom friction="0.9" pos="0 0 -0.30999991297721868" name="thigh_geom" size="0.050000000000000003 0.30999991297721863" type="capsule" mass="5.3930660217118271" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999982595443726">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.26276096701622009" type="capsule" mass="2.9096439287169118" pos="0 0 -0.012760967016220093" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.37552193403244016">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34998899698257446" type="capsule" mass="3.7865557307310214" pos="0 0 -0.099988996982574463" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.5499779939651489">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999983906745915 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000048279762268" type="capsule" mass="2.9405318158225415" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999954104423527 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000137686729431" type="capsule" mass="2.9405338381604937" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

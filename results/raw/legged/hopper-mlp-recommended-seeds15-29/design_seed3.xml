@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.27883940935134893" name="thigh_geom" size="0.050000000000000003 0.27883940935134888" type="capsule" mass="4.9035979753458738" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.80767881870269775">
+        <geom friction="0.9" pos="0 0 -0.30992695689201361" name="thigh_geom" size="0.050000000000000003 0.30992695689201355" type="capsule" mass="5.3919200302052523" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.8698539137840271">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34808212518692017" type="capsule" mass="3.7673857645724125" pos="0 0 -0.098082125186920166" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54616425037384031">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999715685844426 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000852942466736" type="capsule" mass="2.9405500168641163" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099994820654392247 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090015538036823273" type="capsule" mass="2.9408821858728604" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

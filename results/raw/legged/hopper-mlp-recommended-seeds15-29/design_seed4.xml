@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.19883114099502566" name="thigh_geom" size="0.050000000000000003 0.19883114099502561" type="capsule" mass="3.6468310348725437" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.64766228199005127">
+        <geom friction="0.9" pos="0 0 -0.30999919772148132" name="thigh_geom" size="0.050000000000000003 0.30999919772148127" type="capsule" mass="5.3930547865009775" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999839544296254">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.16216301918029785" type="capsule" mass="1.8983230522767753" pos="0 0 0.087836980819702148" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.17432603836059568">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999924898147583" type="capsule" mass="3.7866587950652075" pos="0 0 -0.09999924898147583" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999849796295164">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.034847361147403728 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.28545791655778885" type="capsule" mass="7.3616846379162446" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30387461185455328" name="thigh_geom" size="0.050000000000000003 0.30387461185455322" type="capsule" mass="5.2968500166718719" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.85774922370910645">
+        <geom friction="0.9" pos="0 0 -0.30999979376792908" name="thigh_geom" size="0.050000000000000003 0.30999979376792902" type="capsule" mass="5.3930641491766842" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999958753585804">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.30720210075378418" type="capsule" mass="3.3564149343717364" pos="0 0 -0.05720210075378418" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.46440420150756834">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999185800552368" type="capsule" mass="3.7865844928707939" pos="0 0 -0.099991858005523682" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54998371601104734">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099970799982547764 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09008760005235672" type="capsule" mass="2.9425121902628004" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30911296606063848" name="thigh_geom" size="0.050000000000000003 0.30911296606063843" type="capsule" mass="5.379133892125564" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86822593212127686">
+        <geom friction="0.9" pos="0 0 -0.30999276041984558" name="thigh_geom" size="0.050000000000000003 0.30999276041984553" type="capsule" mass="5.3929536696033376" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86998552083969105">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.27099764347076416" type="capsule" mass="2.9924480318836051" pos="0 0 -0.02099764347076416" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.3919952869415283">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999427199363708" type="capsule" mass="3.7866087609262276" pos="0 0 -0.099994271993637085" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54998854398727415">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099970658421516423 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090088024735450745" type="capsule" mass="2.9425217963680756" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30871668457984924" name="thigh_geom" size="0.050000000000000003 0.30871668457984919" type="capsule" mass="5.3729091171815586" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86743336915969838">
+        <geom friction="0.9" pos="0 0 -0.30999967455863953" name="thigh_geom" size="0.050000000000000003 0.30999967455863947" type="capsule" mass="5.393062276641543" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999934911727905">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.30158123373985291" type="capsule" mass="3.2999078159148674" pos="0 0 -0.051581233739852905" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.45316246747970579">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.3499920666217804" type="capsule" mass="3.7865865901101525" pos="0 0 -0.099992066621780396" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54998413324356077">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099989284873008732 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090032145380973816" type="capsule" mass="2.9412578351475891" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999141991138463 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090002574026584625" type="capsule" mass="2.9405889468697075" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

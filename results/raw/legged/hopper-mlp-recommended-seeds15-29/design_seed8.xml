@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.12679558992385864" name="thigh_geom" size="0.050000000000000003 0.12679558992385864" type="capsule" mass="2.5152992446601909" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.50359117984771729">
+        <geom friction="0.9" pos="0 0 -0.3099984228610993" name="thigh_geom" size="0.050000000000000003 0.30999842286109924" type="capsule" mass="5.3930426150225594" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999684572219849">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.15088380873203278" type="capsule" mass="1.7849320612925745" pos="0 0 0.099116191267967224" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15176761746406553">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032516297996044156 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29245110601186752" type="capsule" mass="7.5198668567377291" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999961555004124 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000011533498764" type="capsule" mass="2.9405333325760057" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

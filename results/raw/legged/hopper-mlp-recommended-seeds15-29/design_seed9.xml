@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30972546339035034" name="thigh_geom" size="0.050000000000000003 0.30972546339035029" type="capsule" mass="5.3887549776823951" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86945092678070057">
+        <geom friction="0.9" pos="0 0 -0.30999734997749334" name="thigh_geom" size="0.050000000000000003 0.30999734997749329" type="capsule" mass="5.3930257622062854" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999469995498657">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.33972877264022827" type="capsule" mass="3.6834087053931075" pos="0 0 -0.089728772640228271" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.52945754528045652">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34997126460075378" type="capsule" mass="3.7863774653855535" pos="0 0 -0.099971264600753784" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54994252920150755">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999514520168309 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001456439495087" type="capsule" mass="2.9405636676452978" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.09999665349721909 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090010039508342743" type="capsule" mass="2.9407578120887647" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30837211012840271" name="thigh_geom" size="0.050000000000000003 0.30837211012840265" type="capsule" mass="5.3674965543551627" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86674422025680542">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.28475967049598694" type="capsule" mass="3.130799017486626" pos="0 0 -0.034759670495986938" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.41951934099197385">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099991676509380345 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090024970471858978" type="capsule" mass="2.9410955425268783" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999626278877263 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001121163368225" type="capsule" mass="2.9405560838779747" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

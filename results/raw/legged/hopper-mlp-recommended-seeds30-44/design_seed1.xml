@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.29368680715560913" name="thigh_geom" size="0.050000000000000003 0.29368680715560908" type="capsule" mass="5.136820354679819" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.83737361431121815">
+        <geom friction="0.9" pos="0 0 -0.3099818229675293" name="thigh_geom" size="0.050000000000000003 0.30998182296752924" type="capsule" mass="5.3927818645041095" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86996364593505848">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.33525946736335754" type="capsule" mass="3.6384783481948126" pos="0 0 -0.085259467363357544" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.52051893472671507">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099801813364028935 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090594559907913208" type="capsule" mass="2.953979352039545" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999119639396672 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090002641081809998" type="capsule" mass="2.9405904636231721" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

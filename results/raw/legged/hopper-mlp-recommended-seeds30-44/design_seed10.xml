@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.25694996118545532" name="thigh_geom" size="0.050000000000000003 0.25694996118545527" type="capsule" mass="4.5597593276003447" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.76389992237091064">
+        <geom friction="0.9" pos="0 0 -0.30999150872230535" name="thigh_geom" size="0.050000000000000003 0.30999150872230524" type="capsule" mass="5.3929340079843531" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.8699830174446106">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.31952297687530518" type="capsule" mass="3.4802778908810494" pos="0 0 -0.069522976875305176" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.48904595375061033">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34998923540115356" type="capsule" mass="3.7865581275760021" pos="0 0 -0.099989235401153564" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54997847080230711">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999991357326512 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000025928020477" type="capsule" mass="2.940531310238053" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

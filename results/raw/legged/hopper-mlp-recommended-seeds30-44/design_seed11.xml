@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30844521522521978" name="thigh_geom" size="0.050000000000000003 0.30844521522521967" type="capsule" mass="5.3686448865306646" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86689043045043945">
+        <geom friction="0.9" pos="0 0 -0.30999630689620972" name="thigh_geom" size="0.050000000000000003 0.30999630689620966" type="capsule" mass="5.3930093775237973" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999261379241932">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34090158343315125" type="capsule" mass="3.69519908546062" pos="0 0 -0.090901583433151245" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.53180316686630247">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099918802380561833 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090243592858314514" type="capsule" mass="2.9460406644059116" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30334782600402838" name="thigh_geom" size="0.050000000000000003 0.30334782600402832" type="capsule" mass="5.2885752838817517" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.85669565200805664">
+        <geom friction="0.9" pos="0 0 -0.30997809767723089" name="thigh_geom" size="0.050000000000000003 0.30997809767723078" type="capsule" mass="5.3927233477809384" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86995619535446167">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34687814116477966" type="capsule" mass="3.7552819970236251" pos="0 0 -0.096878141164779663" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.5437562823295593">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34998854994773865" type="capsule" mass="3.7865512366466816" pos="0 0 -0.099988549947738647" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54997709989547727">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999693334102635 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000919997692108" type="capsule" mass="2.9405515336175809" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999887049198155 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000338852405548" type="capsule" mass="2.9405383884208876" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

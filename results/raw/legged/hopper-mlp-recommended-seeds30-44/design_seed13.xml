@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.28123098611831671" name="thigh_geom" size="0.050000000000000003 0.28123098611831659" type="capsule" mass="4.9411647753538839" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.8124619722366333">
+        <geom friction="0.9" pos="0 0 -0.30999991297721868" name="thigh_geom" size="0.050000000000000003 0.30999991297721863" type="capsule" mass="5.3930660217118271" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999982595443726">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34998318552970886" type="capsule" mass="3.7864973076346078" pos="0 0 -0.099983185529708862" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.5499663710594177">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999969005584721 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000009298324585" type="capsule" mass="2.9405328269915181" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099992525875568394 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09002242237329483" type="capsule" mass="2.9410379058952243" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,11 +20,11 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30992588400840765" name="thigh_geom" size="0.050000000000000003 0.30992588400840759" type="capsule" mass="5.3919031773889783" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86985176801681519">
+        <geom friction="0.9" pos="0 0 -0.30748972296714783" name="thigh_geom" size="0.050000000000000003 0.30748972296714777" type="capsule" mass="5.3536360492380606" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86497944593429554">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.30600699782371521" type="capsule" mass="3.3444004492984947" pos="0 0 -0.05600699782371521" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.4620139956474304">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999921917915344" type="capsule" mass="3.7866584954595846" pos="0 0 -0.099999219179153442" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999843835830686">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
             <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>

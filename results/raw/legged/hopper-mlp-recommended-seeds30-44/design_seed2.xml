@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30809572339057928" name="thigh_geom" size="0.050000000000000003 0.30809572339057917" type="capsule" mass="5.3631550816296834" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86619144678115845">
+        <geom friction="0.9" pos="0 0 -0.3099969625473023" name="thigh_geom" size="0.050000000000000003 0.30999696254730225" type="capsule" mass="5.3930196764670759" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999392509460449">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.28835403919219971" type="capsule" mass="3.1669335528156344" pos="0 0 -0.038354039192199707" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.42670807838439939">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999969601631165" type="capsule" mass="3.7866632891495473" pos="0 0 -0.099999696016311646" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999939203262327">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099998456537723546 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090004630386829376" type="capsule" mass="2.9406354606426213" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30981272459030151" name="thigh_geom" size="0.050000000000000003 0.30981272459030146" type="capsule" mass="5.3901256734059446" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86962544918060303">
+        <geom friction="0.9" pos="0 0 -0.30999627709388738" name="thigh_geom" size="0.050000000000000003 0.30999627709388733" type="capsule" mass="5.3930089093900131" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999255418777466">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999901056289673" type="capsule" mass="3.7866563982202259" pos="0 0 -0.099999010562896729" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54999802112579343">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999969601631165" type="capsule" mass="3.7866632891495473" pos="0 0 -0.099999696016311646" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999939203262327">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999663531780247 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090001009404659271" type="capsule" mass="2.9405535559555336" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099979315996170048 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090062052011489868" type="capsule" mass="2.9419343071927937" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30206727981567388" name="thigh_geom" size="0.050000000000000003 0.30206727981567383" type="capsule" mass="5.2684605113921679" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.85413455963134766">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999725222587585" type="capsule" mass="3.7866387214884911" pos="0 0 -0.099997252225875854" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54999450445175169">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34996432065963745" type="capsule" mass="3.7863076572754801" pos="0 0 -0.099964320659637451" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54992864131927488">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099990395009517674 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090028814971446991" type="capsule" mass="2.9411825030588483" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999991357326512 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000025928020477" type="capsule" mass="2.940531310238053" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.15633277595043185" name="thigh_geom" size="0.050000000000000003 0.15633277595043182" type="capsule" mass="2.9792682778041781" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.56266555190086365">
+        <geom friction="0.9" pos="0 0 -0.30980032682418829" name="thigh_geom" size="0.050000000000000003 0.30980032682418818" type="capsule" mass="5.389930929751233" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86960065364837646">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.1501317024230957" type="capsule" mass="1.7773710639969735" pos="0 0 0.099868297576904297" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.15026340484619138">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34996384382247925" type="capsule" mass="3.7863028635855183" pos="0 0 -0.099963843822479248" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54992768764495847">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.032563214302062993 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.29231035709381104" type="capsule" mass="7.5166831912155683" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999969005584721 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000009298324585" type="capsule" mass="2.9405328269915181" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30807355046272283" name="thigh_geom" size="0.050000000000000003 0.30807355046272278" type="capsule" mass="5.362806790093372" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86614710092544556">
+        <geom friction="0.9" pos="0 0 -0.30987212061882019" name="thigh_geom" size="0.050000000000000003 0.30987212061882013" type="capsule" mass="5.3910586640401785" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86974424123764027">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999996423721313" type="capsule" mass="3.7866659856001506" pos="0 0 -0.099999964237213135" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54999992847442625">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34995177388191223" type="capsule" mass="3.7861815233083518" pos="0 0 -0.099951773881912231" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54990354776382444">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099985269010066991 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090044192969799042" type="capsule" mass="2.9415303451867261" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099996161758899693 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090011514723300934" type="capsule" mass="2.9407911806649856" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.24269610643386844" name="thigh_geom" size="0.050000000000000003 0.24269610643386838" type="capsule" mass="4.335860300735737" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.73539221286773682">
+        <geom friction="0.9" pos="0 0 -0.30999997258186346" name="thigh_geom" size="0.050000000000000003 0.3099999725818634" type="capsule" mass="5.3930669579793982" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999994516372681">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.3490673303604126" type="capsule" mass="3.7772901272454447" pos="0 0 -0.099067330360412598" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54813466072082517">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34994786977767944" type="capsule" mass="3.7861422749717866" pos="0 0 -0.099947869777679443" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54989573955535886">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099749823212623601 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090750530362129211" type="capsule" mass="2.9575073205981672" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099919450581073765 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090241648256778717" type="capsule" mass="2.9459966785554381" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

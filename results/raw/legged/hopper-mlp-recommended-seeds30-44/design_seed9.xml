@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30973565578460693" name="thigh_geom" size="0.050000000000000003 0.30973565578460688" type="capsule" mass="5.3889150794369902" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86947131156921376">
+        <geom friction="0.9" pos="0 0 -0.30998891592025762" name="thigh_geom" size="0.050000000000000003 0.30998891592025757" type="capsule" mass="5.3928932803450271" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86997783184051514">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34729629755020142" type="capsule" mass="3.7594857635148018" pos="0 0 -0.097296297550201416" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54459259510040281">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999999403953552" type="capsule" mass="3.7866662852057731" pos="0 0 -0.099999994039535522" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999998807907102">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099888672232627873 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090333983302116394" type="capsule" mass="2.9480852480761701" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099772741198539738 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090681776404380798" type="capsule" mass="2.9559521427124809" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

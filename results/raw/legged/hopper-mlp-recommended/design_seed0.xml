@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30987071990966797" name="thigh_geom" size="0.050000000000000003 0.30987071990966791" type="capsule" mass="5.391036661752266" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86974143981933583">
+        <geom friction="0.9" pos="0 0 -0.30997419357299805" name="thigh_geom" size="0.050000000000000003 0.30997419357299799" type="capsule" mass="5.3926620222550552" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86994838714599609">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.3497784435749054" type="capsule" mass="3.784439017007112" pos="0 0 -0.099778443574905396" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54955688714981077">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.3499998152256012" type="capsule" mass="3.7866644875720374" pos="0 0 -0.099999815225601196" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999963045120237">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999790191650395 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000629425048828" type="capsule" mass="2.9405449610192345" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.09999992430210114 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000227093696594" type="capsule" mass="2.9405358604984468" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

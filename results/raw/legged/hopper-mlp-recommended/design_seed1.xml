@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.25122103095054626" name="thigh_geom" size="0.050000000000000003 0.25122103095054621" type="capsule" mass="4.4697695019057511" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.75244206190109242">
+        <geom friction="0.9" pos="0 0 -0.30995979905128485" name="thigh_geom" size="0.050000000000000003 0.30995979905128479" type="capsule" mass="5.3924359136367244" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86991959810256958">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.3492768406867981" type="capsule" mass="3.7793963547725613" pos="0 0 -0.099276840686798096" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54855368137359617">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34998703002929688" type="capsule" mass="3.786535956759927" pos="0 0 -0.099987030029296875" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54997406005859373">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999775290489201 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000067412853241" type="capsule" mass="2.940545972188211" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

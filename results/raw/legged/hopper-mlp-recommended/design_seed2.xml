@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30923709273338323" name="thigh_geom" size="0.050000000000000003 0.30923709273338318" type="capsule" mass="5.3810836693416118" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86847418546676636">
+        <geom friction="0.9" pos="0 0 -0.30909335613250732" name="thigh_geom" size="0.050000000000000003 0.30909335613250727" type="capsule" mass="5.3788258600947927" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86818671226501465">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34911864995956421" type="capsule" mass="3.7778060481276201" pos="0 0 -0.099118649959564209" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.5482372999191284">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999576210975647" type="capsule" mass="3.7866237412073591" pos="0 0 -0.09999576210975647" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999152421951292">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099997838139534001 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.09000648558139801" type="capsule" mass="2.9406774241551412" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.093915862143039708 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.1082524135708809" type="capsule" mass="3.353390592128894" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30969813466072088" name="thigh_geom" size="0.050000000000000003 0.30969813466072077" type="capsule" mass="5.3883256990012152" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86939626932144165">
+        <geom friction="0.9" pos="0 0 -0.30999207496643066" name="thigh_geom" size="0.050000000000000003 0.30999207496643061" type="capsule" mass="5.3929429025262747" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86998414993286122">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.33770158886909485" type="capsule" mass="3.6630292313359263" pos="0 0 -0.087701588869094849" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.52540317773818968">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999948740005493" type="capsule" mass="3.7866611919101878" pos="0 0 -0.099999487400054932" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999897480010984">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999767839908604 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.0900006964802742" type="capsule" mass="2.9405464777726986" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

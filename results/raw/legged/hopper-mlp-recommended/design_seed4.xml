@@ -20,13 +20,13 @@
       <geom friction="0.9" name="torso_geom" size="0.05 0.19999999999999996" type="capsule" />
       <body name="thigh" pos="0 0 -0.19999999999999996">
         <joint axis="0 -1 0" name="thigh_joint" pos="0 0 0" range="-150 0" type="hinge" />
-        <geom friction="0.9" pos="0 0 -0.30803996324539185" name="thigh_geom" size="0.050000000000000003 0.30803996324539179" type="capsule" mass="5.3622792033172644" quat="1 0 0 0" />
-        <body name="leg" pos="0 0 -0.86607992649078358">
+        <geom friction="0.9" pos="0 0 -0.30999976396560674" name="thigh_geom" size="0.050000000000000003 0.30999976396560669" type="capsule" mass="5.3930636810429" quat="1 0 0 0" />
+        <body name="leg" pos="0 0 -0.86999952793121338">
           <joint axis="0 -1 0" name="leg_joint" pos="0 0 0.25" range="-150 0" type="hinge" />
-          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34965291619300842" type="capsule" mass="3.7831770781245786" pos="0 0 -0.099652916193008423" quat="1 0 0 0" />
-          <body name="foot" pos="0.13 0 -0.54930583238601682">
+          <geom friction="0.9" name="leg_geom" size="0.040000000000000001 0.34999781847000122" type="capsule" mass="3.786644413995321" pos="0 0 -0.099997818470001221" quat="1 0 0 0" />
+          <body name="foot" pos="0.13 0 -0.54999563694000242">
             <joint axis="0 -1 0" name="foot_joint" pos="-0.13 0 0.10000000000000001" range="-45 45" type="hinge" />
-            <geom friction="2.0" pos="-0.099999998807907109 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000003576278687" type="capsule" mass="2.9405308046535645" quat="0.70710678118654757 0 -0.70710678118654746 0" />
+            <geom friction="2.0" pos="-0.099999991357326512 0 0.10000000000000001" name="foot_geom" size="0.059999999999999998 0.090000025928020477" type="capsule" mass="2.940531310238053" quat="0.70710678118654757 0 -0.70710678118654746 0" />
           </body>
         </body>
       </body>

@@ -7,8 +7,8 @@ a radian with velocities of 10 rad/s. Tried once on top of the settings below, 1
 run (``half_cheetah-mlp-recommended-obsnorm``): co-design 879.5 against 400.5 without it; kept.
 The cells trained with it: co-design 890.1 against the fixed design's 376.1 (2.37x), on seeds
 15-29 785.0 against 354.5, above Brax PPO at 3x the env steps (523.7; results/legged.md). On
-the hopper the same switch lifted the fixed design (349.2 against 251.9) and lowered co-design
-(270.5, the body going to the short-legged, long-footed corner), so the hopper keeps it off.
+the hopper the same switch lifts the fixed design (349.2 against 251.9) and co-design (405.2,
+one probe after the estimator's fix); the hopper's cells do not use it yet.
 
 The design update is "episodic"'s (a zeroth-order estimate from each episode's whole return,
 one design offset of 0.1 of each range per episode), held still for the first half of the run
