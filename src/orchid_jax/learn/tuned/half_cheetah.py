@@ -5,8 +5,11 @@ Both networks standardise their observations by running statistics (``obs_norm=T
 PPO's ``normalize_observations``): the half-cheetah's 17 observations mix angles of a tenth of
 a radian with velocities of 10 rad/s. Tried once on top of the settings below, 15 seeds in one
 run (``half_cheetah-mlp-recommended-obsnorm``): co-design 879.5 against 400.5 without it; kept.
-The cells trained with it: co-design 890.1 against the fixed design's 376.1 (2.37x), on seeds
-15-29 785.0 against 354.5, above Brax PPO at 3x the env steps (523.7; results/legged.md). On
+The cells trained with it, after the estimator's fix of 2026-12-24 (each new episode on its
+own design from its reset on; tuned/hopper.py): co-design 707.5 against the fixed design's
+376.1 (1.88x), on seeds 15-29 774.7 against 354.5 (2.19x), above Brax PPO at 3x the env steps
+(523.7), CMA-ES (628.8) and random search (657.6; results/legged.md); with the earlier reset
+co-design had reached 890.1 and 785.0. On
 the hopper the same switch lifts the fixed design (349.2 against 251.9) and co-design (405.2,
 one probe after the estimator's fix); the hopper's cells do not use it yet.
 
