@@ -254,6 +254,22 @@ def pointed_corner(returns: dict, names, lower, upper) -> np.ndarray:
     return np.where(higher, upper, lower).astype(float)
 
 
+def nearby_returns(space, seeds, returns, step: float = NEIGHBOUR_STEP) -> dict:
+    """``returns(params, v)`` of each seed's parameters on its own design (``"own"``) and on
+    the designs ``step`` of the range below (``name + "-"``) and above (``name + "+"``) it in
+    one parameter at a time; lists over the seeds."""
+    width = np.asarray(space.upper) - np.asarray(space.lower)
+    out = {"own": [returns(p, space.bound(p["design"])) for p in seeds]}
+    for i, name in enumerate(space.names):
+        for sign, tag in ((-1, "-"), (1, "+")):
+            out[name + tag] = []
+            for p in seeds:
+                v = np.asarray(space.bound(p["design"]), np.float64)
+                v[i] += sign * step * width[i]
+                out[name + tag].append(returns(p, v))
+    return out
+
+
 def _neighbours(run: pathlib.Path) -> dict:
     import jax
     import jax.numpy as jnp
@@ -272,15 +288,7 @@ def _neighbours(run: pathlib.Path) -> dict:
         w = space.unbound(jnp.asarray(v, jnp.float32))
         return float(evaluate(dict(params, design=w), key))
 
-    width = np.asarray(space.upper) - np.asarray(space.lower)
-    out = {"own": [returns(p, space.bound(p["design"])) for p in seeds]}
-    for i, name in enumerate(space.names):
-        for sign, tag in ((-1, "-"), (1, "+")):
-            out[name + tag] = []
-            for p in seeds:
-                v = np.asarray(space.bound(p["design"]), np.float64)
-                v[i] += sign * NEIGHBOUR_STEP * width[i]
-                out[name + tag].append(returns(p, v))
+    out = nearby_returns(space, seeds, returns)
     corner = pointed_corner(out, space.names, space.lower, space.upper)
     out["corner"] = [returns(p, corner) for p in seeds]
     return dict(episodes=NEIGHBOUR_EPISODES, step=NEIGHBOUR_STEP, names=list(space.names),

@@ -30,29 +30,20 @@ def neighbours(run: pathlib.Path) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from orchid_jax.learn.rollout import unroll
+    import legged
+    from orchid_jax.learn.rollout import episode_return
     from orchid_jax.runs.checkpoint import load_run
     from orchid_jax.train import Trainer
 
     cfg, _, raw = load_run(run, 0)
     trainer = Trainer(cfg)
-    env, policy, space = trainer.env, trainer.objective.policy, trainer.space
+    env, policy = trainer.env, trainer.objective.policy
     seeds = [load_run(run, s)[1] for s in range(int(raw.get("seeds", 1)))]
 
     def episode(actor, sys, key):
         k_reset, k_steps = jax.random.split(key)
-        carry = trainer.objective.init_carry(sys, k_reset)
-
-        def after(ec, x, t):
-            ret, alive = x
-            ret = ret + jnp.where(alive, t.next.reward, 0.0)
-            alive = jnp.logical_and(alive, jnp.logical_not(t.next.done))
-            return ec.replace(state=t.next, policy_carry=t.policy_carry), (ret, alive), None
-
-        _, (ret, _), _ = unroll(env, policy, actor, sys, carry, after,
-                                (jnp.zeros((), carry.state.obs.dtype), jnp.ones((), bool)),
-                                keys=jax.random.split(k_steps, env.episode_length))
-        return ret
+        return episode_return(env, policy, actor, sys, trainer.objective.init_carry(sys, k_reset),
+                              keys=jax.random.split(k_steps, env.episode_length))
 
     @jax.jit
     def mean_return(actor, v, key):
@@ -61,20 +52,9 @@ def neighbours(run: pathlib.Path) -> dict:
             jax.random.split(key, EPISODES)))
 
     key = jax.random.PRNGKey(2)
-    width = np.asarray(space.upper) - np.asarray(space.lower)
-
-    def ret(p, v):
-        return float(mean_return(p["actor"], jnp.asarray(v, jnp.float32), key))
-
-    out = {"own": [ret(p, space.bound(p["design"])) for p in seeds]}
-    for i, name in enumerate(space.names):
-        for sign, tag in ((-1, "-"), (1, "+")):
-            out[name + tag] = []
-            for p in seeds:
-                v = np.asarray(space.bound(p["design"]), np.float64)
-                v[i] += sign * STEP * width[i]
-                out[name + tag].append(ret(p, v))
-    return out
+    return legged.nearby_returns(
+        trainer.space, seeds,
+        lambda p, v: float(mean_return(p["actor"], jnp.asarray(v, jnp.float32), key)), STEP)
 
 
 def main(argv=None) -> int:

@@ -20,7 +20,8 @@ from flax import struct
 
 from orchid_jax.envs.base import State
 
-__all__ = ["EnvCarry", "Transition", "unroll", "deterministic_return", "deterministic_qpos"]
+__all__ = ["EnvCarry", "Transition", "unroll", "deterministic_return", "episode_return",
+           "deterministic_qpos"]
 
 
 @struct.dataclass
@@ -109,6 +110,20 @@ def deterministic_return(env, policy, actor, sys, carry: EnvCarry) -> jax.Array:
       env, policy, actor, sys: as :func:`unroll`.
       carry: the episode's first carry.
     """
+    return episode_return(env, policy, actor, sys, carry)
+
+
+def episode_return(env, policy, actor, sys, carry: EnvCarry,
+                   keys: Optional[jax.Array] = None) -> jax.Array:
+    """The undiscounted return of one full episode (``env.episode_length`` steps, the
+    rewards after it ends not counted).
+
+    Args:
+      env, policy, actor, sys: as :func:`unroll`.
+      carry: the episode's first carry.
+      keys: one key per step for the action noise (the training policy); None: the
+        deterministic policy.
+    """
     def after(ec, x, t):
         ret, alive = x
         ret = ret + jnp.where(alive, t.next.reward, 0.0)
@@ -117,7 +132,7 @@ def deterministic_return(env, policy, actor, sys, carry: EnvCarry) -> jax.Array:
 
     _, (ret, _), _ = unroll(env, policy, actor, sys, carry, after,
                             (jnp.zeros((), carry.state.obs.dtype), jnp.ones((), bool)),
-                            length=env.episode_length)
+                            keys=keys, length=None if keys is not None else env.episode_length)
     return ret
 
 
