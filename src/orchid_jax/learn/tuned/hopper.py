@@ -37,7 +37,7 @@ from orchid_jax.learn.tuned.settings import Settings, Tuned
 TUNED = Tuned(
     system="hopper",
     common=Settings(num_envs=64, window=16, total_steps=300_000, estimator="episodic",
-                    lr_schedule="design_late", score_through_states=False),
+                    lr_schedule="design_late", score_through_states=False, obs_norm=True),
     mlp=Settings(lr_actor=1e-3, lr_design=5e-2),
     evidence=("results/legged.md", "results/landscape.md", "results/gradient_check.md"),
 )
