@@ -105,9 +105,25 @@ def budget(mode: str, cell: Cell) -> dict:
     return b
 
 
-def train_config(mode: str, cell: Cell) -> dict:
+#: the TrainConfig fields an experiment may pin away from a system's defaults
+#: (``overrides`` below), with the command-line flags that set them on and off
+OVERRIDE_FLAGS = {"obs_norm": ("--obs-norm", "--no-obs-norm")}
+
+
+def override_argv(overrides: Optional[dict]) -> list[str]:
+    """The command-line flags of ``overrides`` (a dict of :data:`OVERRIDE_FLAGS` fields)."""
+    out = []
+    for field, value in (overrides or {}).items():
+        if field not in OVERRIDE_FLAGS:
+            raise ValueError(f"cannot pin {field!r} (only {', '.join(OVERRIDE_FLAGS)})")
+        out.append(OVERRIDE_FLAGS[field][0 if value else 1])
+    return out
+
+
+def train_config(mode: str, cell: Cell, overrides: Optional[dict] = None) -> dict:
     """The (inner) TrainConfig a cell trains with, as a dict: the cache compares it, so a
-    cell is re-run when someone retunes a system's defaults."""
+    cell is re-run when someone retunes a system's defaults. ``overrides``: fields an
+    experiment pins to the values it was trained with (:data:`OVERRIDE_FLAGS`)."""
     from orchid_jax.train import TrainConfig
 
     b = budget(mode, cell)
@@ -123,6 +139,7 @@ def train_config(mode: str, cell: Cell) -> dict:
             over[field] = b[flag]
     if cell.method != RECOMMENDED:
         over["method"] = "fixed" if cell.method in ("cmaes", "random") else cell.method
+    over.update(overrides or {})
     cfg = TrainConfig.for_env(cell.env, cell.controller, **over)
     d = dataclasses.asdict(cfg)
     d["pid_init_gains"] = list(d["pid_init_gains"])
@@ -184,9 +201,11 @@ def design_space(env: str) -> dict:
 
 
 def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool,
-             design_init: Optional[list] = None, extra: tuple = ()) -> list[str]:
+             design_init: Optional[list] = None, extra: tuple = (),
+             overrides: Optional[dict] = None) -> list[str]:
     """The command-line arguments of a cell (``design_init``: SI values to start from;
-    ``extra``: flags after the budget's, which they override: ``("--seed", "5")``)."""
+    ``extra``: flags after the budget's, which they override: ``("--seed", "5")``;
+    ``overrides``: as :func:`train_config`'s)."""
     b = budget(mode, cell)
     argv = ["--env", cell.env, "--controller", cell.controller]
     if cell.method != RECOMMENDED:
@@ -198,6 +217,7 @@ def argv_for(mode: str, cell: Cell, out: pathlib.Path, quiet: bool,
         argv += [f"--{k}", str(v)]
     if design_init is not None:
         argv += ["--design-init", ",".join(repr(float(x)) for x in design_init)]
+    argv += override_argv(overrides)
     argv += list(extra)
     argv += ["--out", _rel(out), "--progress-every", "10"]
     if quiet:
@@ -228,10 +248,10 @@ def physics(env: str) -> str:
 
 def load_cell(results: pathlib.Path, mode: str, cell: Cell, any_physics: bool = False,
               design_init: Optional[list] = None, out: Optional[pathlib.Path] = None,
-              extra: tuple = ()) -> Optional[dict]:
+              extra: tuple = (), overrides: Optional[dict] = None) -> Optional[dict]:
     """The cell's summary.json if it finished with this mode's budget, else None
-    (``any_physics``: whichever physics step it was trained with; ``design_init`` and ``out``:
-    as :func:`run_cell`'s)."""
+    (``any_physics``: whichever physics step it was trained with; ``design_init``, ``out``,
+    ``extra`` and ``overrides``: as :func:`run_cell`'s)."""
     path = pathlib.Path(out or cell_dir(results, mode, cell)) / "summary.json"
     try:
         s = json.loads(path.read_text())
@@ -239,7 +259,7 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell, any_physics: bool = 
         return None
     exp = s.get("experiment") or {}
     if (s.get("status") != "ok" or exp.get("budget") != budget(mode, cell)
-            or not same_config(exp.get("train_config"), train_config(mode, cell))
+            or not same_config(exp.get("train_config"), train_config(mode, cell, overrides))
             or exp.get("design_space") != design_space(cell.env)
             or exp.get("design_init") != design_init
             or exp.get("extra_argv", []) != list(extra)
@@ -250,7 +270,7 @@ def load_cell(results: pathlib.Path, mode: str, cell: Cell, any_physics: bool = 
 
 def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = False,
              design_init: Optional[list] = None, out: Optional[pathlib.Path] = None,
-             extra: tuple = ()) -> dict:
+             extra: tuple = (), overrides: Optional[dict] = None) -> dict:
     """Run a cell through the library's command line unless it is cached; its summary.
 
     Args:
@@ -258,8 +278,12 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
         default design), recorded with the cell and compared by the cache.
       out: the run's folder (default: ``results/raw/<mode>/<cell>``).
       extra: command-line flags after the budget's (:func:`argv_for`), recorded and compared.
+      overrides: TrainConfig fields pinned away from the system's defaults
+        (:data:`OVERRIDE_FLAGS`): an experiment finished under earlier defaults keeps them;
+        compared through the recorded configuration.
     """
-    cached = load_cell(results, mode, cell, design_init=design_init, out=out, extra=extra)
+    cached = load_cell(results, mode, cell, design_init=design_init, out=out, extra=extra,
+                       overrides=overrides)
     if cached is not None:
         return cached
     from orchid_jax.search import baselines
@@ -267,7 +291,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     from orchid_jax.runs import rundir
 
     out = pathlib.Path(out or cell_dir(results, mode, cell))
-    resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell)
+    resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell, overrides)
     if resumable:
         argv = ["--resume", _rel(out)] + (["--quiet"] if quiet else [])
     else:
@@ -275,7 +299,7 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
             shutil.rmtree(out)
         out.mkdir(parents=True)
         rundir.atomic_write_json(out / "design_space.json", design_space(cell.env))
-        argv = argv_for(mode, cell, out, quiet, design_init, extra)
+        argv = argv_for(mode, cell, out, quiet, design_init, extra, overrides)
     cmd = "python -m orchid_jax.train " + " ".join(shlex.quote(a) for a in argv)
     print(f"[{mode}] {cell.name}: {cmd}", flush=True)
     t = time.perf_counter()
@@ -294,12 +318,13 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
                            f"the files in {out}")
     s = json.loads((out / "summary.json").read_text())
     s["experiment"] = dict(mode=mode, cell=dataclasses.asdict(cell), budget=budget(mode, cell),
-                           train_config=train_config(mode, cell),
+                           train_config=train_config(mode, cell, overrides),
                            design_space=design_space(cell.env),
                            physics=physics(cell.env),
                            command="python -m orchid_jax.train " + " ".join(
                                shlex.quote(a) for a in argv_for(mode, cell, out, quiet,
-                                                                design_init, extra)),
+                                                                design_init, extra,
+                                                                overrides)),
                            script_wall_s=time.perf_counter() - t)
     if design_init is not None:
         s["experiment"]["design_init"] = design_init
@@ -309,7 +334,8 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     return s
 
 
-def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell) -> bool:
+def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell,
+                       overrides: Optional[dict] = None) -> bool:
     try:
         cfg = json.loads((out / "config.json").read_text())
     except (OSError, ValueError):
@@ -323,7 +349,7 @@ def _same_budget_study(out: pathlib.Path, mode: str, cell: Cell) -> bool:
         return False
     b = budget(mode, cell)
     s = cfg.get("search", {})
-    want = train_config(mode, cell)
+    want = train_config(mode, cell, overrides)
     if not same_config({k: v for k, v in cfg.items() if k in want}, want, skip=("method",)):
         return False
     return (cfg.get("total_steps") == b["steps"] and s.get("refit_steps") == b["refit-steps"]

@@ -43,6 +43,16 @@ POINTS = ("axes", "halfway", "corners")
 DEFAULT_POINTS = ("axes", "corners")
 #: issue 20's goal for co-design over the fixed design at equal env steps
 GOAL = 1.25
+#: a system whose landscape was trained under earlier defaults keeps them: (the infix of
+#: legged.py's runs kept from those defaults, the TrainConfig fields pinned). The hopper's
+#: was trained before observation normalisation became its default (2026-12-24); its
+#: question, which body the fixed-design trainer of that time does best on, stays answered
+PINNED = {"hopper": ("no-obs-norm", {"obs_norm": False})}
+
+
+def pinned(env: str):
+    """The TrainConfig fields ``env``'s landscape is pinned to (:data:`PINNED`), or None."""
+    return PINNED[env][1] if env in PINNED else None
 
 
 def designs(space, points=DEFAULT_POINTS) -> list[tuple[str, list]]:
@@ -90,7 +100,7 @@ MORE_BASE_SEED, more_extra = legged.MORE_BASE_SEED, legged.more_extra
 def _load_more(results, env, label, v):
     """The summary of a design's further seeds (``<system>-<point>-more/``), or None."""
     return legged.load_more(results, _cell(env), run_dir(results, env, f"{label}-more"),
-                            design_init=v)
+                            design_init=v, overrides=pinned(env))
 
 
 def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
@@ -103,7 +113,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
         space = make(env).design_space
         for label, v in designs(space, points):
             s = common.load_cell(results, MODE, _cell(env), design_init=v,
-                                 out=run_dir(results, env, label))
+                                 out=run_dir(results, env, label), overrides=pinned(env))
             more = _load_more(results, env, label, v) if s is not None else None
             loaded += [s, more]
             if more is not None:  # one row of all the design's seeds
@@ -124,7 +134,12 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
               "with `-more`). The axes and corners are trained by `python "
               "experiments/landscape.py`, the halfway points by `python "
               "experiments/landscape.py --points halfway`. wall s: taken while other "
-              "experiments shared the 2 cores. Designs not yet trained are left out.", "",
+              "experiments shared the 2 cores. Designs not yet trained are left out."
+              + "".join(f" The {env}'s runs keep the settings they were trained with, "
+                        f"{', '.join(f'{k}={v}' for k, v in PINNED[env][1].items())} (its "
+                        "default then; `PINNED` in experiments/landscape.py), and are "
+                        "compared with legged.md's runs trained the same way."
+                        for env in envs if env in PINNED), "",
               "| system | design | values (m) | seeds | median | min | max | ratio to default | "
               "interval | env steps | wall s (compile s) |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -168,18 +183,28 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, envs=SYSTEMS,
     return "\n".join(lines)
 
 
+def reference_run(results: pathlib.Path, env: str, tag: str) -> pathlib.Path:
+    """legged.md's fixed-design run on the seeds ``tag`` names (``seeds15-29``), trained
+    with the landscape's settings: ``raw/legged/<system>-mlp-fixed-<tag>/``, or, for a
+    system in :data:`PINNED`, ``<system>-mlp-fixed-<infix>-<tag>/``."""
+    infix = f"{PINNED[env][0]}-" if env in PINNED else ""
+    return pathlib.Path(results) / "raw" / legged.MODE / f"{env}-mlp-fixed-{infix}{tag}"
+
+
 def fresh_seeds(results: pathlib.Path, rows: list, ref_returns: dict) -> list[str]:
     """One line per run of a design on seeds its cell did not use (``<system>-<design>-
     seeds<...>/`` beside the cell, trained by hand with ``--seed``), against legged.md's
-    fixed design on the same seeds (``raw/legged/<system>-mlp-fixed-seeds<...>/``), and both
-    pooled with their cells' seeds."""
+    fixed design on the same seeds (:func:`reference_run`, when it was trained with the
+    landscape's settings), and both pooled with their cells' seeds."""
     lines = []
     for env, label, _, s in rows:
         if s is None or label == "default" or env not in ref_returns:
             continue
         for run in sorted(run_dir(results, env, label).parent.glob(f"{env}-{label}-seeds*")):
             tag = run.name[len(f"{env}-{label}-"):]
-            ref = pathlib.Path(results) / "raw" / legged.MODE / f"{env}-mlp-fixed-{tag}"
+            ref = reference_run(results, env, tag)
+            if legged._settings_diff(legged._config(ref), pinned(env)):
+                continue
             try:
                 a, b = (json.loads((d / "summary.json").read_text())["eval_return"]
                         for d in (run, ref))
@@ -222,7 +247,8 @@ def main():
         name = label + ("-more" if extra else "")
         try:
             common.run_cell(results, MODE, _cell(env), quiet=args.quiet, design_init=v,
-                            out=run_dir(results, env, name), extra=extra)
+                            out=run_dir(results, env, name), extra=extra,
+                            overrides=pinned(env))
         except RuntimeError as e:  # a stopped run: its files and message stay, go on
             print(f"landscape.py: {e}", file=sys.stderr, flush=True)
             failed.append(f"{env}-{name}")

@@ -432,13 +432,14 @@ def _runs(results: pathlib.Path) -> list:
     return out
 
 
-def _settings_diff(cfg) -> str:
+def _settings_diff(cfg, overrides=None) -> str:
     """How a run's TrainConfig (its config.json) differs from its system's defaults today
-    ("" when it does not, or when there is no config)."""
+    ("" when it does not, or when there is no config); ``overrides``: as
+    :func:`common.train_config`'s."""
     if cfg is None:
         return ""
     method = "fixed" if cfg.get("method") == "fixed" else "recommended"
-    want = common.train_config(MODE, Cell(cfg["env"], "mlp", method))
+    want = common.train_config(MODE, Cell(cfg["env"], "mlp", method), overrides)
     if method == "fixed":
         want.update(estimator=cfg.get("estimator"))
     diff = common.config_diff(common.train_fields(cfg), want, skip=("method",))

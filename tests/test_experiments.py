@@ -502,10 +502,22 @@ def test_landscape_designs_and_report(tmp_path):
         s = dict(status="ok", env="hopper", eval_return=returns, env_steps=299008,
                  wall_time_s=10.0, compile_time_s=4.0,
                  experiment=dict(budget=common.budget(landscape.MODE, cell),
-                                 train_config=common.train_config(landscape.MODE, cell),
+                                 train_config=common.train_config(
+                                     landscape.MODE, cell, landscape.pinned("hopper")),
                                  design_space=common.design_space("hopper"),
                                  physics=common.physics("hopper"), design_init=labels[label]))
         (out / "summary.json").write_text(json.dumps(s))
+    # the hopper's landscape keeps the settings it was trained with, not today's defaults
+    assert landscape.pinned("hopper") == {"obs_norm": False}
+    assert common.train_config(landscape.MODE, cell)["obs_norm"] is True
+    today = landscape.run_dir(tmp_path, "hopper", "leg_length-lower")
+    today.mkdir(parents=True)
+    (today / "summary.json").write_text(json.dumps(
+        {**s, "experiment": {**s["experiment"], "design_init": labels["leg_length-lower"],
+                             "train_config": common.train_config(landscape.MODE, cell)}}))
+    argv = common.argv_for(landscape.MODE, cell, tmp_path, True, labels["default"],
+                           overrides=landscape.pinned("hopper"))
+    assert "--no-obs-norm" in argv and "--obs-norm" not in argv
     # a run from another design than its folder's name says is not shown
     stale = landscape.run_dir(tmp_path, "hopper", "thigh_length-lower")
     stale.mkdir(parents=True)
@@ -555,16 +567,27 @@ def test_landscape_designs_and_report(tmp_path):
     assert rows["default"][3:5] == ["3", "200.0"]
     # a design on other seeds against the default design on the same ones (legged's run)
     fresh = landscape.run_dir(tmp_path, "hopper", "leg_length-upper-seeds15-16")
-    ref = tmp_path / "raw" / legged.MODE / "hopper-mlp-fixed-seeds15-16"
+    ref = tmp_path / "raw" / legged.MODE / "hopper-mlp-fixed-no-obs-norm-seeds15-16"
+    today = tmp_path / "raw" / legged.MODE / "hopper-mlp-fixed-seeds15-16"  # today's settings
     doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
     assert "on other seeds" not in doc
-    for d, returns in ((fresh, [250.0, 350.0]), (ref, [500.0, 600.0])):
+    for d, returns in ((fresh, [250.0, 350.0]), (today, [5.0, 6.0])):
         d.mkdir(parents=True)
         (d / "summary.json").write_text(json.dumps(dict(s, eval_return=returns)))
+    assert "on other seeds" not in landscape.build(tmp_path, [], 1.0, ("hopper",))
+    ref.mkdir(parents=True)
+    (ref / "summary.json").write_text(json.dumps(dict(s, eval_return=[500.0, 600.0])))
+    # the run under the pinned name but trained with today's settings is not the reference
+    from orchid_jax.train import TrainConfig
+    from orchid_jax.runs import rundir
+    cfg = TrainConfig.for_env("hopper", method="fixed", estimator="orchid")
+    rundir.write_config(ref, rundir.run_config(cfg, argv=[]))
+    assert "on other seeds" not in landscape.build(tmp_path, [], 1.0, ("hopper",))
+    rundir.write_config(ref, rundir.run_config(dataclasses.replace(cfg, obs_norm=False), argv=[]))
     doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
     assert ("- hopper, leg_length-upper on other seeds (`hopper-leg_length-upper-seeds15-16`, 2 "
             "seeds, trained after it was picked) against the default design on the same seeds "
-            "(legged.md's `hopper-mlp-fixed-seeds15-16`): median 300.0 against 550.0, 0.55x, "
+            "(legged.md's `hopper-mlp-fixed-no-obs-norm-seeds15-16`): median 300.0 against 550.0, 0.55x, "
             "above in 0 of 4 pairs; pooled with the cells' seeds: median 300.0 against 300.0, "
             "1.00x, above in 12 of 25 pairs.") in doc
 
