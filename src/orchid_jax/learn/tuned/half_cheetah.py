@@ -9,9 +9,9 @@ The cells trained with it, after the estimator's fix of 2026-12-24 (each new epi
 own design from its reset on; tuned/hopper.py): co-design 707.5 against the fixed design's
 376.1 (1.88x), on seeds 15-29 774.7 against 354.5 (2.19x), above Brax PPO at 3x the env steps
 (523.7), CMA-ES (628.8) and random search (657.6; results/legged.md); with the earlier reset
-co-design had reached 890.1 and 785.0. On
-the hopper the same switch lifts the fixed design (349.2 against 251.9) and co-design (405.2,
-one probe after the estimator's fix); the hopper's cells do not use it yet.
+co-design had reached 890.1 and 785.0. The
+hopper takes it too since 2026-12-24 (its fixed design gains more from it than its co-design;
+tuned/hopper.py).
 
 The design update is "episodic"'s (a zeroth-order estimate from each episode's whole return,
 one design offset of 0.1 of each range per episode), held still for the first half of the run
