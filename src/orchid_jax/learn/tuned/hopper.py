@@ -30,7 +30,9 @@ interval 1.06-1.15, one-sided rank test p = 0.006), above CMA-ES (319.6) and ran
 failed more often). With it no body is worth the 1.25x issue 20 asks for: the fixed-design
 trainer started at co-design's corner (thigh 0.62, leg 0.70, foot 0.12 m) reached 385.2 and
 400.1 on seeds 0-14 and 15-29 (1.10-1.16x). Settings chosen on seeds 0-14 before
-observation normalisation; results/legged.md has every run.
+observation normalisation; with it, against these defaults as one 15-seed program (405.2),
+twice the design step reached 356.2 and ``design_linear`` 383.9. results/legged.md has every
+run.
 """
 
 from orchid_jax.learn.tuned.settings import Settings, Tuned
