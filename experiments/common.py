@@ -291,7 +291,8 @@ def run_cell(results: pathlib.Path, mode: str, cell: Cell, *, quiet: bool = Fals
     from orchid_jax.runs import rundir
 
     out = pathlib.Path(out or cell_dir(results, mode, cell))
-    resumable = cell.method in baselines.BASELINES and _same_budget_study(out, mode, cell, overrides)
+    resumable = (cell.method in baselines.BASELINES
+                 and _same_budget_study(out, mode, cell, overrides))
     if resumable:
         argv = ["--resume", _rel(out)] + (["--quiet"] if quiet else [])
     else:

@@ -587,8 +587,8 @@ def test_landscape_designs_and_report(tmp_path):
     doc = landscape.build(tmp_path, [], 1.0, ("hopper",))
     assert ("- hopper, leg_length-upper on other seeds (`hopper-leg_length-upper-seeds15-16`, 2 "
             "seeds, trained after it was picked) against the default design on the same seeds "
-            "(legged.md's `hopper-mlp-fixed-no-obs-norm-seeds15-16`): median 300.0 against 550.0, 0.55x, "
-            "above in 0 of 4 pairs; pooled with the cells' seeds: median 300.0 against 300.0, "
+            "(legged.md's `hopper-mlp-fixed-no-obs-norm-seeds15-16`): median 300.0 against "
+            "550.0, 0.55x, above in 0 of 4 pairs; pooled with the cells' seeds: median 300.0 against 300.0, "
             "1.00x, above in 12 of 25 pairs.") in doc
 
 
