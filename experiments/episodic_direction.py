@@ -47,7 +47,6 @@ def direction(run: pathlib.Path, seeds: int, windows: int) -> dict:
     trainer = Trainer(dataclasses.replace(cfg, estimator="episodic", method="orchid"))
     obj, space = trainer.objective, trainer.space
     n = cfg.num_envs
-    scale = obj.design_noise * jnp.asarray(space.upper - space.lower, jnp.float32)
 
     def make(own: bool):
         @jax.jit
@@ -58,9 +57,7 @@ def direction(run: pathlib.Path, seeds: int, windows: int) -> dict:
             carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(sys, jax.random.split(k0, n))
 
             def window(carries, k):
-                k_next, k_win = jax.random.split(k)
-                eps = carries.design_eps
-                eps_next = jax.random.normal(k_next, eps.shape, eps.dtype)
+                eps, eps_next, scale, k_win = obj.episodic_draws(carries, k)
                 fresh = (scale * eps_next, eps_next) if own else None
                 _, rest = obj._window(params["actor"], w, carries, k_win, space.bound,
                                       scale * eps, fresh)

@@ -459,6 +459,25 @@ class Objective:
         design_term = -jnp.mean(adv * probe) / self.window
         return total + design_term, aux
 
+    def episodic_draws(self, carries: EnvCarry, key):
+        """The design offsets of one "episodic" window over a batch (module docstring).
+
+        Args:
+          carries: the environments' carries as the window starts (``design_eps`` set).
+          key: the window's key.
+
+        Returns:
+          (eps, eps_next, scale, key): the running episodes' standard offsets, the ones an
+          episode that starts in the window takes (both (envs, size)), ``sigma * width`` per
+          parameter (the raw offsets are ``scale * eps``), and the key left for the rollout.
+        """
+        space = self.env.design_space
+        eps = carries.design_eps
+        k_next, key = jax.random.split(key)
+        eps_next = jax.random.normal(k_next, eps.shape, eps.dtype)
+        scale = self.design_noise * jnp.asarray(space.upper - space.lower, eps.dtype)
+        return eps, eps_next, scale, key
+
     def _episodic_loss(self, params, carries, key, design_bound):
         """"episodic" (module docstring): the "orchid" loss for theta and phi on a window
         whose environments run their episodes' designs, plus the design's zeroth-order term
@@ -468,11 +487,7 @@ class Objective:
             controller = dataclasses.replace(self, estimator="orchid", design_trainable=False)
             return controller.loss(params, carries, key, design_bound)
         w = params["design"]
-        space = self.env.design_space
-        eps = carries.design_eps
-        k_next, key = jax.random.split(key)
-        eps_next = jax.random.normal(k_next, eps.shape, eps.dtype)
-        scale = self.design_noise * jnp.asarray(space.upper - space.lower, eps.dtype)
+        eps, eps_next, scale, key = self.episodic_draws(carries, key)
         total, aux, _, rest = self._controller_terms_at(
             params, carries, key, design_bound, scale * eps, fresh=(scale * eps_next, eps_next))
         credit, credit_next = sg(episode_credit(rest["finished"], rest["finished_return"],
