@@ -392,7 +392,7 @@ def confirmations(results: pathlib.Path, env: str) -> list:
             pair = [json.loads((d / "summary.json").read_text()) for d in dirs]
         except (OSError, ValueError):
             continue
-        if any(_settings_diff(_config(d)) or _inherited(d) for d in dirs):
+        if any(_differs(d, _config(d)) for d in dirs):
             continue
         out.append((tag, *pair))
     return out
@@ -446,6 +446,14 @@ def _settings_diff(cfg, overrides=None) -> str:
     return ", ".join(f"{k}={v}" for k, v in diff.items())
 
 
+def _differs(run: pathlib.Path, cfg) -> str:
+    """How the run in ``run`` (config ``cfg``) trained otherwise than today's defaults: its
+    settings (:func:`_settings_diff`) and, where it ran one, the earlier "episodic" reset
+    (:data:`INHERITED`); "" when it did not."""
+    return ", ".join(x for x in (_settings_diff(cfg), _inherited(run) and
+                                 "episodic's reset before 2026-12-24") if x)
+
+
 def _load(results: pathlib.Path, c: Cell):
     if c.method not in PPO_SCALE:
         return common.load_cell(results, MODE, c)
@@ -496,9 +504,7 @@ def build(results: pathlib.Path, argv: list[str], wall_s: float, gaits: bool = T
     shown = {common.cell_dir(results, MODE, c).name for c in cells if loaded[c] is not None}
     shown |= {more_dir(common.cell_dir(results, MODE, c)).name for c in more}
     # every finished run that is not one of today's cells, with how it differs from them
-    others = [(run, s, ", ".join(x for x in (_settings_diff(cfg), _inherited(run) and
-                                             "episodic's reset before 2026-12-24") if x)
-               or "today's") for run, s, cfg in runs
+    others = [(run, s, _differs(run, cfg) or "today's") for run, s, cfg in runs
               if run.name not in shown and s.get("status") == "ok" and cfg is not None]
     if others:
         lines += ["", "Runs at other settings (levers and earlier defaults): the settings "
