@@ -31,11 +31,11 @@ jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 # The files that compile the most, first: pytest-xdist (--dist loadfile) hands out files in
 # collection order, so the two workers end together instead of one finishing a long file alone.
-HEAVY_FIRST = ("test_train.py", "test_user_models.py", "test_brax.py", "test_distributed.py",
+HEAVY_FIRST = ("test_train.py", "test_obs_norm.py", "test_brax.py", "test_distributed.py",
                "test_user_system.py", "test_program_cache.py", "test_search_storage.py",
                "test_mujoco_oracle.py", "test_gradcheck.py", "test_baselines.py",
                "test_tree_step.py", "test_design_space.py", "test_constraint_step.py",
-               "test_cli.py", "test_resume.py", "test_legged_oracle.py")
+               "test_cli.py", "test_resume.py", "test_legged_oracle.py", "test_render.py")
 
 
 def pytest_collection_modifyitems(items):
@@ -72,8 +72,12 @@ if os.environ.get("ORCHID_TEST_COMPILE_LOG"):
     from jax import monitoring
 
     _compile_s = collections.Counter()
-    monitoring.register_event_duration_secs_listener(
-        lambda event, duration, **_: _compile_s.update({event.rsplit("/", 1)[-1]: duration}))
+
+    def _listen(event, duration, **_):
+        name = event.rsplit("/", 1)[-1]
+        _compile_s.update({name: duration, name + "_count": 1})
+
+    monitoring.register_event_duration_secs_listener(_listen)
 
     @pytest.fixture(autouse=True)
     def _log_compile_time(request):
@@ -84,4 +88,5 @@ if os.environ.get("ORCHID_TEST_COMPILE_LOG"):
             f.write(f"{request.node.nodeid}\t" + "\t".join(
                 f"{k}={spent.get(k, 0.0):.2f}" for k in (
                     "backend_compile_duration", "jaxpr_trace_duration",
-                    "jaxpr_to_mlir_module_duration")) + "\n")
+                    "jaxpr_to_mlir_module_duration")) +
+                f"\tcompiles={spent.get('backend_compile_duration_count', 0):.0f}\n")

@@ -172,16 +172,21 @@ def test_unbound_at_the_bounds_is_finite(name, dtype):
     infinite there, and an infinite w made the trainer's first update non-finite."""
     ds = _space(name)
     v = jnp.asarray(np.stack([ds.lower, ds.upper]), dtype)
-    w = ds.unbound(v)
-    slope = jax.vmap(jax.grad(lambda x: jnp.sum(ds.bound(x))))(w)
-    assert np.isfinite(np.asarray(w)).all() and np.isfinite(np.asarray(slope)).all()
-    assert np.all(np.asarray(slope) < 1000 * _eps(dtype))  # a few ulps of v over the margin
-    np.testing.assert_allclose(np.asarray(ds.bound(w)), np.asarray(v), rtol=4 * _eps(dtype),
-                               atol=0)
     # one rounding step past a bound (float32 of a float64 bound) is a bound too, not NaN
     past = jnp.asarray(np.nextafter(np.asarray(v), np.asarray(v) * np.array([[-1], [1]]) * 2),
                        dtype)
-    assert np.isfinite(np.asarray(ds.unbound(past))).all()
+
+    @jax.jit  # jitted, as the trainer calls them (and one compile, not one per operation)
+    def at_bounds(v, past):
+        w = ds.unbound(v)
+        return w, jax.vmap(jax.grad(lambda x: jnp.sum(ds.bound(x))))(w), ds.bound(w), \
+            ds.unbound(past)
+
+    w, slope, back, w_past = (np.asarray(x) for x in at_bounds(v, past))
+    assert np.isfinite(w).all() and np.isfinite(slope).all()
+    assert np.all(slope < 1000 * _eps(dtype))  # a few ulps of v over the margin
+    np.testing.assert_allclose(back, np.asarray(v), rtol=4 * _eps(dtype), atol=0)
+    assert np.isfinite(w_past).all()
 
 
 # ----------------------------------------------------------------------------- check

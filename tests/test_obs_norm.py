@@ -14,8 +14,10 @@ import shutil
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import _cli
+from orchid_jax.cli import train as train_cli
 from orchid_jax.runs import checkpoint, rundir
 from orchid_jax.learn.networks import (Critic, MLPPolicy, obs_normalize, obs_stats_init,
                                        obs_stats_update)
@@ -53,20 +55,26 @@ def test_networks_see_the_standardised_observation():
     obs = jnp.asarray([0.3, -1.2, 2.0])
     by_hand = (obs * jnp.asarray(scale) - stats["mean"]) / jnp.sqrt(stats["m2"] / stats["count"])
     plain, normed = MLPPolicy(3, 2, scale), MLPPolicy(3, 2, scale, obs_norm=True)
-    p = normed.init(key)
-    p["obs_norm"] = stats
-    mean, _, _ = normed.apply(p, obs, (), 0.01)
-    ref, _, _ = MLPPolicy(3, 2, (1.0,) * 3).apply({k: p[k] for k in ("net", "log_std")},
-                                                   by_hand, (), 0.01)
-    np.testing.assert_allclose(mean, ref, rtol=1e-5, atol=1e-6)
-    assert plain.init(key).keys() == {"net", "log_std"}
-    crit = Critic(3, 1, scale, (0.0,), (1.0,), obs_norm=True)
-    cp = dict(crit.init(key), obs_norm=stats)
+    crit, crit_plain = (Critic(3, 1, scale, (0.0,), (1.0,), obs_norm=True),
+                        Critic(3, 1, (1.0,) * 3, (0.0,), (1.0,)))
+    p = dict(jax.jit(normed.init)(key), obs_norm=stats)
+    cp = dict(jax.jit(crit.init)(key), obs_norm=stats)
     v = jnp.asarray([0.25])
-    ref_c = Critic(3, 1, (1.0,) * 3, (0.0,), (1.0,)).apply({"params": cp["params"]}, by_hand, v)
-    np.testing.assert_allclose(crit.apply(cp, obs, v), ref_c, rtol=1e-5, atol=1e-6)
+
+    @jax.jit  # one program instead of a compile per eager operation
+    def outputs(p, cp):
+        mean, _, _ = normed.apply(p, obs, (), 0.01)
+        ref, _, _ = MLPPolicy(3, 2, (1.0,) * 3).apply({k: p[k] for k in ("net", "log_std")},
+                                                       by_hand, (), 0.01)
+        g = jax.grad(lambda q: normed.apply(q, obs, (), 0.01)[0].sum())(p)
+        return (mean, ref, crit.apply(cp, obs, v),
+                crit_plain.apply({"params": cp["params"]}, by_hand, v), g)
+
+    mean, ref, value, ref_c, g = outputs(p, cp)
+    np.testing.assert_allclose(mean, ref, rtol=1e-5, atol=1e-6)
+    assert jax.eval_shape(plain.init, key).keys() == {"net", "log_std"}
+    np.testing.assert_allclose(value, ref_c, rtol=1e-5, atol=1e-6)
     # no gradient reaches the statistics
-    g = jax.grad(lambda q: normed.apply(q, obs, (), 0.01)[0].sum())(p)
     assert all(np.all(np.asarray(x) == 0) for x in jax.tree.leaves(g["obs_norm"]))
     assert any(np.any(np.asarray(x) != 0) for x in jax.tree.leaves(g["net"]))
 
@@ -115,7 +123,17 @@ def test_without_obs_norm_parameters_and_optimizer_are_as_before():
     assert len(jax.tree.leaves(ts2.opt_state)) == len(jax.tree.leaves(ts.opt_state))
 
 
-def test_cli_flag_reaches_the_run_and_resumes(tmp_path, monkeypatch):
+def test_cli_flag_sets_the_runs_config():
+    """--no-obs-norm turns off the hopper's default, which the flag's absence keeps, and
+    --obs-norm turns it on where the default is off."""
+    parse = train_cli.build_parser().parse_args
+    for argv, want in ((["--env", "hopper"], True), (["--env", "hopper", "--no-obs-norm"], False),
+                       (["--env", "fast"], False), (["--env", "fast", "--obs-norm"], True)):
+        assert train_cli.config_from_args(parse(argv)).obs_norm is want, argv
+
+
+@pytest.mark.slow
+def test_cli_run_keeps_its_statistics_and_resumes(tmp_path, monkeypatch):
     """--obs-norm is the run's setting, its statistics are in the checkpoint, and a run
     resumed after its first chunk ends with the uninterrupted run's state."""
     args = ["--env", "fast", "--steps", "64", "--num-envs", "8", "--window", "4",
@@ -142,9 +160,6 @@ def test_cli_flag_reaches_the_run_and_resumes(tmp_path, monkeypatch):
     assert len(counts) == 2, counts
     for k in a["train_state"]:
         np.testing.assert_array_equal(a["train_state"][k], b["train_state"][k], err_msg=k)
-    off = tmp_path / "off"
-    assert _cli.run_cli([*args, "--no-obs-norm", "--out", str(off)])[0] == 0
-    assert json.loads((off / "config.json").read_text())["obs_norm"] is False
 
 
 def test_pid_controller_leaves_its_error_alone_and_the_critic_normalises():

@@ -47,8 +47,18 @@ SYSTEMS = ["fast", pytest.param("cartpole", marks=pytest.mark.slow)]
 
 
 def _setup(obj, seed=0):
+    return _jitted_setup(obj)(jax.random.PRNGKey(seed))
+
+
+@functools.lru_cache(maxsize=None)
+def _jitted_setup(obj):
+    # jitted: one compile per objective instead of one per eager operation
+    return jax.jit(functools.partial(_setup_from_key, obj))
+
+
+def _setup_from_key(obj, key):
     env = obj.env
-    k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(seed), 4)
+    k1, k2, k3, k4 = jax.random.split(key, 4)
     # A larger output scale than the trainer's init so that mu depends visibly on s.
     actor = obj.policy.init(k1)
     actor = jax.tree.map(lambda x: x * 3.0, actor)
@@ -192,7 +202,7 @@ def test_constant_state_score_is_the_a2c_gradient(x64, name):
             total = total - adv[t] / 3 * gaussian_log_prob(jnp.asarray(acts[t]), mean, log_std)
         return total
 
-    by_hand = jax.grad(score_loss)(params["actor"])
+    by_hand = jax.jit(jax.grad(score_loss))(params["actor"])  # one compile, not one per op
     for a, b in zip(jax.tree.leaves(grads["actor"]), jax.tree.leaves(by_hand)):
         # the actor's parameters are float32 under x64 too
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-9)
@@ -774,13 +784,9 @@ def test_episodic_design_gradient_is_the_whole_episode_return_gradient(x64):
     assert 0.99 < -float(g["design"][0]) / pathwise < 1.01, (float(g["design"][0]), pathwise)
 
 
-def test_perturbed_config_is_checked_and_trains():
+def test_perturbed_config_is_checked():
     """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed", a noise for
-    any other estimator, and hands the noise to the objective; a short run with it moves the
-    design with finite metrics.
-    (Whether the design moves the right way is the gradient test's: on this system the
-    design's effect on one window's return is about 1e-6 of it, below what a run's batch
-    resolves. A frozen design runs unperturbed: the antithetic test.)"""
+    any other estimator, and hands the noise to the objective."""
     from orchid_jax.train import make_objective
 
     with pytest.raises(ValueError, match="even"):
@@ -795,6 +801,16 @@ def test_perturbed_config_is_checked_and_trains():
     cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
                               total_steps=16 * 8 * 10, eval_episodes=2)
     assert make_objective(cfg).design_noise == 0.2
+
+
+@pytest.mark.slow
+def test_perturbed_run_moves_the_design():
+    """A short run with "perturbed" moves the design with finite metrics.
+    (Whether the design moves the right way is the gradient test's: on this system the
+    design's effect on one window's return is about 1e-6 of it, below what a run's batch
+    resolves. A frozen design runs unperturbed: the antithetic test.)"""
+    cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
+                              total_steps=16 * 8 * 10, eval_episodes=2)
     result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
     assert np.all(np.asarray(result.metrics["finite"]))
     hist = np.asarray(result.design_history)[:, 0]
