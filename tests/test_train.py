@@ -62,8 +62,10 @@ def _setup_from_key(obj, key):
     # A larger output scale than the trainer's init so that mu depends visibly on s.
     actor = obj.policy.init(k1)
     actor = jax.tree.map(lambda x: x * 3.0, actor)
-    params = {"actor": actor, "critic": obj.critic.init(k2),
-              "design": env.design_space.unbound(jnp.asarray(env.design_space.default))}
+    # a copy: the shared env's own array would carry this float64 program's buffer
+    # (test_init_after_a_float64_program_that_closed_over_the_default_design)
+    v0 = jnp.asarray(np.array(env.design_space.default))
+    params = {"actor": actor, "critic": obj.critic.init(k2), "design": env.design_space.unbound(v0)}
     sys = env.system(env.design_space.bound(params["design"]))
     carries = jax.vmap(obj.init_carry, in_axes=(None, 0))(sys, jax.random.split(k3, 1))
     dq, dv = OFFSETS[env.name]
@@ -86,8 +88,9 @@ def _design_grad(obj, params, carries, key):
     return _jitted_grad(obj)(params, carries, key)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def x64():
+    # per test: a module-scoped context would stay entered for every later test of the file
     with jax.enable_x64(True):
         yield
 
@@ -282,6 +285,29 @@ def test_fixed_method_freezes_design_and_optimizer_groups():
         assert max(float(jnp.abs(u).max()) for u in jax.tree.leaves(updates[group])) > 0.0
     with pytest.raises(ValueError):
         _tiny_chunk("nope")
+
+
+def test_init_after_a_float64_program_that_closed_over_the_default_design():
+    """jax 0.9.2: while a function jitted under x64 that closed over a numpy array lives,
+    ``jnp.asarray`` of that array (no dtype) returns its float64 buffer under a float32 type,
+    and the next operation on it fails (RuntimeProgramInputMismatch). A float32 run after a
+    float64 check in one process must still start: ``Trainer.init`` names the dtype."""
+    import gc
+
+    tr = Trainer(TrainConfig.for_env("fast", "mlp", **TINY))
+    default = tr.space.default
+    with jax.enable_x64(True):
+        kept = jax.jit(lambda x: jnp.asarray(default) * 2.0 + x)
+        kept(1.0)
+    # the upstream behaviour (if this stops raising, jax fixed it: docs/design.md, section 3)
+    with pytest.raises(jax.errors.JaxRuntimeError, match="RuntimeProgramInputMismatch"):
+        jnp.asarray(default) + 1.0
+    ts = tr.init(jax.random.PRNGKey(0))
+    assert ts.params["design"].dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(tr.space.bound(ts.params["design"])), default,
+                               rtol=1e-6)
+    del kept  # and with it the float64 buffer behind the shared env's default
+    gc.collect()
 
 
 def test_fixed_method_updates_do_not_read_the_design_step_settings():
@@ -580,7 +606,7 @@ def test_design_skip_nonfinite_skips_only_the_design_and_only_n_times():
     ones = jax.tree.map(jnp.ones_like, ts.params)
     u_g, _ = guarded.tx.update(ones, guarded.tx.init(ts.params), ts.params)
     u_p, _ = plain.tx.update(ones, plain.tx.init(ts.params), ts.params)
-    for a, b in zip(jax.tree.leaves(u_g), jax.tree.leaves(u_p)):  # to rounding under x64
+    for a, b in zip(jax.tree.leaves(u_g), jax.tree.leaves(u_p)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0)
     params, state = ts.params, guarded.tx.init(ts.params)
     bad = dict(ones, design=ones["design"] * jnp.inf)
@@ -701,7 +727,7 @@ def test_episodic_holds_each_episodes_design_and_credits_its_return(monkeypatch)
     scale = 0.2 * (space.upper - space.lower)
     _, key = jax.random.split(ts.key)  # the key of the update's window
     k_next, k_window = jax.random.split(key)  # as Objective._episodic_loss splits it
-    dtype = ts.carries.design_eps.dtype  # float64 where an earlier test left x64 on
+    dtype = ts.carries.design_eps.dtype
     eps_next = jax.random.normal(k_next, eps0.shape, dtype)
     s32 = jnp.asarray(scale, dtype)
 

@@ -447,7 +447,10 @@ class Trainer:
         """
         obj = self.objective
         k_actor, k_critic, k_env, key = jax.random.split(key, 4)
-        v0 = jnp.asarray(self.space.default if design_init is None else design_init)
+        # an explicit dtype: jax 0.9 can hand back, for a numpy array that a live function
+        # jitted under x64 closed over, its float64 buffer (docs/design.md, section 3)
+        v0 = jnp.asarray(self.space.default if design_init is None else design_init,
+                         jax.dtypes.canonicalize_dtype(jnp.float64))
         params = {"actor": obj.policy.init(k_actor), "critic": obj.critic.init(k_critic),
                   "design": self.space.unbound(v0)}
         sys = self.env.step_system(self.space.bound(params["design"]))
