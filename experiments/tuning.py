@@ -57,16 +57,18 @@ def build(results: pathlib.Path) -> str:
              "deterministic evaluation on the final design, median, interquartile range and "
              "range over seeds. Reached: seeds whose training episodes reached the solved "
              "threshold; steps: mean env steps to it (the budget for seeds that never did).",
-             "Rewritten by `python experiments/tuning.py` from the files. These runs and the "
-             "fig3 cells were computed with `mjx.step`; the lean step's 10-seed runs of the "
-             "defaults and the levers tried since are in `results/reliability.md`.", ""]
+             "Rewritten by `python experiments/tuning.py` from the files. These runs were "
+             "computed with `mjx.step` and the defaults of their day (the labels say how they "
+             "differ from today's); the first rows, today's fig3 cells, with the lean step and "
+             "today's defaults. The lean step's 10-seed runs of the defaults and the levers "
+             "tried since are in `results/reliability.md`.", ""]
     groups = sorted({(e, c) for e, c, *_ in runs}, key=lambda g: (common.ENVS.index(g[0]), g[1]))
     for env, ctrl in groups:
         lines += [f"## {env} / {ctrl}", "",
                   "| run | median | q25–q75 | min–max | reached | steps | median design |",
                   "|---|---|---|---|---|---|---|"]
         ref = common.load_cell(results, "full", Cell(env, ctrl, common.RECOMMENDED),
-                               any_physics=True)  # as the runs beside it: mjx.step
+                               any_physics=True)
         lines.append(row("defaults (`recommended`)", ref) if ref else
                      "| defaults (`recommended`) | pending | | | | | |")
         for e, c, name, s, cfg in runs:
