@@ -8,8 +8,10 @@ One ``Trainer.update`` (window, gradients, optax step) of the system's defaults 
 "analytic"'s, one pass back through the physics), ``perturbed`` (the design's is a
 zeroth-order estimate from antithetic design noise: no pass back through the physics) and
 ``episodic`` (a zeroth-order estimate from whole episodes' returns, one design offset per
-episode: none either), and ``obs-norm`` / ``no-obs-norm`` ("episodic" with the
-observation statistics on and off: what ``obs_norm`` costs).
+episode: none either), ``obs-norm`` / ``no-obs-norm`` ("episodic" with the
+observation statistics on and off: what ``obs_norm`` costs), and ``defaults`` / ``defaults-mjx``
+(the system's defaults as they are, and the same update with the env stepped by ``mjx.step``
+instead of the lean step: issue 21's compile goal for the default training programs).
 Run time: best of ``--runs`` calls after a first one, each from the same initial state. The
 variants are compiled in the order given; each gets a fresh function, so no trace is reused.
 """
@@ -17,22 +19,31 @@ variants are compiled in the order given; each gets a fresh function, so no trac
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import jax
 
 from bench_contact import measure
+from orchid_jax.envs import env_class, register
 from orchid_jax.train import TrainConfig, Trainer
 
 VARIANTS = {"fixed": dict(method="fixed"), "hybrid": dict(estimator="hybrid"),
             "perturbed": dict(estimator="perturbed"), "episodic": dict(estimator="episodic"),
             "obs-norm": dict(estimator="episodic", obs_norm=True),
-            "no-obs-norm": dict(estimator="episodic", obs_norm=False)}
+            "no-obs-norm": dict(estimator="episodic", obs_norm=False),
+            "defaults": {}, "defaults-mjx": {}}
 
 
 def measure_variant(env: str, variant: str, runs: int) -> dict:
     """Trace, XLA (s) and best run time (ms) of one update of ``env``'s defaults as
     ``variant`` (:func:`bench_contact.measure`)."""
-    tr = Trainer(TrainConfig.for_env(env, "mlp", **VARIANTS[variant]))
+    cfg = TrainConfig.for_env(env, "mlp", **VARIANTS[variant])
+    if variant.endswith("-mjx"):  # the same settings, the env stepped by mjx.step
+        name = f"{env}_mjx_step"
+        base = env_class(env)
+        register(name, type(base.__name__ + "MJX", (base,), {"physics": "mjx"}))
+        cfg = dataclasses.replace(cfg, env=name)
+    tr = Trainer(cfg)
     return measure(lambda s: tr.update(s), (tr.init(jax.random.PRNGKey(0)),), runs)
 
 
