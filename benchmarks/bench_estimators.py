@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 
 import jax
 
@@ -34,15 +35,20 @@ VARIANTS = {"fixed": dict(method="fixed"), "hybrid": dict(estimator="hybrid"),
             "defaults": {}, "defaults-mjx": {}}
 
 
+@functools.cache
+def _mjx_stepped(env: str) -> str:
+    """The name of ``env``'s class with ``physics = "mjx"``, registered once per process."""
+    base = env_class(env)
+    register(f"{env}_mjx_step", type(base.__name__ + "MJX", (base,), {"physics": "mjx"}))
+    return f"{env}_mjx_step"
+
+
 def measure_variant(env: str, variant: str, runs: int) -> dict:
     """Trace, XLA (s) and best run time (ms) of one update of ``env``'s defaults as
     ``variant`` (:func:`bench_contact.measure`)."""
     cfg = TrainConfig.for_env(env, "mlp", **VARIANTS[variant])
     if variant.endswith("-mjx"):  # the same settings, the env stepped by mjx.step
-        name = f"{env}_mjx_step"
-        base = env_class(env)
-        register(name, type(base.__name__ + "MJX", (base,), {"physics": "mjx"}))
-        cfg = dataclasses.replace(cfg, env=name)
+        cfg = dataclasses.replace(cfg, env=_mjx_stepped(env))
     tr = Trainer(cfg)
     return measure(lambda s: tr.update(s), (tr.init(jax.random.PRNGKey(0)),), runs)
 
