@@ -23,7 +23,8 @@ FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "g
 @functools.lru_cache(maxsize=None)
 def _compiled(name, step_flags):
     env = orchid_jax.make(name)
-    if not step_flags:
+    if not step_flags:  # a fresh instance: the shared one keeps its flags for other tests
+        env = type(env)()
         env.step_flags = 0
 
     def rollout(v, qpos, qvel, actions):

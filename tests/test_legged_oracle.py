@@ -423,7 +423,7 @@ def test_design_gradient_through_the_frame_skip_matches_central_differences(phys
     rematerialised in reverse mode, envs/legged.py) w.r.t. the three leg lengths, against
     central differences of MuJoCo C on its compile of ``to_mjcf(v)``, from the same state,
     with contacts and joint limits engaged."""
-    env = orchid_jax.make("hopper")
+    env = type(orchid_jax.make("hopper"))()  # not the shared instance: others see its physics
     env.physics = physics
     steps = 20
     v0 = env.design_space.default + 0.3 * (env.design_space.upper - env.design_space.default)
