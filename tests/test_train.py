@@ -810,6 +810,12 @@ def test_episodic_design_gradient_is_the_whole_episode_return_gradient(x64):
     assert 0.99 < -float(g["design"][0]) / pathwise < 1.01, (float(g["design"][0]), pathwise)
 
 
+def _perturbed_config():
+    """A short "perturbed" run of the test system (a design noise of 0.2 of each range)."""
+    return TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
+                               total_steps=16 * 8 * 10, eval_episodes=2)
+
+
 def test_perturbed_config_is_checked():
     """TrainConfig refuses an odd batch or a noise outside (0, 1] for "perturbed", a noise for
     any other estimator, and hands the noise to the objective."""
@@ -824,9 +830,7 @@ def test_perturbed_config_is_checked():
         TrainConfig.for_env("fast", estimator="hybrid", design_noise=0.2)
     with pytest.raises(ValueError, match="design_noise"):
         TrainConfig.for_env("fast", estimator="episodic", design_noise=0.0)
-    cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
-                              total_steps=16 * 8 * 10, eval_episodes=2)
-    assert make_objective(cfg).design_noise == 0.2
+    assert make_objective(_perturbed_config()).design_noise == 0.2
 
 
 @pytest.mark.slow
@@ -835,9 +839,7 @@ def test_perturbed_run_moves_the_design():
     (Whether the design moves the right way is the gradient test's: on this system the
     design's effect on one window's return is about 1e-6 of it, below what a run's batch
     resolves. A frozen design runs unperturbed: the antithetic test.)"""
-    cfg = TrainConfig.for_env("fast", "mlp", estimator="perturbed", design_noise=0.2,
-                              total_steps=16 * 8 * 10, eval_episodes=2)
-    result = jax.jit(make_train(cfg))(jax.random.PRNGKey(0))
+    result = jax.jit(make_train(_perturbed_config()))(jax.random.PRNGKey(0))
     assert np.all(np.asarray(result.metrics["finite"]))
     hist = np.asarray(result.design_history)[:, 0]
     assert np.abs(hist - hist[0]).max() > 1e-3, hist
