@@ -8,6 +8,9 @@ control steps of ``--substeps`` physics steps each in a ``lax.scan``, vmapped:
 - forward+backward: ``jax.grad`` of the sum of squared observations with respect to the
   body masses (a design) and the action sequences.
 
+With ``--mujoco-c``, MuJoCo C's own forward on the same rollouts (``mujoco.rollout``, one
+thread) is timed as well: the speed a JAX step would have to match.
+
 Both physics run in one process on the same inputs: ``mjx.step`` and
 ``orchid_jax.physics.constraint_step.step``. Trace time (``jit(...).lower``), XLA compile time
 (``.compile()``) and the best of ``--repeats`` runs after a warm-up are reported; the
@@ -21,6 +24,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import pathlib
@@ -105,6 +109,36 @@ def measure(f, args, repeats):
     return {"trace_s": t1 - t0, "xla_s": t2 - t1, "run_ms": 1e3 * best}
 
 
+def c_forward(m, args, substeps: int, repeats: int) -> dict:
+    """MuJoCo C on the same rollouts, one thread (``mujoco.rollout``): best run time (ms).
+
+    Each environment gets a copy of ``m`` with its body masses (the ``mj_setConst``
+    constants left as they are, as the JAX programs leave them)."""
+    from mujoco import rollout
+    mass, qvel0, actions = (np.asarray(x, np.float64) for x in args)
+    models = []
+    for row in mass:
+        mi = copy.copy(m)
+        mi.body_mass[:] = row
+        models.append(mi)
+    data = mujoco.MjData(m)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros((len(mass), mujoco.mj_stateSize(m, spec)))
+    for i, qv in enumerate(qvel0):
+        mujoco.mj_resetData(m, data)
+        data.qvel[:] = qv
+        mujoco.mj_getState(m, data, state0[i], spec)
+    ctrl = np.repeat(actions, substeps, axis=1)  # one control per physics step
+    nstep = ctrl.shape[1]
+    rollout.rollout(models, data, state0, ctrl, nstep=nstep)
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        rollout.rollout(models, data, state0, ctrl, nstep=nstep)
+        best = min(best, time.perf_counter() - t)
+    return {"run_ms": 1e3 * best}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--models", nargs="+", default=list(_FILES), choices=list(_FILES))
@@ -117,6 +151,8 @@ def main(argv=None):
     p.add_argument("--env-loop", action="store_true",
                    help="substeps as the legged envs run them: a fori_loop of "
                         "jax.checkpoint-ed physics steps (default: unrolled, no checkpoint)")
+    p.add_argument("--mujoco-c", action="store_true",
+                   help="also time MuJoCo C's forward on the same rollouts (one thread)")
     p.add_argument("--json", type=pathlib.Path)
     a = p.parse_args(argv)
     results = []
@@ -138,6 +174,11 @@ def main(argv=None):
                       f"{mj['run_ms'] / le['run_ms']:.1f}x, compile "
                       f"{(le['trace_s'] + le['xla_s']) / (mj['trace_s'] + mj['xla_s']):.2f} of "
                       "mjx's", flush=True)
+        if a.mujoco_c:
+            r = row["mujoco-c forward"] = c_forward(m, args, a.substeps, a.repeats)
+            print(f"{name:12s} MuJoCo C forward (1 thread) run {r['run_ms']:8.1f} ms" + "".join(
+                f"; {ph} forward {row[f'{ph} forward']['run_ms'] / r['run_ms']:.1f}x C's"
+                for ph in a.physics), flush=True)
         results.append(row)
     if a.json:
         a.json.write_text(json.dumps({"args": vars(a) | {"json": str(a.json)},
