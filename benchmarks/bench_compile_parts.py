@@ -12,8 +12,8 @@ fresh process (no trace or compile cache shared between variants):
   default design's ``dof_invweight0`` and ``body_invweight0``: the numbers are wrong, the
   programs' structure is the same less that pass);
 - ``nophysics``: no constants, and the env's physics step replaced by ``qpos += dt qvel``,
-  ``qvel = 0.99 qvel + dt sum(action)``: what the networks, the loss, the optimizer, the rollouts' bookkeeping and
-  the evaluation cost to compile without any physics.
+  ``qvel = 0.99 qvel + dt sum(action)``: what the networks, the loss, the optimizer, the
+  rollouts' bookkeeping and the evaluation cost to compile without any physics.
 
 The differences split each program's compile into the rest (``nophysics``), the physics step
 (``*-noconst`` less ``nophysics``) and the constants (the full variant less ``*-noconst``).
