@@ -31,34 +31,23 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 VARIANTS = ("lean", "mjx", "lean-noconst", "mjx-noconst", "nophysics")
 PROGRAMS = ("init", "update", "evaluate")
 
 
-def _timed(f, *args) -> dict:
-    import jax
-    t0 = time.perf_counter()
-    lowered = jax.jit(f).lower(*args)
-    t1 = time.perf_counter()
-    lowered.compile()
-    return {"trace_s": t1 - t0, "xla_s": time.perf_counter() - t1}
-
-
 def measure_one(env: str, variant: str) -> dict:
     """Trace and XLA seconds of the three default programs of ``env`` as ``variant``."""
-    import dataclasses
-
     import jax
     import jax.numpy as jnp
 
+    from bench_contact import compile_timed
+    from bench_estimators import variant_config
     from orchid_jax.design import model as design_model
     from orchid_jax.envs import base
-    from orchid_jax.train import TrainConfig, Trainer
+    from orchid_jax.train import Trainer
 
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from bench_estimators import _mjx_stepped
+    timed = lambda f, *args: compile_timed(f, args)[1]  # noqa: E731
 
     if variant in ("lean-noconst", "mjx-noconst", "nophysics"):
         system = design_model.DesignableModel.system
@@ -71,15 +60,12 @@ def measure_one(env: str, variant: str) -> dict:
                                 qpos=data.qpos.at[:data.qvel.shape[0]].add(dt * data.qvel),
                                 qvel=0.99 * data.qvel + dt * jnp.sum(action))
         base.Env._advance = advance
-    cfg = TrainConfig.for_env(env, "mlp")
-    if variant.startswith("mjx"):
-        cfg = dataclasses.replace(cfg, env=_mjx_stepped(env))
-    tr = Trainer(cfg)
+    tr = Trainer(variant_config(env, "defaults-mjx" if variant.startswith("mjx") else "defaults"))
     key = jax.random.PRNGKey(0)
-    out = {"init": _timed(tr.init, key)}
+    out = {"init": timed(tr.init, key)}
     ts = tr.init(key)
-    out["update"] = _timed(tr.update, ts)
-    out["evaluate"] = _timed(tr.evaluate, ts.params, key)
+    out["update"] = timed(tr.update, ts)
+    out["evaluate"] = timed(tr.evaluate, ts.params, key)
     return out
 
 

@@ -94,19 +94,24 @@ def inputs(m, n, steps, seed=0):
     return tuple(jnp.asarray(x, jnp.float32) for x in (mass, qvel, actions))
 
 
-def measure(f, args, repeats):
+def compile_timed(f, args):
+    """(compiled ``jit(f)`` for ``args``, its trace and XLA compile seconds)."""
     t0 = time.perf_counter()
     lowered = jax.jit(f).lower(*args)
     t1 = time.perf_counter()
     compiled = lowered.compile()
-    t2 = time.perf_counter()
+    return compiled, {"trace_s": t1 - t0, "xla_s": time.perf_counter() - t1}
+
+
+def measure(f, args, repeats):
+    compiled, times = compile_timed(f, args)
     jax.block_until_ready(compiled(*args))
     best = float("inf")
     for _ in range(repeats):
         t = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         best = min(best, time.perf_counter() - t)
-    return {"trace_s": t1 - t0, "xla_s": t2 - t1, "run_ms": 1e3 * best}
+    return {**times, "run_ms": 1e3 * best}
 
 
 def c_forward(m, args, substeps: int, repeats: int) -> dict:

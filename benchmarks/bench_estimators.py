@@ -43,13 +43,18 @@ def _mjx_stepped(env: str) -> str:
     return f"{env}_mjx_step"
 
 
-def measure_variant(env: str, variant: str, runs: int) -> dict:
-    """Trace, XLA (s) and best run time (ms) of one update of ``env``'s defaults as
-    ``variant`` (:func:`bench_contact.measure`)."""
+def variant_config(env: str, variant: str) -> TrainConfig:
+    """``env``'s default ``TrainConfig`` as ``variant`` (one of ``VARIANTS``)."""
     cfg = TrainConfig.for_env(env, "mlp", **VARIANTS[variant])
     if variant.endswith("-mjx"):  # the same settings, the env stepped by mjx.step
         cfg = dataclasses.replace(cfg, env=_mjx_stepped(env))
-    tr = Trainer(cfg)
+    return cfg
+
+
+def measure_variant(env: str, variant: str, runs: int) -> dict:
+    """Trace, XLA (s) and best run time (ms) of one update of ``env``'s defaults as
+    ``variant`` (:func:`bench_contact.measure`)."""
+    tr = Trainer(variant_config(env, variant))
     return measure(lambda s: tr.update(s), (tr.init(jax.random.PRNGKey(0)),), runs)
 
 
